@@ -1,0 +1,233 @@
+"""The ``mopg`` command line: ``evaluate`` a policy, ``run`` an algorithm.
+
+Bad input gives one line ``mopg: error: ...`` on stderr and exit status 2, never a traceback
+(set ``MOPG_DEBUG=1`` to see one) and never a half-written file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+import numpy as np
+
+from mopg import __version__
+
+#: Options whose value may start with '-' (negative numbers): ``--theta -0.5,-0.5`` is rewritten
+#: to ``--theta=-0.5,-0.5`` before argparse sees it.
+_VALUE_OPTIONS = ("--theta",)
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise CLIError(f"{message} (see '{self.prog} --help')")
+
+
+def _join_value_options(argv: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    it = iter(argv)
+    for tok in it:
+        if tok in _VALUE_OPTIONS:
+            nxt = next(it, None)
+            out.append(tok if nxt is None else f"{tok}={nxt}")
+        else:
+            out.append(tok)
+    return out
+
+
+def _parse_theta(text: str) -> np.ndarray:
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise CLIError(
+            f"malformed --theta {text!r}: expected comma-separated numbers, e.g. --theta -0.5,-0.5"
+        ) from None
+    if not all(math.isfinite(v) for v in values):
+        raise CLIError(f"--theta {text!r} contains a non-finite value (nan or inf)")
+    return np.asarray(values)
+
+
+def _positive_int(name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {text!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {text!r}")
+        return value
+
+    return parse
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="mopg",
+        description="Multi-objective policy gradient: Pareto fronts of policies with RA, PFA and "
+        "PMGA on the LQG and water-reservoir domains (Parisi et al., ADPRL 2014).",
+    )
+    parser.add_argument("--version", action="version", version=f"mopg {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="evaluate one policy: exact closed form or Monte-Carlo returns",
+        description="Print one JSON object with the returns J of the policy theta. For lqgQ, "
+        "--theta holds Q values (diagonal K) or Q*Q values (full K, column-major).",
+    )
+    ev.add_argument("domain", metavar="DOMAIN", help="domain name, e.g. lqg2, lqg3")
+    ev.add_argument("--theta", required=True, help="comma-separated policy parameters")
+    mode = ev.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--exact", action="store_true", help="closed-form (infinite-horizon) J")
+    mode.add_argument(
+        "--episodes", type=_positive_int("--episodes"), help="Monte-Carlo J from N episodes"
+    )
+    ev.add_argument("--seed", type=_seed, default=0, help="random seed (sampled; default 0)")
+    ev.add_argument(
+        "--horizon", type=_positive_int("--horizon"), help="episode length (default: the domain's)"
+    )
+    ev.add_argument(
+        "--grad", action="store_true", help="also print the Jacobian DJ (and with --exact, HJ)"
+    )
+
+    run = sub.add_parser(
+        "run",
+        help="run an algorithm and write DIR/result.json and DIR/front.csv",
+        description="Run ALGORITHM on DOMAIN and write DIR/result.json (summary, metrics, config) "
+        "and DIR/front.csv (J1..Jq then the policy parameters, one row per solution).",
+    )
+    run.add_argument("domain", metavar="DOMAIN", help="domain name, e.g. lqg2, lqg3")
+    run.add_argument("algorithm", metavar="ALGORITHM", help="algorithm name, e.g. ws")
+    run.add_argument("--setting", help="exact or sampled (default: the algorithm's first)")
+    run.add_argument("--seed", type=_seed, default=None, help="random seed (default 0)")
+    run.add_argument("--out", metavar="DIR", help="output directory (default runs/DOMAIN-ALGO-SETTING-sSEED)")
+    run.add_argument(
+        "--set",
+        dest="sets",
+        metavar="KEY=VALUE",
+        nargs="+",
+        action="extend",
+        default=[],
+        help="override a config value (see --show-config); repeatable",
+    )
+    run.add_argument("--config", metavar="FILE", help="JSON or TOML file with config overrides")
+    run.add_argument(
+        "--show-config", action="store_true", help="print the full configuration and exit"
+    )
+    return parser
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from mopg.domains import domain_family, make_domain
+    from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
+
+    family, q = domain_family(args.domain)
+    theta = _parse_theta(args.theta)
+    domain = make_domain(args.domain)
+    out: dict[str, Any] = {"domain": args.domain}
+    if family == "lqg":
+        if theta.size == q:
+            structure = "diagonal"
+        elif theta.size == q * q:
+            structure = "full"
+        else:
+            raise CLIError(
+                f"--theta has {theta.size} values; {args.domain} takes {q} (diagonal K) or "
+                f"{q * q} (full K, column-major)"
+            )
+        out["structure"] = structure
+        out["theta"] = theta.tolist()
+        if args.exact:
+            oracle = ExactLQGOracle(domain, structure)
+            est = oracle(theta[None], order=2 if args.grad else 0)
+            out["setting"] = "exact"
+        else:
+            horizon = args.horizon or domain.horizon
+            oracle = SampledOracle(
+                domain, lqg_policy(domain, structure), episodes=args.episodes, horizon=horizon
+            )
+            est = oracle(theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed))
+            out.update(setting="sampled", episodes=args.episodes, horizon=horizon, seed=args.seed)
+    out["J"] = est.J[0].tolist()
+    if est.J_se is not None:
+        out["J_se"] = est.J_se[0].tolist()
+        out["samples"] = est.samples
+    if args.grad and est.DJ is not None:
+        out["DJ"] = est.DJ[0].tolist()
+    if args.grad and est.HJ is not None:
+        out["HJ"] = est.HJ[0].tolist()
+    print(json.dumps(out))
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from mopg.experiments.configs import apply_file, apply_sets, default_config, load_config_file
+    from mopg.experiments.runner import run_config, write_run
+    from mopg.io import to_json
+
+    data = load_config_file(args.config) if args.config else {}
+    setting = args.setting or data.get("setting")
+    config = default_config(args.domain, args.algorithm, setting)
+    if data:
+        config = apply_file(config, data)
+    if args.seed is not None:
+        config["seed"] = args.seed
+    config = apply_sets(config, args.sets)
+    if args.show_config:
+        print(to_json(config))
+        return 0
+    out_dir = args.out or os.path.join(
+        "runs", f"{args.domain}-{args.algorithm}-{config['setting']}-s{config['seed']}"
+    )
+    output = run_config(config)
+    path = write_run(out_dir, output)
+    s = output.summary
+    loss = "n/a" if s["loss"] is None else f"{s['loss']:.6g}"
+    print(
+        f"{s['domain']} {s['algorithm']} ({s['setting']}, seed {s['seed']}): "
+        f"{s['solutions']} solutions, loss {loss}, hypervolume {s['hypervolume']:.6g}, "
+        f"{s['iterations']} iterations, {s['samples']} samples, {s['wall_seconds']:.2f} s -> {path}"
+    )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mopg`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(_join_value_options(argv))
+        if args.command == "evaluate":
+            return _cmd_evaluate(args)
+        return _cmd_run(args)
+    except (CLIError, ValueError) as exc:
+        if os.environ.get("MOPG_DEBUG"):
+            raise
+        msg = " ".join(str(exc).split())
+        print(f"mopg: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

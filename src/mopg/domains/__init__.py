@@ -1,0 +1,34 @@
+"""Domains: batched simulators with metadata and, where known, a reference front.
+
+Names: ``lqgQ`` (the Q-objective LQG of SPEC §1, ``Q >= 2``).
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+from mopg.domains.lqg import LQG, UnstableGainError
+
+__all__ = ["DOMAIN_PATTERNS", "LQG", "UnstableGainError", "domain_family", "make_domain"]
+
+#: Human-readable list of accepted domain names, used in error messages.
+DOMAIN_PATTERNS = "lqgQ (Q >= 2, e.g. lqg2, lqg3)"
+
+_LQG = re.compile(r"^lqg(\d+)$")
+
+
+def domain_family(name: str) -> tuple[str, int]:
+    """``('lqg', q)`` for a valid domain name; ``ValueError`` naming the valid choices otherwise."""
+    m = _LQG.match(name)
+    if m and int(m.group(1)) >= 2:
+        return "lqg", int(m.group(1))
+    raise ValueError(f"unknown domain {name!r}; valid domains: {DOMAIN_PATTERNS}")
+
+
+def make_domain(name: str, **options: Any) -> LQG:
+    """Build the domain called ``name`` with keyword ``options`` (its dataclass fields)."""
+    family, q = domain_family(name)
+    if family == "lqg":
+        return LQG(q=q, name=name, **options)
+    raise AssertionError(family)  # pragma: no cover

@@ -1,0 +1,373 @@
+"""Multi-objective linear-quadratic Gaussian regulator (SPEC §1, paper VI-A-1).
+
+Dynamics ``s' = s + a`` (``A = B = I``, no transition noise), ``s0 = 10·1``, ``γ = 0.9`` and
+``r_i = −(sᵀQ_i s + aᵀR_i a)``; the policy is ``a ~ N(K s, Σ)``.
+
+Two kinds of policy parameters ``theta`` are understood, both batched as ``(P, d)``:
+
+* ``"diagonal"``: ``K = diag(theta)``, ``d = q``;
+* ``"full"``: ``theta = vec(K)`` column-major, ``d = q²``.
+
+The exact oracle (infinite horizon) solves the discrete Lyapunov equations
+``P_i = Q_i + KᵀR_iK + γ A_KᵀP_iA_K`` with ``A_K = I + K`` for all objectives and all θ at once
+(as one batched linear system of size ``q²``), and differentiates them by the adjoint method:
+with ``X = W + γ A_K X A_Kᵀ`` and ``W = s0 s0ᵀ + γΣ/(1−γ)``,
+
+    ``J_i = −tr(P_i W) − tr(Σ R_i)/(1−γ)``,   ``∂J_i/∂K = −2 (R_i K + γ P_i A_K) X``.
+
+The Hessian for full ``K`` differentiates that expression once more (two more Lyapunov solves per
+direction); for diagonal ``K`` the per-dimension closed forms of SPEC §1 are used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from mopg.simplex import simplex_grid
+
+Structure = Literal["diagonal", "full"]
+
+
+class UnstableGainError(ValueError):
+    """Raised when ``√γ (I + K)`` has spectral radius ≥ 1: the infinite-horizon return diverges."""
+
+
+#: Paper values (reward form) of the utopia and antiutopia points, SPEC §1.
+_PAPER_POINTS = {2: (-150.0, -310.0), 3: (-195.0, -360.0)}
+
+
+@dataclass(frozen=True)
+class LQG:
+    """The ``q``-objective LQG of SPEC §1 as a batched, stateless simulator plus closed forms.
+
+    ``sigma`` is the exploration standard deviation of the policy used by the closed forms and the
+    reference fronts (``Σ = sigma² I``); ``horizon`` is the episode length of the sampled setting.
+    """
+
+    q: int = 2
+    xi: float = 0.1
+    gamma: float = 0.9
+    s0_value: float = 10.0
+    sigma: float = 1.0
+    horizon: int = 50
+    name: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if int(self.q) != self.q or self.q < 2:
+            raise ValueError(f"LQG needs q >= 2 objectives, got {self.q}")
+        if not 0.0 < self.gamma < 1.0:
+            raise ValueError(f"LQG discount gamma must lie in (0, 1), got {self.gamma}")
+        if not 0.0 <= self.xi <= 1.0:
+            raise ValueError(f"LQG xi must lie in [0, 1], got {self.xi}")
+        if self.sigma <= 0:
+            raise ValueError(f"LQG exploration sigma must be > 0, got {self.sigma}")
+        if self.horizon < 1:
+            raise ValueError(f"LQG horizon must be >= 1, got {self.horizon}")
+        if not self.name:
+            object.__setattr__(self, "name", f"lqg{self.q}")
+
+    # ----------------------------------------------------------------------------- metadata
+    @property
+    def n_obj(self) -> int:
+        return self.q
+
+    @property
+    def state_dim(self) -> int:
+        return self.q
+
+    @property
+    def action_dim(self) -> int:
+        return self.q
+
+    @property
+    def discount(self) -> float:
+        return self.gamma
+
+    @property
+    def averaged(self) -> bool:
+        """Returns are discounted sums (not per-step averages)."""
+        return False
+
+    @property
+    def Q(self) -> np.ndarray:
+        """State cost matrices ``(q, q, q)``: ``Q_i = ξ I`` except ``Q_i[i, i] = 1 − ξ``."""
+        Q = np.tile(self.xi * np.eye(self.q), (self.q, 1, 1))
+        Q[np.arange(self.q), np.arange(self.q), np.arange(self.q)] = 1.0 - self.xi
+        return Q
+
+    @property
+    def R(self) -> np.ndarray:
+        """Action cost matrices ``(q, q, q)``: ``R_i = (1 − ξ) I`` except ``R_i[i, i] = ξ``."""
+        R = np.tile((1.0 - self.xi) * np.eye(self.q), (self.q, 1, 1))
+        R[np.arange(self.q), np.arange(self.q), np.arange(self.q)] = self.xi
+        return R
+
+    @property
+    def s0(self) -> np.ndarray:
+        return np.full(self.q, float(self.s0_value))
+
+    @property
+    def Sigma(self) -> np.ndarray:
+        return self.sigma**2 * np.eye(self.q)
+
+    @property
+    def utopia(self) -> np.ndarray:
+        """Utopia point (reward form). Paper values for q = 2, 3; otherwise the ideal point of the
+        exact single-objective optima, rounded outwards to a multiple of 5."""
+        if self._paper_defaults and self.q in _PAPER_POINTS:
+            return np.full(self.q, _PAPER_POINTS[self.q][0])
+        ext = self.extreme_points()
+        return np.ceil(ext.max(axis=0) / 5.0) * 5.0
+
+    @property
+    def antiutopia(self) -> np.ndarray:
+        """Antiutopia point (reward form). Paper values for q = 2, 3; otherwise the worst value of
+        each objective over the single-objective optima, rounded outwards to a multiple of 10."""
+        if self._paper_defaults and self.q in _PAPER_POINTS:
+            return np.full(self.q, _PAPER_POINTS[self.q][1])
+        ext = self.extreme_points()
+        return np.floor(ext.min(axis=0) / 10.0) * 10.0
+
+    @property
+    def _paper_defaults(self) -> bool:
+        return (self.xi, self.gamma, self.s0_value, self.sigma) == (0.1, 0.9, 10.0, 1.0)
+
+    # ----------------------------------------------------------------------------- simulator
+    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Initial states ``(n, q)``; ``s0`` is deterministic, ``rng`` is unused."""
+        del rng
+        return np.broadcast_to(self.s0, (n, self.q)).copy()
+
+    def step(
+        self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One transition for a batch: ``s[..., q], a[..., q] -> (s'[..., q], r[..., q])``.
+
+        ``r_i = −(sᵀQ_i s + aᵀR_i a)``; since ``Q_i``, ``R_i`` are ``ξ``-weighted identities with one
+        changed diagonal entry, ``sᵀQ_i s = ξ‖s‖² + (1 − 2ξ) s_i²`` (and likewise for ``R_i``).
+        """
+        del rng
+        ss = s * s
+        aa = a * a
+        r = -(
+            self.xi * ss.sum(-1, keepdims=True)
+            + (1.0 - 2.0 * self.xi) * ss
+            + (1.0 - self.xi) * aa.sum(-1, keepdims=True)
+            + (2.0 * self.xi - 1.0) * aa
+        )
+        return s + a, r
+
+    # ----------------------------------------------------------------------------- parameters
+    def gain(self, theta: np.ndarray, structure: Structure) -> np.ndarray:
+        """The gain matrices ``K[P, q, q]`` of a batch ``theta[P, d]``."""
+        theta = np.asarray(theta, dtype=float)
+        q = self.q
+        if structure == "diagonal":
+            if theta.ndim != 2 or theta.shape[1] != q:
+                raise ValueError(f"diagonal LQG{q} theta must have shape (P, {q}), got {theta.shape}")
+            K = np.zeros((theta.shape[0], q, q))
+            K[:, np.arange(q), np.arange(q)] = theta
+            return K
+        if structure == "full":
+            if theta.ndim != 2 or theta.shape[1] != q * q:
+                raise ValueError(
+                    f"full LQG{q} theta = vec(K) must have shape (P, {q * q}), got {theta.shape}"
+                )
+            return theta.reshape(-1, q, q).transpose(0, 2, 1)  # column-major vec
+        raise ValueError(f"unknown LQG policy structure {structure!r}; expected 'diagonal' or 'full'")
+
+    def check_stable(self, K: np.ndarray) -> None:
+        """Raise :class:`UnstableGainError` naming the offending rows if any ``√γ(I + K)`` is unstable."""
+        rho = np.abs(np.linalg.eigvals(np.sqrt(self.gamma) * (np.eye(self.q) + K))).max(axis=-1)
+        bad = np.flatnonzero(~(rho < 1.0))
+        if bad.size:
+            p = int(bad[0])
+            raise UnstableGainError(
+                f"unstable LQG gain: spectral radius of sqrt(gamma)*(I+K) is {rho[p]:.6g} >= 1 for "
+                f"{bad.size} of {len(K)} policies (first: row {p}); the return is -inf. "
+                f"For diagonal K each k_j must satisfy |1 + k_j| < 1/sqrt(gamma) = "
+                f"{1 / np.sqrt(self.gamma):.6g}"
+            )
+
+    # ----------------------------------------------------------------------------- closed forms
+    def exact(
+        self, theta: np.ndarray, structure: Structure, *, order: int = 1, sigma: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Exact infinite-horizon ``J[P,q]``, ``DJ[P,q,d]`` (order ≥ 1), ``HJ[P,q,d,d]`` (order 2).
+
+        ``sigma`` overrides the exploration standard deviation (default ``self.sigma``).
+        """
+        sig = self.sigma if sigma is None else float(sigma)
+        if structure == "diagonal":
+            return self._exact_diagonal(np.asarray(theta, dtype=float), order, sig)
+        return self._exact_full(self.gain(theta, structure), order, sig)
+
+    def _exact_diagonal(
+        self, k: np.ndarray, order: int, sig: float
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Per-dimension closed forms of SPEC §1 (diagonal ``K``, ``Σ = σ² I``)."""
+        K = self.gain(k, "diagonal")
+        self.check_stable(K)
+        g = self.gamma
+        qd = np.diagonal(self.Q, axis1=1, axis2=2)[None]  # (1, q_obj, q_dim): q_ij
+        rd = np.diagonal(self.R, axis1=1, axis2=2)[None]
+        kk = k[:, None, :]  # (P, 1, q_dim)
+        D = 1.0 - g * (1.0 + kk) ** 2
+        N = qd + rd * kk**2
+        s2 = sig**2
+        c = self.s0_value**2 + g * s2 / (1.0 - g)
+        J = -(c * N / D + s2 * rd / (1.0 - g)).sum(-1)
+        if order < 1:
+            return J, None, None
+        f = 2.0 * rd * kk * D + 2.0 * g * (1.0 + kk) * N
+        DJ = -c * f / D**2
+        if order < 2:
+            return J, DJ, None
+        h = -c * ((2.0 * rd * D + 2.0 * g * N) * D + 4.0 * g * (1.0 + kk) * f) / D**3
+        HJ = np.zeros((*DJ.shape, k.shape[1]))
+        idx = np.arange(k.shape[1])
+        HJ[..., idx, idx] = h
+        return J, DJ, HJ
+
+    def _lyapunov_matrix(self, A: np.ndarray) -> np.ndarray:
+        """``L = I − γ Aᵀ⊗Aᵀ`` so that ``L vec_r(P) = vec_r(M)`` solves ``P = M + γ AᵀPA``.
+
+        (``vec_r`` is row-major flattening; the dual equation ``X = W + γ A X Aᵀ`` uses ``Lᵀ``.)
+        """
+        q = self.q
+        At = A.transpose(0, 2, 1)
+        kron = np.einsum("pab,pcd->pacbd", At, At).reshape(-1, q * q, q * q)
+        return np.eye(q * q) - self.gamma * kron
+
+    def _exact_full(
+        self, K: np.ndarray, order: int, sig: float
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        self.check_stable(K)
+        q, g = self.q, self.gamma
+        n = K.shape[0]
+        Qm, Rm = self.Q, self.R
+        Sigma = sig**2 * np.eye(q)
+        A = np.eye(q) + K
+        L = self._lyapunov_matrix(A)
+        KtRK = np.einsum("pba,ibc,pcd->piad", K, Rm, K)  # (P, q_obj, q, q)
+        M = Qm[None] + KtRK
+        Pm = np.linalg.solve(L, M.reshape(n, q, q * q).transpose(0, 2, 1))  # (P, q², q_obj)
+        Pm = Pm.transpose(0, 2, 1).reshape(n, q, q, q)
+        Pm = 0.5 * (Pm + Pm.transpose(0, 1, 3, 2))
+        W = np.outer(self.s0, self.s0) + g * Sigma / (1.0 - g)
+        trSR = np.einsum("ab,iba->i", Sigma, Rm)
+        J = -np.einsum("piab,ba->pi", Pm, W) - trSR[None] / (1.0 - g)
+        if order < 1:
+            return J, None, None
+        X = np.linalg.solve(L.transpose(0, 2, 1), np.broadcast_to(W.reshape(-1, 1), (n, q * q, 1)))
+        X = X.reshape(n, q, q)
+        X = 0.5 * (X + X.transpose(0, 2, 1))
+        # ∂J_i/∂K = −2 (R_i K + γ P_i A) X
+        B = np.einsum("iab,pbc->piac", Rm, K) + g * np.einsum("piab,pbc->piac", Pm, A)
+        G = -2.0 * np.einsum("piab,pbc->piac", B, X)
+        DJ = G.transpose(0, 1, 3, 2).reshape(n, q, q * q)  # column-major vec(∂J/∂K)
+        if order < 2:
+            return J, DJ, None
+        d = q * q
+        # all unit directions E_m, m = a + q f (column-major): E_m[a, f] = 1
+        E = np.zeros((d, q, q))
+        E[np.arange(d), np.arange(d) % q, np.arange(d) // q] = 1.0
+        # dP_i(E) solves dP = C_i(E) + γ Aᵀ dP A with
+        # C_i(E) = EᵀR_iK + KᵀR_iE + γ(EᵀP_iA + AᵀP_iE)
+        EtRK = np.einsum("mba,ibc,pcd->pmiad", E, Rm, K)
+        EtPA = np.einsum("mba,pibc,pcd->pmiad", E, Pm, A)
+        C = EtRK + EtRK.transpose(0, 1, 2, 4, 3) + g * (EtPA + EtPA.transpose(0, 1, 2, 4, 3))
+        dP = np.linalg.solve(L, C.reshape(n, d * q, q * q).transpose(0, 2, 1))
+        dP = dP.transpose(0, 2, 1).reshape(n, d, q, q, q)
+        # dX(E) solves dX = γ(E X Aᵀ + A X Eᵀ) + γ A dX Aᵀ
+        EXAt = np.einsum("mab,pbc,pdc->pmad", E, X, A)
+        S = g * (EXAt + EXAt.transpose(0, 1, 3, 2))
+        dX = np.linalg.solve(L.transpose(0, 2, 1), S.reshape(n, d, q * q).transpose(0, 2, 1))
+        dX = dX.transpose(0, 2, 1).reshape(n, d, q, q)
+        # dG_i = −2 [(R_i E + γ dP_i A + γ P_i E) X + B_i dX]
+        dB = (
+            np.einsum("iab,mbc->miac", Rm, E)[None]
+            + g * np.einsum("pmiab,pbc->pmiac", dP, A)
+            + g * np.einsum("piab,mbc->pmiac", Pm, E)
+        )
+        dG = -2.0 * (
+            np.einsum("pmiab,pbc->pmiac", dB, X) + np.einsum("piab,pmbc->pmiac", B, dX)
+        )
+        # HJ[p, i, l, m] = ∂²J_i/∂θ_l∂θ_m with l the column-major index of dG's matrix entry
+        HJ = dG.transpose(0, 2, 4, 3, 1).reshape(n, q, d, d)
+        HJ = 0.5 * (HJ + HJ.transpose(0, 1, 3, 2))
+        return J, DJ, HJ
+
+    def finite_horizon(
+        self,
+        theta: np.ndarray,
+        structure: Structure,
+        *,
+        horizon: int | None = None,
+        sigma: float | None = None,
+    ) -> np.ndarray:
+        """Exact expected ``H``-step discounted return ``J_H[P, q]`` (what the sampled setting
+        estimates without bias): with ``S_0 = s0 s0ᵀ`` and ``S_{t+1} = A_K S_t A_Kᵀ + Σ``,
+        ``J_H,i = −Σ_{t<H} γ^t [tr((Q_i + KᵀR_iK) S_t) + tr(R_i Σ)]``. Defined for any ``K``."""
+        H = self.horizon if horizon is None else int(horizon)
+        sig = self.sigma if sigma is None else float(sigma)
+        K = self.gain(theta, structure)
+        q = self.q
+        Sigma = sig**2 * np.eye(q)
+        A = np.eye(q) + K
+        M = self.Q[None] + np.einsum("pba,ibc,pcd->piad", K, self.R, K)
+        trRS = np.einsum("iab,ba->i", self.R, Sigma)
+        S = np.broadcast_to(np.outer(self.s0, self.s0), K.shape).copy()
+        J = np.zeros((K.shape[0], q))
+        for t in range(H):
+            J -= self.gamma**t * (np.einsum("piab,pba->pi", M, S) + trRS[None])
+            S = A @ S @ A.transpose(0, 2, 1) + Sigma
+        return J
+
+    def state_second_moments(self, theta: np.ndarray, structure: Structure) -> np.ndarray:
+        """``Σ_{t<H} E[s_t s_tᵀ]`` for a batch, ``(P, q, q)`` (used by the exact trajectory Fisher)."""
+        K = self.gain(theta, structure)
+        A = np.eye(self.q) + K
+        S = np.broadcast_to(np.outer(self.s0, self.s0), K.shape).copy()
+        total = np.zeros_like(S)
+        for _ in range(self.horizon):
+            total += S
+            S = A @ S @ A.transpose(0, 2, 1) + self.Sigma
+        return total
+
+    # ----------------------------------------------------------------------------- reference front
+    def weighted_sum_gains(self, weights: np.ndarray) -> np.ndarray:
+        """Optimal diagonal gains ``k[W, q]`` of the scalarised problems ``Σ_i w_i r_i`` (SPEC §10).
+
+        ``Q_w = Σ w_i Q_i`` and ``R_w = Σ w_i R_i`` are diagonal, so the discounted Riccati equation
+        separates into scalar ones per state dimension: ``γp² + (r − γq − γr)p − qr = 0`` (positive
+        root) and ``k = −γp/(r + γp)``. The fixed exploration noise does not change the optimal gain.
+        """
+        w = np.asarray(weights, dtype=float)
+        qd = w @ np.diagonal(self.Q, axis1=1, axis2=2)  # (W, q_dim)
+        rd = w @ np.diagonal(self.R, axis1=1, axis2=2)
+        g = self.gamma
+        b = rd - g * qd - g * rd
+        p = (-b + np.sqrt(b * b + 4.0 * g * qd * rd)) / (2.0 * g)
+        return -g * p / (rd + g * p)
+
+    def extreme_points(self) -> np.ndarray:
+        """Exact returns ``(q, q)`` of the ``q`` single-objective optima (row i optimises J_i)."""
+        k = self.weighted_sum_gains(np.eye(self.q))
+        return self.exact(k, "diagonal", order=0)[0]
+
+    def weighted_sum_front(self, divisions: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact weighted-sum reference front of SPEC §10: ``(weights[W,q], k[W,q], J[W,q])``.
+
+        Default grids: ``0:0.001:1`` for q = 2 (1001 points), step 0.01 for q = 3 (5151), and
+        step 1/20 beyond.
+        """
+        if divisions is None:
+            divisions = {2: 1000, 3: 100}.get(self.q, 20)
+        w = simplex_grid(self.q, divisions)
+        k = self.weighted_sum_gains(w)
+        J = self.exact(k, "diagonal", order=0)[0]
+        return w, k, J

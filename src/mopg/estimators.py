@@ -1,0 +1,192 @@
+"""Batched rollouts and the policy-gradient / Hessian estimators of SPEC §4 (paper III, V-A).
+
+Everything is vectorised over policies ``P`` × episodes ``N`` × objectives ``q``; the only Python
+loop is over the ``H`` time steps of the simulation. Notation: ``G_n = Σ_t ∇log π(a_t|s_t)`` (the
+trajectory score), ``C_{n,t} = Σ_{τ≤t} ∇log π(a_τ|s_τ)`` (the cumulative score), ``ω_t`` the return
+weight of step ``t`` (``γ^t`` for discounted domains, ``1/H`` for per-step-average ones) and
+``R_n = Σ_t ω_t r_t`` the return of episode ``n``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+
+from mopg.policies import LinearGaussianPolicy
+
+GradientEstimator = Literal["reinforce", "gpomdp", "enac"]
+GRADIENT_ESTIMATORS: tuple[str, ...] = ("reinforce", "gpomdp", "enac")
+
+
+class Domain(Protocol):
+    """The batched simulator protocol (see DESIGN.md): stateless, arrays in and out."""
+
+    name: str
+
+    @property
+    def n_obj(self) -> int: ...
+    @property
+    def discount(self) -> float: ...
+    @property
+    def averaged(self) -> bool: ...
+    @property
+    def horizon(self) -> int: ...
+
+    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray: ...
+    def step(
+        self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Sufficient statistics of ``N`` episodes for each of ``P`` policies.
+
+    ``returns[P,N,q]``, ``score_sum[P,N,d]`` (``G_n``); optional ``step_rewards[P,N,H,q]``
+    (``ω_t r_t``) and ``cum_score[P,N,H,d]`` (``C_{n,t}``) for G(PO)MDP; optional
+    ``hess_sum[P,N,d,d]`` (``Σ_t ∇²log π``) for the Hessian estimator.
+    """
+
+    returns: np.ndarray
+    score_sum: np.ndarray
+    step_rewards: np.ndarray | None = None
+    cum_score: np.ndarray | None = None
+    hess_sum: np.ndarray | None = None
+
+    @property
+    def episodes(self) -> int:
+        return self.returns.shape[1]
+
+
+def step_weights(domain: Domain, horizon: int) -> np.ndarray:
+    """Return weights ``ω_t``: ``γ^t`` (discounted) or ``1/H`` (per-step average, SPEC §2)."""
+    if domain.averaged:
+        return np.full(horizon, 1.0 / horizon)
+    return domain.discount ** np.arange(horizon)
+
+
+def rollout(
+    domain: Domain,
+    policy: LinearGaussianPolicy,
+    theta: np.ndarray,
+    *,
+    episodes: int,
+    horizon: int,
+    rng: np.random.Generator,
+    per_step: bool = False,
+    hessian: bool = False,
+    scores: bool = True,
+) -> Batch:
+    """Simulate ``episodes`` episodes of ``horizon`` steps for each row of ``theta[P, d]``.
+
+    All ``P·N`` episodes advance together; the score uses the raw sampled action (SPEC §2).
+    """
+    theta = policy.check_theta(theta)
+    P, N, H = theta.shape[0], int(episodes), int(horizon)
+    if N < 1 or H < 1:
+        raise ValueError(f"episodes and horizon must be >= 1, got {N} and {H}")
+    omega = step_weights(domain, H)
+    s = domain.reset(P * N, rng)
+    s = s.reshape(P, N, *s.shape[1:])
+    q, d = domain.n_obj, policy.d
+    R = np.zeros((P, N, q))
+    G = np.zeros((P, N, d))
+    rw = np.empty((P, N, H, q)) if per_step else None
+    C = np.empty((P, N, H, d)) if per_step else None
+    Hs = np.zeros((P, N, d, d)) if hessian else None
+    for t in range(H):
+        a = policy.sample(theta, s, rng)
+        if scores:
+            g, h = policy.score_and_hessian(theta, s, a, hessian=hessian)
+            G += g
+            if hessian:
+                Hs += h
+        s_next, r = domain.step(s.reshape(P * N, -1), a.reshape(P * N, -1), rng)
+        r = r.reshape(P, N, q) * omega[t]
+        R += r
+        if per_step:
+            rw[:, :, t] = r
+            C[:, :, t] = G
+        s = s_next.reshape(s.shape)
+    return Batch(returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs)
+
+
+def _safe_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """``num / den`` with 0 where ``den == 0`` (a score component that never varies)."""
+    return np.divide(num, den, out=np.zeros(np.broadcast_shapes(num.shape, den.shape)), where=den > 0)
+
+
+def reinforce(batch: Batch) -> np.ndarray:
+    """REINFORCE with the component-wise optimal baseline ``b_{ik} = Σ_n G_nk² R_ni / Σ_n G_nk²``.
+
+    ``ĝ_ik = (1/N) Σ_n G_nk (R_ni − b_ik)``. Returns ``DJ[P, q, d]``.
+    """
+    G, R = batch.score_sum, batch.returns
+    G2 = G * G
+    b = _safe_ratio(np.einsum("pnk,pni->pik", G2, R), G2.sum(1)[:, None, :])
+    N = batch.episodes
+    return (np.einsum("pnk,pni->pik", G, R) - G.sum(1)[:, None, :] * b) / N
+
+
+def gpomdp(batch: Batch) -> np.ndarray:
+    """G(PO)MDP with the time- and component-wise optimal baseline.
+
+    ``ĝ_ik = (1/N) Σ_n Σ_t C_ntk (ω_t r_nti − b_tik)``,
+    ``b_tik = Σ_n C_ntk² ω_t r_nti / Σ_n C_ntk²``. Returns ``DJ[P, q, d]``.
+    """
+    if batch.cum_score is None or batch.step_rewards is None:
+        raise ValueError("G(PO)MDP needs a rollout with per_step=True")
+    C, rw = batch.cum_score, batch.step_rewards
+    C2 = C * C
+    b = _safe_ratio(np.einsum("pnhk,pnhi->phik", C2, rw), C2.sum(1)[:, :, None, :])
+    N = batch.episodes
+    return (np.einsum("pnhk,pnhi->pik", C, rw) - np.einsum("phk,phik->pik", C.sum(1), b)) / N
+
+
+def enac(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
+    """Episodic natural actor-critic with its optimal (constant) baseline (Peters & Schaal 2008).
+
+    Solves the least-squares problem ``R_n ≈ G_nᵀ w + J`` for each objective; ``w`` estimates the
+    natural gradient ``F⁻¹∇J``. Returns ``(w[P, q, d], F̂[P, d, d])`` with ``F̂ = Cov(G)`` the
+    centred Fisher estimate, so that ``F̂ w`` is the matching vanilla-gradient estimate.
+    """
+    G, R = batch.score_sum, batch.returns
+    Gc = G - G.mean(1, keepdims=True)
+    Rc = R - R.mean(1, keepdims=True)
+    N = batch.episodes
+    F = np.einsum("pnk,pnl->pkl", Gc, Gc) / N
+    g = np.einsum("pnk,pni->pki", Gc, Rc) / N
+    w = np.linalg.pinv(F, hermitian=True) @ g  # (P, d, q)
+    return w.transpose(0, 2, 1), F
+
+
+def hessian(batch: Batch) -> np.ndarray:
+    """Hessian estimator of paper [5] with the element-wise optimal baseline (SPEC §4).
+
+    ``X_n = G_n G_nᵀ + Σ_t ∇²log π(a_t|s_t)``, ``b_{i,kl} = Σ_n X_nkl² R_ni / Σ_n X_nkl²`` and
+    ``Ĥ_i = (1/N) Σ_n (R_ni − b_i) ∘ X_n``. Returns ``HJ[P, q, d, d]``.
+    """
+    if batch.hess_sum is None:
+        raise ValueError("the Hessian estimator needs a rollout with hessian=True")
+    G, R = batch.score_sum, batch.returns
+    X = np.einsum("pnk,pnl->pnkl", G, G) + batch.hess_sum
+    X2 = X * X
+    b = _safe_ratio(np.einsum("pnkl,pni->pikl", X2, R), X2.sum(1)[:, None])
+    N = batch.episodes
+    HJ = (np.einsum("pnkl,pni->pikl", X, R) - X.sum(1)[:, None] * b) / N
+    return 0.5 * (HJ + HJ.swapaxes(-1, -2))
+
+
+def gradient(batch: Batch, estimator: str) -> np.ndarray:
+    """Dispatch to the named gradient estimator; returns ``DJ[P, q, d]`` (eNAC: natural gradient)."""
+    if estimator == "reinforce":
+        return reinforce(batch)
+    if estimator == "gpomdp":
+        return gpomdp(batch)
+    if estimator == "enac":
+        return enac(batch)[0]
+    raise ValueError(
+        f"unknown gradient estimator {estimator!r}; expected one of {', '.join(GRADIENT_ESTIMATORS)}"
+    )

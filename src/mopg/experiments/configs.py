@@ -1,0 +1,227 @@
+"""Run configurations as data: defaults per (domain, algorithm), validated overrides.
+
+A configuration is a nested mapping ``{"domain": {...}, "algorithm": {...}, "setting": ...,
+"seed": ...}``. Defaults come from the domain's dataclass fields and the algorithm's spec; every key
+a user may change is present in the defaults (``mopg run ... --show-config`` prints them), and an
+override of any other key is refused with the list of valid ones.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from mopg.domains import domain_family, make_domain
+from mopg.results import Result
+
+SETTINGS = ("exact", "sampled")
+
+
+@dataclass(frozen=True)
+class AlgorithmSpec:
+    """What the runner needs to know about one algorithm."""
+
+    name: str
+    description: str
+    families: tuple[str, ...]
+    settings: tuple[str, ...]
+    defaults: Callable[[Any, str], dict[str, Any]]
+    run: Callable[..., Result]
+
+
+def _ws_defaults(domain: Any, setting: str) -> dict[str, Any]:
+    del setting
+    return {"divisions": {2: 1000, 3: 100}.get(domain.q, 20)}
+
+
+def _ws_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> Result:
+    from mopg.algorithms.weighted_sum import weighted_sum
+
+    del setting, seed
+    return weighted_sum(domain, divisions=int(cfg["divisions"]))
+
+
+ALGORITHMS: dict[str, AlgorithmSpec] = {
+    "ws": AlgorithmSpec(
+        name="ws",
+        description="exact weighted-sum reference front (Riccati gain per weight), SPEC §10",
+        families=("lqg",),
+        settings=("exact",),
+        defaults=_ws_defaults,
+        run=_ws_run,
+    ),
+}
+
+
+def algorithm_spec(name: str) -> AlgorithmSpec:
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {name!r}; valid algorithms: {', '.join(ALGORITHMS)}")
+    return ALGORITHMS[name]
+
+
+def domain_defaults(name: str) -> dict[str, Any]:
+    """The domain's constructor options with their default values (its dataclass fields)."""
+    dom = make_domain(name)
+    return {f.name: getattr(dom, f.name) for f in fields(dom) if f.name not in ("name", "q")}
+
+
+def default_config(domain: str, algorithm: str, setting: str | None = None, seed: int = 0) -> dict:
+    """The full default configuration of a run; ``setting=None`` picks the algorithm's first."""
+    family, _ = domain_family(domain)
+    spec = algorithm_spec(algorithm)
+    if family not in spec.families:
+        raise ValueError(
+            f"algorithm {algorithm!r} does not run on {domain!r}; it supports domain families: "
+            f"{', '.join(spec.families)}"
+        )
+    if setting is None:
+        setting = spec.settings[0]
+    if setting not in SETTINGS:
+        raise ValueError(f"unknown setting {setting!r}; valid settings: {', '.join(SETTINGS)}")
+    if setting not in spec.settings:
+        raise ValueError(
+            f"algorithm {algorithm!r} supports --setting {' or '.join(spec.settings)} only"
+        )
+    dom = make_domain(domain)
+    return {
+        "domain": {"name": domain, **domain_defaults(domain)},
+        "algorithm": {"name": algorithm, **spec.defaults(dom, setting)},
+        "setting": setting,
+        "seed": int(seed),
+    }
+
+
+def parse_value(text: str, default: Any, key: str) -> Any:
+    """Parse ``text`` into the type of ``default`` (bool, int, float, str, list, or JSON for None)."""
+    try:
+        if isinstance(default, bool):
+            low = text.strip().lower()
+            if low in ("true", "1", "yes", "on"):
+                return True
+            if low in ("false", "0", "no", "off"):
+                return False
+            raise ValueError
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            value = float(text)
+            if value != value:
+                raise ValueError
+            return value
+        if isinstance(default, str):
+            return text
+        value = json.loads(text)
+        if isinstance(default, (list, tuple)) and not isinstance(value, list):
+            raise ValueError
+        return value
+    except ValueError:
+        kind = type(default).__name__ if default is not None else "JSON value"
+        raise ValueError(f"malformed value {text!r} for {key}: expected {kind}") from None
+
+
+def _check_type(value: Any, default: Any, key: str) -> Any:
+    """Validate a value from a config file against the default's type."""
+    if default is None or isinstance(default, (list, tuple, dict)):
+        return value
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    else:
+        ok = isinstance(value, type(default))
+    if not ok:
+        raise ValueError(f"malformed value {value!r} for {key}: expected {type(default).__name__}")
+    return value
+
+
+def _resolve_key(config: Mapping[str, Any], key: str) -> tuple[str | None, str]:
+    """Map ``section.key`` or a bare key to (section, key); ``None`` section for top-level keys."""
+    sections = ("domain", "algorithm")
+    if "." in key:
+        section, sub = key.split(".", 1)
+        if section in sections and sub in config[section] and sub != "name":
+            return section, sub
+    elif key in ("seed",):
+        return None, key
+    else:
+        hits = [s for s in sections if key in config[s] and key != "name"]
+        if len(hits) == 1:
+            return hits[0], key
+        if len(hits) > 1:
+            raise ValueError(f"ambiguous config key {key!r}; write {' or '.join(f'{s}.{key}' for s in hits)}")
+    valid = ["seed"] + [f"{s}.{k}" for s in sections for k in config[s] if k != "name"]
+    raise ValueError(f"unknown config key {key!r}; valid keys: {', '.join(valid)}")
+
+
+def apply_sets(config: dict, assignments: list[str]) -> dict:
+    """Apply ``key=value`` overrides (``--set``) to a copy of ``config``."""
+    out = copy.deepcopy(config)
+    for item in assignments:
+        if "=" not in item:
+            raise ValueError(f"malformed --set {item!r}: expected key=value")
+        key, text = item.split("=", 1)
+        section, sub = _resolve_key(out, key.strip())
+        target = out if section is None else out[section]
+        target[sub] = parse_value(text.strip(), target[sub], key.strip())
+    return out
+
+
+def load_config_file(path: str | Path) -> dict[str, Any]:
+    """Read a JSON or TOML config file (same nested layout as ``--show-config``)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"cannot read config file {str(p)!r}: {exc.strerror}") from None
+    try:
+        if p.suffix.lower() == ".toml":
+            try:
+                import tomllib
+            except ModuleNotFoundError:  # Python 3.10
+                import tomli as tomllib
+            data = tomllib.loads(text)
+        else:
+            data = json.loads(text)
+    except Exception as exc:
+        kind = "TOML" if p.suffix.lower() == ".toml" else "JSON"
+        raise ValueError(f"config file {str(p)!r} is not valid {kind}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"config file {str(p)!r} must hold a mapping at the top level")
+    return data
+
+
+def apply_file(config: dict, data: Mapping[str, Any]) -> dict:
+    """Merge the mapping of a config file into ``config``, validating every key and type.
+
+    ``setting`` in the file is read by the caller before the defaults are built; names must agree.
+    """
+    out = copy.deepcopy(config)
+    for key, value in data.items():
+        if key in ("domain", "algorithm"):
+            if not isinstance(value, dict):
+                raise ValueError(f"config file section {key!r} must be a mapping")
+            for sub, v in value.items():
+                if sub == "name":
+                    if v != out[key]["name"]:
+                        raise ValueError(
+                            f"config file names {key} {v!r} but the command line says "
+                            f"{out[key]['name']!r}"
+                        )
+                    continue
+                section, sub = _resolve_key(out, f"{key}.{sub}")
+                out[section][sub] = _check_type(v, out[section][sub], f"{key}.{sub}")
+        elif key == "seed":
+            out["seed"] = _check_type(value, 0, "seed")
+        elif key == "setting":
+            if value not in SETTINGS:
+                raise ValueError(f"unknown setting {value!r}; valid settings: {', '.join(SETTINGS)}")
+        else:
+            _resolve_key(out, key)  # raises with the valid keys
+    return out

@@ -1,0 +1,107 @@
+"""Run one configuration: config → Result → metrics against the domain's reference front."""
+
+from __future__ import annotations
+
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mopg import __version__, metrics
+from mopg.domains import domain_family, make_domain
+from mopg.experiments.configs import algorithm_spec
+from mopg.io import front_csv, to_json, write_files_atomically
+from mopg.results import Result
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    config: dict[str, Any]
+    result: Result
+    summary: dict[str, Any]
+
+
+def build_domain(config: dict[str, Any]) -> Any:
+    options = {k: v for k, v in config["domain"].items() if k != "name"}
+    return make_domain(config["domain"]["name"], **options)
+
+
+def reference_front(domain: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(weights, J)`` of the domain's reference front, or ``None`` when none is known."""
+    family, _ = domain_family(domain.name)
+    if family == "lqg":
+        from mopg.algorithms.weighted_sum import reference_front as lqg_reference
+
+        return lqg_reference(domain)
+    return None  # pragma: no cover
+
+
+def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
+    """Loss, hypervolume and IGD of a front ``J[n, q]`` (SPEC §12) plus its non-dominated size."""
+    nd = metrics.nondominated(J) if len(J) else J
+    out: dict[str, Any] = {"solutions": len(nd)}
+    ref = reference_front(domain)
+    if ref is not None and len(nd):
+        weights, Jref = ref
+        out["loss"] = metrics.loss(nd, Jref, weights)
+        out["igd"] = metrics.igd(nd, Jref)
+        out["reference_points"] = len(Jref)
+    else:
+        out["loss"] = None
+        out["igd"] = None
+    out["hypervolume"] = (
+        metrics.hypervolume(nd, utopia=domain.utopia, antiutopia=domain.antiutopia)
+        if len(nd)
+        else 0.0
+    )
+    out["utopia"] = np.asarray(domain.utopia).tolist()
+    out["antiutopia"] = np.asarray(domain.antiutopia).tolist()
+    return out
+
+
+def run_config(config: dict[str, Any]) -> RunOutput:
+    """Run the algorithm a (validated) configuration names and measure its front."""
+    domain = build_domain(config)
+    spec = algorithm_spec(config["algorithm"]["name"])
+    algo_cfg = {k: v for k, v in config["algorithm"].items() if k != "name"}
+    t0 = time.perf_counter()
+    result = spec.run(domain, algo_cfg, setting=config["setting"], seed=int(config["seed"]))
+    wall = time.perf_counter() - t0
+    measured = evaluate_front(domain, result.J)
+    summary = {
+        "domain": config["domain"]["name"],
+        "algorithm": spec.name,
+        "setting": config["setting"],
+        "seed": int(config["seed"]),
+        "loss": measured["loss"],
+        "hypervolume": measured["hypervolume"],
+        "igd": measured["igd"],
+        "iterations": int(result.iterations),
+        "samples": int(result.samples),
+        "solutions": measured["solutions"],
+        "points_written": result.n_solutions,
+        "wall_seconds": wall,
+        "utopia": measured["utopia"],
+        "antiutopia": measured["antiutopia"],
+        "reference_points": measured.get("reference_points"),
+        "config": config,
+        "mopg_version": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+    return RunOutput(config=config, result=result, summary=summary)
+
+
+def write_run(out_dir: str | Path, output: RunOutput) -> Path:
+    """Write ``result.json`` and ``front.csv`` atomically into ``out_dir``."""
+    res = output.result
+    return write_files_atomically(
+        out_dir,
+        {
+            "result.json": to_json(output.summary) + "\n",
+            "front.csv": front_csv(res.J, res.theta),
+        },
+    )

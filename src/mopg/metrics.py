@@ -1,0 +1,212 @@
+"""Quality indicators for Pareto-front approximations (SPEC §12).
+
+Conventions (SPEC, top): returns are **maximised** everywhere (rewards are ≤ 0), and a front is
+an array ``J`` of shape ``(n, q)`` — one row per solution, one column per objective.
+
+Public functions
+----------------
+- :func:`nondominated_mask`, :func:`nondominated` — Pareto filtering (maximisation).
+- :func:`loss` — the Castelletti et al. (2012) weighted loss of SPEC §12.
+- :func:`hypervolume` — exact hypervolume in the ``[p_AU, p_U]`` box normalised to ``[0, 1]^q``.
+- :func:`igd` — inverted generational distance to a reference front.
+
+Every function validates its inputs at entry and raises :class:`ValueError` with a one-line
+message naming the problem (wrong dimensionality, mismatched ``q``, non-finite values, bad
+weights, ...).
+"""
+
+from __future__ import annotations
+
+import moocore
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = ["hypervolume", "igd", "loss", "nondominated", "nondominated_mask"]
+
+#: Absolute tolerance on ``|sum(w) - 1|`` for a row of the weight matrix of :func:`loss`.
+WEIGHT_SUM_ATOL = 1e-9
+
+#: Upper bound on the number of float64 entries of one ``(chunk, n)`` block of scalarised
+#: values in :func:`loss` (2**22 entries = 32 MiB per block; at most two blocks are alive).
+_LOSS_BLOCK_ENTRIES = 2**22
+
+
+# --------------------------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------------------------
+def _as_front(J: ArrayLike, name: str, *, allow_empty: bool) -> np.ndarray:
+    """Return ``J`` as a float64 ``(n, q)`` array, or raise a one-line ValueError."""
+    try:
+        arr = np.asarray(J, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric array of shape (n, q): {exc}") from None
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be 2-D of shape (n, q), got shape {arr.shape}")
+    if arr.shape[1] < 1:
+        raise ValueError(f"{name} must have at least one objective column, got shape {arr.shape}")
+    if not allow_empty and arr.shape[0] == 0:
+        raise ValueError(f"{name} must contain at least one point, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite values (NaN or inf)")
+    return arr
+
+
+def _as_point(p: ArrayLike, name: str, q: int) -> np.ndarray:
+    """Return ``p`` as a finite float64 vector of length ``q``, or raise a one-line ValueError."""
+    try:
+        arr = np.asarray(p, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric vector of length {q}: {exc}") from None
+    if arr.shape != (q,):
+        raise ValueError(f"{name} must have shape ({q},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite values (NaN or inf)")
+    return arr
+
+
+def _same_q(a: np.ndarray, a_name: str, b: np.ndarray, b_name: str) -> None:
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"{a_name} has q={a.shape[1]} objectives but {b_name} has q={b.shape[1]}")
+
+
+# --------------------------------------------------------------------------------------------
+# Pareto filtering
+# --------------------------------------------------------------------------------------------
+def nondominated_mask(J: ArrayLike) -> np.ndarray:
+    """Boolean mask of the non-dominated rows of ``J`` under **maximisation** (SPEC §12).
+
+    Row ``i`` is dominated if some row ``j`` is ``>=`` in every objective and ``>`` in at least
+    one. Exact duplicates are handled explicitly: of several identical non-dominated rows only
+    the **first** copy is kept (``True``); the later copies are ``False``. Uses
+    ``moocore.is_nondominated(..., maximise=True)``. An empty ``(0, q)`` input gives an empty
+    mask.
+    """
+    arr = _as_front(J, "J", allow_empty=True)
+    n = arr.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    # weakly non-dominated rows (all copies of a non-dominated duplicate are True) ...
+    weak = np.asarray(moocore.is_nondominated(arr, maximise=True, keep_weakly=True), dtype=bool)
+    # ... intersected with "first occurrence of this exact row" (0.0 and -0.0 compare equal).
+    first = np.zeros(n, dtype=bool)
+    _, first_idx = np.unique(arr, axis=0, return_index=True)
+    first[first_idx] = True
+    return weak & first
+
+
+def nondominated(J: ArrayLike) -> np.ndarray:
+    """The non-dominated rows of ``J`` (maximisation, first copy of duplicates), in input order.
+
+    Equivalent to ``np.asarray(J, float)[nondominated_mask(J)]`` (SPEC §12).
+    """
+    arr = _as_front(J, "J", allow_empty=True)
+    return arr[nondominated_mask(arr)]
+
+
+# --------------------------------------------------------------------------------------------
+# Castelletti loss
+# --------------------------------------------------------------------------------------------
+def _check_weights(weights: ArrayLike, q: int) -> np.ndarray:
+    W = _as_front(weights, "weights", allow_empty=False)
+    if W.shape[1] != q:
+        raise ValueError(f"weights has q={W.shape[1]} columns but the fronts have q={q}")
+    if np.any(W < 0):
+        raise ValueError("weights must be non-negative (some entries are < 0)")
+    sums = W.sum(axis=1)
+    bad = np.abs(sums - 1.0) > WEIGHT_SUM_ATOL
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"weight rows must sum to 1 (row {i} sums to {sums[i]!r})")
+    return W
+
+
+def loss(front: ArrayLike, reference: ArrayLike, weights: ArrayLike) -> float:
+    """Castelletti et al. (2012) loss of ``front`` with respect to ``reference`` (SPEC §12).
+
+    ``L(F̂) = (1/|W|) Σ_w [max_{J∈F*} wᵀJ − max_{J∈F̂} wᵀJ] / wᵀ(max F* − min F*)``
+
+    with ``F̂ = front`` ``(n, q)``, ``F* = reference`` ``(m, q)``, ``W = weights`` ``(|W|, q)``
+    (rows non-negative and summing to 1), and ``max F*`` / ``min F*`` taken per objective over
+    the reference. Returns are maximised, so the loss is 0 for ``F̂ = F*``, positive when the
+    approximation is worse, and **negative** (reported as such) when the approximation beats the
+    reference for some weights. Vectorised as ``(|W|, n)`` matrix products, chunked over ``W``
+    so the scratch memory stays well below 200 MB.
+
+    Raises ValueError on bad shapes, non-finite values, invalid weights, or a zero normaliser
+    ``wᵀ(max F* − min F*)`` (e.g. a single-point reference, or a weight that only loads on
+    objectives with zero range in the reference).
+    """
+    F_hat = _as_front(front, "front", allow_empty=False)
+    F_star = _as_front(reference, "reference", allow_empty=False)
+    _same_q(F_hat, "front", F_star, "reference")
+    W = _check_weights(weights, F_star.shape[1])
+
+    span = F_star.max(axis=0) - F_star.min(axis=0)  # (q,)
+    denom = W @ span  # (|W|,)
+    if np.any(denom <= 0):
+        i = int(np.flatnonzero(denom <= 0)[0])
+        raise ValueError(
+            f"loss normaliser wᵀ(max F* − min F*) is zero for weight row {i} "
+            "(reference has zero range on the weighted objectives)"
+        )
+
+    chunk = max(1, _LOSS_BLOCK_ENTRIES // max(F_hat.shape[0], F_star.shape[0]))
+    total = 0.0
+    for start in range(0, W.shape[0], chunk):
+        Wc = W[start : start + chunk]
+        best_ref = (Wc @ F_star.T).max(axis=1)  # (chunk,)
+        best_hat = (Wc @ F_hat.T).max(axis=1)  # (chunk,)
+        total += float(np.sum((best_ref - best_hat) / denom[start : start + chunk]))
+    return total / W.shape[0]
+
+
+# --------------------------------------------------------------------------------------------
+# Hypervolume
+# --------------------------------------------------------------------------------------------
+def hypervolume(front: ArrayLike, *, utopia: ArrayLike, antiutopia: ArrayLike) -> float:
+    """Exact hypervolume of ``front`` in the normalised ``[p_AU, p_U]`` box (SPEC §12).
+
+    Each point is mapped to ``(J − p_AU) / (p_U − p_AU)`` so that the box ``[p_AU, p_U]``
+    becomes ``[0, 1]^q``; the normalised points are then **clipped** to ``[0, 1]``: a point
+    beyond the utopia (in any objective) is counted as lying at the utopia there, and a point
+    worse than (or equal to) the antiutopia in any objective contributes nothing. The value is
+    the volume (maximisation, reference point ``0`` = the antiutopia) dominated by the clipped
+    points, computed exactly by ``moocore.hypervolume(pts, ref=np.zeros(q), maximise=True)``;
+    it lies in ``[0, 1]`` (a single point at the utopia gives 1.0). An empty front, or one with
+    no point strictly better than the antiutopia in every objective, gives 0.0.
+
+    ``utopia`` and ``antiutopia`` are length-``q`` vectors with ``utopia > antiutopia``
+    component-wise (reward form, e.g. LQG 2-obj ``(−150, −150)`` / ``(−310, −310)``).
+    """
+    F = _as_front(front, "front", allow_empty=True)
+    q = F.shape[1]
+    p_u = _as_point(utopia, "utopia", q)
+    p_au = _as_point(antiutopia, "antiutopia", q)
+    if np.any(p_u <= p_au):
+        raise ValueError("utopia must be strictly greater than antiutopia in every objective")
+    pts = np.clip((F - p_au) / (p_u - p_au), 0.0, 1.0)
+    pts = pts[np.all(pts > 0.0, axis=1)]  # points on/below the antiutopia add no volume
+    if pts.shape[0] == 0:
+        return 0.0
+    return float(moocore.hypervolume(pts, ref=np.zeros(q), maximise=True))
+
+
+# --------------------------------------------------------------------------------------------
+# IGD
+# --------------------------------------------------------------------------------------------
+def igd(front: ArrayLike, reference: ArrayLike) -> float:
+    """Inverted generational distance of ``front`` to ``reference`` (SPEC §12).
+
+    ``IGD(F̂, F*) = (1/|F*|) Σ_{r∈F*} min_{a∈F̂} ‖r − a‖₂`` — the mean, over the **reference**
+    points, of the Euclidean distance to the nearest front point (exponent 1, no
+    normalisation of the objectives). Computed by ``moocore.igd(front, ref=reference,
+    maximise=True)``: moocore's first argument is the approximation and ``ref`` the reference
+    set (checked by hand: ``igd([[0, 0]], ref=[[3, 4], [0, 1]]) = (5 + 1)/2 = 3``, whereas the
+    swapped call gives 1). ``maximise`` does not change plain IGD (it is a pure distance) but
+    is passed for consistency. Lower is better; 0 iff every reference point is in the front.
+    Both sets must be non-empty.
+    """
+    F = _as_front(front, "front", allow_empty=False)
+    R = _as_front(reference, "reference", allow_empty=False)
+    _same_q(F, "front", R, "reference")
+    return float(moocore.igd(F, ref=R, maximise=True))

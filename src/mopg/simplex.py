@@ -1,0 +1,39 @@
+"""Regular grids on the probability simplex (weights, preference vectors, generative points).
+
+Weights are generated, never parsed from text (SPEC §14: the reference toolbox lost leading
+zeros in a weight file and read its 3-objective weights as zeros).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def simplex_grid(q: int, divisions: int) -> np.ndarray:
+    """All points of the simplex in ``R^q`` whose coordinates are multiples of ``1/divisions``.
+
+    Returns an array ``(C(divisions + q - 1, q - 1), q)`` of non-negative rows summing to 1, in
+    lexicographic order of the integer compositions (first coordinate increasing).
+    ``simplex_grid(2, 1000)`` is the 2-objective weight grid ``0:0.001:1`` of SPEC §10 and
+    ``simplex_grid(3, 100)`` the 3-objective grid of step 0.01 (5151 points).
+    """
+    if q < 1:
+        raise ValueError(f"simplex dimension q must be >= 1, got {q}")
+    if divisions < 1:
+        raise ValueError(f"simplex divisions must be >= 1, got {divisions}")
+    rows = _compositions(q, divisions)
+    w = np.asarray(rows, dtype=float) / divisions
+    # exact sums: put the rounding remainder on the last coordinate
+    w[:, -1] = 1.0 - w[:, :-1].sum(axis=1)
+    w[:, -1] = np.maximum(w[:, -1], 0.0)
+    return w
+
+
+def _compositions(q: int, n: int) -> list[tuple[int, ...]]:
+    """Integer vectors of length ``q`` with non-negative entries summing to ``n``."""
+    if q == 1:
+        return [(n,)]
+    out: list[tuple[int, ...]] = []
+    for first in range(n + 1):
+        out.extend((first, *rest) for rest in _compositions(q - 1, n - first))
+    return out
