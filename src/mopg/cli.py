@@ -62,7 +62,9 @@ def _positive_int(name: str):
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                f"{name} must be a positive integer, got {text!r}"
+            ) from None
         if value < 1:
             raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {text!r}")
         return value
@@ -74,7 +76,9 @@ def _seed(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"seed must be a non-negative integer, got {text!r}"
+        ) from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}")
     return value
@@ -121,7 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("algorithm", metavar="ALGORITHM", help="algorithm name, e.g. ws")
     run.add_argument("--setting", help="exact or sampled (default: the algorithm's first)")
     run.add_argument("--seed", type=_seed, default=None, help="random seed (default 0)")
-    run.add_argument("--out", metavar="DIR", help="output directory (default runs/DOMAIN-ALGO-SETTING-sSEED)")
+    run.add_argument(
+        "--out", metavar="DIR", help="output directory (default runs/DOMAIN-ALGO-SETTING-sSEED)"
+    )
     run.add_argument(
         "--set",
         dest="sets",
@@ -167,7 +173,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             oracle = SampledOracle(
                 domain, lqg_policy(domain, structure), episodes=args.episodes, horizon=horizon
             )
-            est = oracle(theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed))
+            est = oracle(
+                theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed)
+            )
             out.update(setting="sampled", episodes=args.episodes, horizon=horizon, seed=args.seed)
     out["J"] = est.J[0].tolist()
     if est.J_se is not None:

@@ -115,7 +115,9 @@ def rollout(
 
 def _safe_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     """``num / den`` with 0 where ``den == 0`` (a score component that never varies)."""
-    return np.divide(num, den, out=np.zeros(np.broadcast_shapes(num.shape, den.shape)), where=den > 0)
+    return np.divide(
+        num, den, out=np.zeros(np.broadcast_shapes(num.shape, den.shape)), where=den > 0
+    )
 
 
 def reinforce(batch: Batch) -> np.ndarray:

@@ -43,7 +43,11 @@ class Oracle(Protocol):
 def lqg_policy(domain: LQG, structure: Structure) -> LinearGaussianPolicy:
     """The LQG policy ``a ~ N(K s, σ² I)`` with ``K`` diagonal or full (SPEC §1)."""
     return LinearGaussianPolicy(
-        n_features=domain.q, n_actions=domain.q, mean=structure, variance="fixed", sigma=domain.sigma
+        n_features=domain.q,
+        n_actions=domain.q,
+        mean=structure,
+        variance="fixed",
+        sigma=domain.sigma,
     )
 
 

@@ -167,7 +167,9 @@ class LQG:
         q = self.q
         if structure == "diagonal":
             if theta.ndim != 2 or theta.shape[1] != q:
-                raise ValueError(f"diagonal LQG{q} theta must have shape (P, {q}), got {theta.shape}")
+                raise ValueError(
+                    f"diagonal LQG{q} theta must have shape (P, {q}), got {theta.shape}"
+                )
             K = np.zeros((theta.shape[0], q, q))
             K[:, np.arange(q), np.arange(q)] = theta
             return K
@@ -177,7 +179,9 @@ class LQG:
                     f"full LQG{q} theta = vec(K) must have shape (P, {q * q}), got {theta.shape}"
                 )
             return theta.reshape(-1, q, q).transpose(0, 2, 1)  # column-major vec
-        raise ValueError(f"unknown LQG policy structure {structure!r}; expected 'diagonal' or 'full'")
+        raise ValueError(
+            f"unknown LQG policy structure {structure!r}; expected 'diagonal' or 'full'"
+        )
 
     def check_stable(self, K: np.ndarray) -> None:
         """Raise :class:`UnstableGainError` naming the offending rows if any ``√γ(I + K)`` is unstable."""
@@ -293,9 +297,7 @@ class LQG:
             + g * np.einsum("pmiab,pbc->pmiac", dP, A)
             + g * np.einsum("piab,mbc->pmiac", Pm, E)
         )
-        dG = -2.0 * (
-            np.einsum("pmiab,pbc->pmiac", dB, X) + np.einsum("piab,pmbc->pmiac", B, dX)
-        )
+        dG = -2.0 * (np.einsum("pmiab,pbc->pmiac", dB, X) + np.einsum("piab,pmbc->pmiac", B, dX))
         # HJ[p, i, l, m] = ∂²J_i/∂θ_l∂θ_m with l the column-major index of dG's matrix entry
         HJ = dG.transpose(0, 2, 4, 3, 1).reshape(n, q, d, d)
         HJ = 0.5 * (HJ + HJ.transpose(0, 1, 3, 2))
@@ -338,6 +340,22 @@ class LQG:
             S = A @ S @ A.transpose(0, 2, 1) + self.Sigma
         return total
 
+    def fisher(self, theta: np.ndarray, structure: Structure) -> np.ndarray:
+        """Exact Fisher information ``F[P, d, d] = E[G Gᵀ]`` of an ``H``-step trajectory.
+
+        The per-step score is ``Σ⁻¹ ε_t s_tᵀ`` (w.r.t. ``K``) with ``ε_t`` independent of the past, so
+        cross-time terms vanish and ``F = (Σ_t E[s_t s_tᵀ]) ⊗ Σ⁻¹`` in column-major ``vec(K)``
+        order; the diagonal-``K`` Fisher is its diagonal sub-block. ``F⁻¹ DJ`` is the natural
+        gradient that eNAC estimates.
+        """
+        S = self.state_second_moments(theta, structure)
+        F = np.einsum("pfg,ab->pfagb", S, np.eye(self.q) / self.sigma**2)
+        F = F.reshape(-1, self.q**2, self.q**2)
+        if structure == "diagonal":
+            idx = np.arange(self.q) * (self.q + 1)
+            return F[:, idx][:, :, idx]
+        return F
+
     # ----------------------------------------------------------------------------- reference front
     def weighted_sum_gains(self, weights: np.ndarray) -> np.ndarray:
         """Optimal diagonal gains ``k[W, q]`` of the scalarised problems ``Σ_i w_i r_i`` (SPEC §10).
@@ -359,7 +377,9 @@ class LQG:
         k = self.weighted_sum_gains(np.eye(self.q))
         return self.exact(k, "diagonal", order=0)[0]
 
-    def weighted_sum_front(self, divisions: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def weighted_sum_front(
+        self, divisions: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact weighted-sum reference front of SPEC §10: ``(weights[W,q], k[W,q], J[W,q])``.
 
         Default grids: ``0:0.001:1`` for q = 2 (1001 points), step 0.01 for q = 3 (5151), and

@@ -155,7 +155,9 @@ def _resolve_key(config: Mapping[str, Any], key: str) -> tuple[str | None, str]:
         if len(hits) == 1:
             return hits[0], key
         if len(hits) > 1:
-            raise ValueError(f"ambiguous config key {key!r}; write {' or '.join(f'{s}.{key}' for s in hits)}")
+            raise ValueError(
+                f"ambiguous config key {key!r}; write {' or '.join(f'{s}.{key}' for s in hits)}"
+            )
     valid = ["seed"] + [f"{s}.{k}" for s in sections for k in config[s] if k != "name"]
     raise ValueError(f"unknown config key {key!r}; valid keys: {', '.join(valid)}")
 
@@ -221,7 +223,9 @@ def apply_file(config: dict, data: Mapping[str, Any]) -> dict:
             out["seed"] = _check_type(value, 0, "seed")
         elif key == "setting":
             if value not in SETTINGS:
-                raise ValueError(f"unknown setting {value!r}; valid settings: {', '.join(SETTINGS)}")
+                raise ValueError(
+                    f"unknown setting {value!r}; valid settings: {', '.join(SETTINGS)}"
+                )
         else:
             _resolve_key(out, key)  # raises with the valid keys
     return out
