@@ -177,6 +177,21 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed)
             )
             out.update(setting="sampled", episodes=args.episodes, horizon=horizon, seed=args.seed)
+    elif family == "dam":
+        if args.exact:
+            raise CLIError(f"{args.domain} has no closed form; use --episodes N (Monte Carlo)")
+        if theta.size != 5:
+            raise CLIError(
+                f"--theta has {theta.size} values; {args.domain} takes 5 (the mean weights of the "
+                "bias and the 4 radial features; sigma = 0.1 is fixed)"
+            )
+        horizon = args.horizon or domain.horizon
+        oracle = SampledOracle(domain, domain.policy(), episodes=args.episodes, horizon=horizon)
+        est = oracle(theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed))
+        out.update(
+            theta=theta.tolist(), setting="sampled", protocol="evaluation", returns="per-step average",
+            episodes=args.episodes, horizon=horizon, seed=args.seed,
+        )  # fmt: skip
     out["J"] = est.J[0].tolist()
     if est.J_se is not None:
         out["J_se"] = est.J_se[0].tolist()

@@ -37,7 +37,9 @@ class Domain(Protocol):
     def reset(self, n: int, rng: np.random.Generator) -> np.ndarray: ...
     def step(
         self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator
-    ) -> tuple[np.ndarray, np.ndarray]: ...
+    ) -> tuple[np.ndarray, ...]:
+        """``(s', r)``, or ``(s', r, done)`` for domains whose episodes can end early."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,8 @@ def rollout(
     """Simulate ``episodes`` episodes of ``horizon`` steps for each row of ``theta[P, d]``.
 
     All ``P·N`` episodes advance together; the score uses the raw sampled action (SPEC §2).
+    A domain whose ``step`` also returns ``done[n]`` ends episodes early: after the step that ends
+    an episode, its rewards and scores no longer count.
     """
     theta = policy.check_theta(theta)
     P, N, H = theta.shape[0], int(episodes), int(horizon)
@@ -96,15 +100,24 @@ def rollout(
     rw = np.empty((P, N, H, q)) if per_step else None
     C = np.empty((P, N, H, d)) if per_step else None
     Hs = np.zeros((P, N, d, d)) if hessian else None
+    alive: np.ndarray | None = None  # (P, N, 1) mask, only for domains that end episodes early
     for t in range(H):
         a = policy.sample(theta, s, rng)
         if scores:
             g, h = policy.score_and_hessian(theta, s, a, hessian=hessian)
+            if alive is not None:
+                g = g * alive
+                h = None if h is None else h * alive[..., None]
             G += g
             if hessian:
                 Hs += h
-        s_next, r = domain.step(s.reshape(P * N, -1), a.reshape(P * N, -1), rng)
-        r = r.reshape(P, N, q) * omega[t]
+        out = domain.step(s.reshape(P * N, -1), a.reshape(P * N, -1), rng)
+        s_next, r = out[0], out[1].reshape(P, N, q) * omega[t]
+        if alive is not None:
+            r = r * alive
+        if len(out) > 2:
+            done = np.asarray(out[2], dtype=bool).reshape(P, N, 1)
+            alive = (~done if alive is None else alive * ~done).astype(float)
         R += r
         if per_step:
             rw[:, :, t] = r

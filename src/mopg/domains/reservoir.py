@@ -1,0 +1,214 @@
+"""Water reservoir (SPEC §2, paper VI-A-2; Castelletti, Pianosi & Restelli 2012).
+
+State ``s`` = storage, action ``a`` = release. Each step: ``a_lo = max(s − 100, 0)``, ``a_hi = s``,
+``ã = clip(a, a_lo, a_hi)``, ``s' = max(s + ε − ã, 0)`` with inflow ``ε ~ N(40, 10²)`` and
+``h' = s'/S``; rewards (the first ``q`` of)
+
+    ``r1 = −max(h' − 50, 0)``          upstream flooding
+    ``r2 = −max(50 − ã, 0)``           irrigation deficit
+    ``r3 = −max(4.36 − P, 0)``         hydropower deficit, ``P = η g γ_H2O h' max(ã − Q_MEF, 0)/3.6e6``
+    ``r4 = −max(ã − 30, 0)``           downstream flooding
+
+Returns are per-step averages (``γ = 1``). Two protocols are kept apart:
+
+* **learning** (``protocol="learning"``): ``s0 ~ U(0, 160)``; optionally a penalty on the raw
+  release (``penalty="printed"``: ``p = −max(a − a_hi, a_lo − a)`` added to every reward, as the
+  paper prints it, which is a *bonus* strictly inside the bounds; ``penalty="hinge"``:
+  ``p = −|ã − a|``, zero inside the bounds, which is what the reference code's ``if`` amounts to)
+  and optionally the objective normalisation of the reference code (rewards, penalty included,
+  divided by ``(20, 20, 2, 1)``);
+* **evaluation** (``protocol="evaluation"``): ``s0`` uniform over the ten storages of
+  Castelletti et al., raw units, no penalty, 100 steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from mopg.policies import LinearGaussianPolicy
+
+EVALUATION_S0 = np.array(
+    [96.855361, 58.046026, 116.15767, 20.164311, 79.191, 140.13098, 131.01816, 44.351321,
+     13.185943, 73.508622]
+)  # fmt: skip
+NORMALISATION = np.array([20.0, 20.0, 2.0, 1.0])
+PAPER_CENTRES = (0.0, 50.0, 120.0, 160.0)
+PAPER_WIDTHS = (50.0, 20.0, 40.0, 50.0)
+ALT_CENTRES = tuple(np.linspace(-20.0, 190.0, 4).tolist())
+ALT_WIDTHS = (60.0, 60.0, 60.0, 60.0)
+
+_POINTS = {
+    2: ((-0.5, -9.0), (-2.5, -11.0)),
+    3: ((-0.5, -9.0, -0.001), (-65.0, -12.0, -0.7)),
+    4: ((-0.5, -9.0, -0.001, -0.5), (-65.0, -12.0, -0.7, -40.0)),
+}
+
+Protocol = Literal["learning", "evaluation"]
+Penalty = Literal["none", "printed", "hinge"]
+FeatureSet = Literal["paper", "alt"]
+
+
+@dataclass(frozen=True)
+class Reservoir:
+    """The ``q``-objective reservoir (``q`` = 2, 3, 4) as a batched, stateless simulator."""
+
+    q: int = 2
+    protocol: Protocol = "evaluation"
+    penalty: Penalty = "none"
+    normalise: bool = False
+    horizon: int = 100
+    features: FeatureSet = "paper"
+    S: float = 1.0
+    h_flo: float = 50.0
+    w_irr: float = 50.0
+    s_min_rel: float = 100.0
+    inflow_mean: float = 40.0
+    inflow_std: float = 10.0
+    q_mef: float = 0.0
+    gamma_h2o: float = 1000.0
+    w_hyd: float = 4.36
+    q_flo_d: float = 30.0
+    eta: float = 1.0
+    g: float = 9.81
+    s0_low: float = 0.0
+    s0_high: float = 160.0
+    name: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if self.q not in (2, 3, 4):
+            raise ValueError(f"the reservoir has 2, 3 or 4 objectives, got q = {self.q}")
+        if self.protocol not in ("learning", "evaluation"):
+            raise ValueError(
+                f"unknown reservoir protocol {self.protocol!r}; expected 'learning' or 'evaluation'"
+            )
+        if self.penalty not in ("none", "printed", "hinge"):
+            raise ValueError(
+                f"unknown reservoir penalty {self.penalty!r}; expected 'none', 'printed' or 'hinge'"
+            )
+        if self.features not in ("paper", "alt"):
+            raise ValueError(
+                f"unknown reservoir features {self.features!r}; expected 'paper' or 'alt'"
+            )
+        if self.protocol == "evaluation" and (self.penalty != "none" or self.normalise):
+            raise ValueError(
+                "the evaluation protocol has no penalty and no normalisation (SPEC §2)"
+            )
+        if self.horizon < 1:
+            raise ValueError(f"reservoir horizon must be >= 1, got {self.horizon}")
+        if not self.name:
+            object.__setattr__(self, "name", f"dam{self.q}")
+
+    # ----------------------------------------------------------------------------- metadata
+    @property
+    def n_obj(self) -> int:
+        return self.q
+
+    @property
+    def state_dim(self) -> int:
+        return 1
+
+    @property
+    def action_dim(self) -> int:
+        return 1
+
+    @property
+    def discount(self) -> float:
+        return 1.0
+
+    @property
+    def averaged(self) -> bool:
+        """Returns are per-step averages ``(1/H) Σ_t r_t`` (SPEC §2)."""
+        return True
+
+    @property
+    def utopia(self) -> np.ndarray:
+        """Utopia point (raw units); SPEC §2 (the 4th objective's value is mopg's choice)."""
+        return np.array(_POINTS[self.q][0])
+
+    @property
+    def antiutopia(self) -> np.ndarray:
+        """Antiutopia point (raw units); the 3-objective flooding entry is the author's code's −65."""
+        return np.array(_POINTS[self.q][1])
+
+    @property
+    def scale(self) -> np.ndarray:
+        """Divisor of the rewards during learning (ones when ``normalise`` is off)."""
+        return NORMALISATION[: self.q] if self.normalise else np.ones(self.q)
+
+    def evaluation(self) -> Reservoir:
+        """The evaluation twin of this domain: same physics, evaluation protocol, 100 steps."""
+        return replace(self, protocol="evaluation", penalty="none", normalise=False, horizon=100)
+
+    def learning(
+        self, *, penalty: Penalty = "none", normalise: bool = False, horizon: int = 10
+    ) -> Reservoir:
+        """A learning twin of this domain (``s0 ~ U(0, 160)``)."""
+        return replace(
+            self, protocol="learning", penalty=penalty, normalise=normalise, horizon=horizon
+        )
+
+    # ----------------------------------------------------------------------------- features
+    def phi(self, s: np.ndarray) -> np.ndarray:
+        """Radial features ``[1, exp(−|s − c_i|/w_i)]`` of SPEC §3, ``s[..., 1] -> φ[..., 5]``."""
+        c, w = (
+            (PAPER_CENTRES, PAPER_WIDTHS) if self.features == "paper" else (ALT_CENTRES, ALT_WIDTHS)
+        )
+        rbf = np.exp(-np.abs(s - np.asarray(c)) / np.asarray(w))
+        return np.concatenate([np.ones((*s.shape[:-1], 1)), rbf], axis=-1)
+
+    def policy(
+        self,
+        *,
+        variance: Literal["fixed", "logistic"] = "fixed",
+        sigma: float = 0.1,
+        tau: float = 1.0,
+    ) -> LinearGaussianPolicy:
+        """The linear-Gaussian release policy on :meth:`phi` (5 mean weights, then the variance)."""
+        return LinearGaussianPolicy(
+            n_features=5, n_actions=1, mean="full", variance=variance, sigma=sigma, tau=tau,
+            features=self.phi,
+        )  # fmt: skip
+
+    # ----------------------------------------------------------------------------- simulator
+    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Initial storages ``(n, 1)`` under this domain's protocol."""
+        if self.protocol == "evaluation":
+            return rng.choice(EVALUATION_S0, size=(n, 1))
+        return rng.uniform(self.s0_low, self.s0_high, size=(n, 1))
+
+    def step(
+        self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Draw the inflows and advance: ``s[n, 1], a[n, 1] -> (s'[n, 1], r[n, q])``."""
+        eps = rng.normal(self.inflow_mean, self.inflow_std, size=s.shape)
+        return self.transition(s, a, eps)
+
+    def transition(
+        self, s: np.ndarray, a: np.ndarray, eps: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The deterministic part of a step for given inflows ``eps`` (same shape as ``s``)."""
+        a_lo = np.maximum(s - self.s_min_rel, 0.0)
+        a_hi = s
+        rel = np.clip(a, a_lo, a_hi)
+        s_next = np.maximum(s + eps - rel, 0.0)
+        h = s_next / self.S
+        r = np.empty((*s.shape[:-1], self.q))
+        r[..., 0] = -np.maximum(h - self.h_flo, 0.0)[..., 0]
+        r[..., 1] = -np.maximum(self.w_irr - rel, 0.0)[..., 0]
+        if self.q >= 3:
+            power = (
+                self.eta * self.g * self.gamma_h2o * h * np.maximum(rel - self.q_mef, 0.0) / 3.6e6
+            )
+            r[..., 2] = -np.maximum(self.w_hyd - power, 0.0)[..., 0]
+        if self.q >= 4:
+            r[..., 3] = -np.maximum(rel - self.q_flo_d, 0.0)[..., 0]
+        if self.penalty == "printed":
+            r += -np.maximum(a - a_hi, a_lo - a)
+        elif self.penalty == "hinge":
+            r += -np.abs(rel - a)
+        if self.normalise:
+            r /= self.scale
+        return s_next, r
