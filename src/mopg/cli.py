@@ -38,7 +38,9 @@ def _join_value_options(argv: Sequence[str]) -> list[str]:
     for tok in it:
         if tok in _VALUE_OPTIONS:
             nxt = next(it, None)
-            out.append(tok if nxt is None else f"{tok}={nxt}")
+            if nxt is None or nxt.startswith("--"):
+                raise CLIError(f"{tok} needs a value, e.g. {tok} -0.5,-0.5")
+            out.append(f"{tok}={nxt}")
         else:
             out.append(tok)
     return out
@@ -150,6 +152,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     family, q = domain_family(args.domain)
     theta = _parse_theta(args.theta)
+    if args.exact and args.horizon is not None:
+        raise CLIError(
+            "--horizon applies to --episodes only (--exact is the infinite-horizon value)"
+        )
     domain = make_domain(args.domain)
     out: dict[str, Any] = {"domain": args.domain}
     if family == "lqg":
@@ -244,7 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "evaluate":
             return _cmd_evaluate(args)
         return _cmd_run(args)
-    except (CLIError, ValueError) as exc:
+    except (CLIError, ValueError, ArithmeticError) as exc:
         if os.environ.get("MOPG_DEBUG"):
             raise
         msg = " ".join(str(exc).split())

@@ -58,7 +58,10 @@ def write_files_atomically(directory: str | os.PathLike[str], files: Mapping[str
                 fh.write(text)
                 fh.flush()
                 os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
         for name, tmp in temps.items():
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give ordinary permissions
             os.replace(tmp, out / name)
     except BaseException:
         for tmp in temps.values():

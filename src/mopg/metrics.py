@@ -163,8 +163,17 @@ def loss(front: ArrayLike, reference: ArrayLike, weights: ArrayLike) -> float:
 # --------------------------------------------------------------------------------------------
 # Hypervolume
 # --------------------------------------------------------------------------------------------
-def hypervolume(front: ArrayLike, *, utopia: ArrayLike, antiutopia: ArrayLike) -> float:
-    """Exact hypervolume of ``front`` in the normalised ``[p_AU, p_U]`` box (SPEC §12).
+#: Beyond this many objectives :func:`hypervolume` approximates by default (exact cost explodes).
+EXACT_HV_MAX_Q = 5
+
+
+def hypervolume(
+    front: ArrayLike, *, utopia: ArrayLike, antiutopia: ArrayLike, exact: bool | None = None
+) -> float:
+    """Hypervolume of ``front`` in the normalised ``[p_AU, p_U]`` box (SPEC §12).
+
+    ``exact=None`` computes it exactly for ``q <= EXACT_HV_MAX_Q`` and otherwise with moocore's
+    deterministic approximation ``hv_approx(method="Rphi-FWE+")``; ``True`` / ``False`` force one.
 
     Each point is mapped to ``(J − p_AU) / (p_U − p_AU)`` so that the box ``[p_AU, p_U]``
     becomes ``[0, 1]^q``; the normalised points are then **clipped** to ``[0, 1]``: a point
@@ -188,6 +197,10 @@ def hypervolume(front: ArrayLike, *, utopia: ArrayLike, antiutopia: ArrayLike) -
     pts = pts[np.all(pts > 0.0, axis=1)]  # points on/below the antiutopia add no volume
     if pts.shape[0] == 0:
         return 0.0
+    if exact is None:
+        exact = q <= EXACT_HV_MAX_Q
+    if not exact:
+        return float(moocore.hv_approx(pts, ref=np.zeros(q), maximise=True, method="Rphi-FWE+"))
     return float(moocore.hypervolume(pts, ref=np.zeros(q), maximise=True))
 
 

@@ -21,6 +21,7 @@ direction); for diagonal ``K`` the per-dimension closed forms of SPEC §1 are us
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -62,8 +63,12 @@ class LQG:
             raise ValueError(f"LQG discount gamma must lie in (0, 1), got {self.gamma}")
         if not 0.0 <= self.xi <= 1.0:
             raise ValueError(f"LQG xi must lie in [0, 1], got {self.xi}")
-        if self.sigma <= 0:
-            raise ValueError(f"LQG exploration sigma must be > 0, got {self.sigma}")
+        if not 0 < self.sigma < 1e6:
+            raise ValueError(f"LQG exploration sigma must lie in (0, 1e6), got {self.sigma}")
+        if not abs(self.s0_value) < 1e6:
+            raise ValueError(
+                f"LQG initial state s0_value must lie in (-1e6, 1e6), got {self.s0_value}"
+            )
         if self.horizon < 1:
             raise ValueError(f"LQG horizon must be >= 1, got {self.horizon}")
         if not self.name:
@@ -372,6 +377,15 @@ class LQG:
         p = (-b + np.sqrt(b * b + 4.0 * g * qd * rd)) / (2.0 * g)
         return -g * p / (rd + g * p)
 
+    def default_ws_divisions(self) -> int:
+        """Divisions of the default weight grid: 1000 (q = 2), 100 (q = 3), else ≤ 5151 points."""
+        if self.q in (2, 3):
+            return {2: 1000, 3: 100}[self.q]
+        n = 1
+        while math.comb(n + 1 + self.q - 1, self.q - 1) <= 5151:
+            n += 1
+        return n
+
     def extreme_points(self) -> np.ndarray:
         """Exact returns ``(q, q)`` of the ``q`` single-objective optima (row i optimises J_i)."""
         k = self.weighted_sum_gains(np.eye(self.q))
@@ -382,11 +396,11 @@ class LQG:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact weighted-sum reference front of SPEC §10: ``(weights[W,q], k[W,q], J[W,q])``.
 
-        Default grids: ``0:0.001:1`` for q = 2 (1001 points), step 0.01 for q = 3 (5151), and
-        step 1/20 beyond.
+        Default grids (:meth:`default_ws_divisions`): ``0:0.001:1`` for q = 2 (1001 points), step
+        0.01 for q = 3 (5151), and beyond the finest grid with at most 5151 points.
         """
         if divisions is None:
-            divisions = {2: 1000, 3: 100}.get(self.q, 20)
+            divisions = self.default_ws_divisions()
         w = simplex_grid(self.q, divisions)
         k = self.weighted_sum_gains(w)
         J = self.exact(k, "diagonal", order=0)[0]

@@ -35,7 +35,7 @@ class AlgorithmSpec:
 
 def _ws_defaults(domain: Any, setting: str) -> dict[str, Any]:
     del setting
-    return {"divisions": {2: 1000, 3: 100}.get(domain.q, 20)}
+    return {"divisions": domain.default_ws_divisions()}
 
 
 def _ws_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> Result:
@@ -172,7 +172,13 @@ def apply_sets(config: dict, assignments: list[str]) -> dict:
         section, sub = _resolve_key(out, key.strip())
         target = out if section is None else out[section]
         target[sub] = parse_value(text.strip(), target[sub], key.strip())
+    _check_seed(out["seed"])
     return out
+
+
+def _check_seed(seed: int) -> None:
+    if seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed}")
 
 
 def load_config_file(path: str | Path) -> dict[str, Any]:
@@ -221,6 +227,7 @@ def apply_file(config: dict, data: Mapping[str, Any]) -> dict:
                 out[section][sub] = _check_type(v, out[section][sub], f"{key}.{sub}")
         elif key == "seed":
             out["seed"] = _check_type(value, 0, "seed")
+            _check_seed(out["seed"])
         elif key == "setting":
             if value not in SETTINGS:
                 raise ValueError(

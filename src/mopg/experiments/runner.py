@@ -57,6 +57,7 @@ def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
         if len(nd)
         else 0.0
     )
+    out["hypervolume_method"] = "exact" if J.shape[1] <= metrics.EXACT_HV_MAX_Q else "approx"
     out["utopia"] = np.asarray(domain.utopia).tolist()
     out["antiutopia"] = np.asarray(domain.antiutopia).tolist()
     return out
@@ -78,6 +79,7 @@ def run_config(config: dict[str, Any]) -> RunOutput:
         "seed": int(config["seed"]),
         "loss": measured["loss"],
         "hypervolume": measured["hypervolume"],
+        "hypervolume_method": measured["hypervolume_method"],
         "igd": measured["igd"],
         "iterations": int(result.iterations),
         "samples": int(result.samples),

@@ -1,0 +1,138 @@
+"""The min-norm Pareto ascent direction (SPEC §5, paper III; Désidéri's MGDA).
+
+For gradients ``g_1..g_q`` (rows of ``DJ[P, q, d]``) the direction is ``Σ λ*_i g_i`` with
+
+    ``λ* = argmin_{λ ∈ simplex} ‖Σ_i λ_i g_i‖² = argmin λᵀ G λ``,  ``G = DJ DJᵀ`` (the Gram matrix).
+
+It is the smallest element of the convex hull of the gradients; it vanishes exactly at (locally)
+Pareto-stationary points and otherwise improves every objective. Solvers, all batched over ``P``:
+
+* ``q = 2``: the closed form ``λ1 = clip((g2 − g1)ᵀg2 / ‖g1 − g2‖², 0, 1)``;
+* ``q = 3``: exact support enumeration over the 7 faces of the simplex (interior, 3 edges,
+  3 vertices) — each face's equality-constrained optimum from its KKT system, the best feasible
+  one kept. This is the constrained problem solved exactly (the reference toolbox's closed-form
+  3-objective norm ignored ``λ ≥ 0``, SPEC §14);
+* ``q ≥ 4``: the QP solved by a maintained solver (``qpsolvers`` with DAQP), one θ at a time.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+
+def _normalised(DJ: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(DJ, axis=-1, keepdims=True)
+    return np.divide(DJ, n, out=np.zeros_like(DJ), where=n > 0)
+
+
+def _two(G: np.ndarray) -> np.ndarray:
+    """Closed form for q = 2 from the Gram matrix ``G[P, 2, 2]``."""
+    diff = G[:, 0, 0] - 2.0 * G[:, 0, 1] + G[:, 1, 1]  # ‖g1 − g2‖²
+    num = G[:, 1, 1] - G[:, 0, 1]  # (g2 − g1)ᵀ g2
+    lam1 = np.clip(np.divide(num, diff, out=np.full_like(num, 0.5), where=diff > 0), 0.0, 1.0)
+    return np.stack([lam1, 1.0 - lam1], axis=-1)
+
+
+def _faces(q: int) -> list[tuple[int, ...]]:
+    return [s for r in range(1, q + 1) for s in itertools.combinations(range(q), r)]
+
+
+def _enumerate(G: np.ndarray) -> np.ndarray:
+    """Exact support enumeration: the best feasible equality-constrained optimum over all faces."""
+    P, q = G.shape[0], G.shape[1]
+    scale = np.maximum(np.abs(np.diagonal(G, axis1=1, axis2=2)).max(axis=1), 1e-300)
+    Gs = G / scale[:, None, None]
+    best_val = np.full(P, np.inf)
+    best = np.full((P, q), 1.0 / q)
+    for face in _faces(q):
+        m = len(face)
+        idx = np.array(face)
+        if m == 1:
+            lam_f = np.ones((P, 1))
+        else:
+            # KKT: [[2 G_ff, 1], [1ᵀ, 0]] [λ_f; −μ] = [0; 1] (least-squares for singular faces)
+            kkt = np.zeros((P, m + 1, m + 1))
+            kkt[:, :m, :m] = 2.0 * Gs[:, idx][:, :, idx]
+            kkt[:, :m, m] = 1.0
+            kkt[:, m, :m] = 1.0
+            rhs = np.zeros((P, m + 1, 1))
+            rhs[:, m, 0] = 1.0
+            sol = (np.linalg.pinv(kkt) @ rhs)[:, :m, 0]
+            lam_f = sol
+        lam = np.zeros((P, q))
+        lam[:, idx] = lam_f
+        ok = (lam_f >= -1e-12).all(axis=1) & (np.abs(lam_f.sum(axis=1) - 1.0) < 1e-9)
+        lam = np.clip(lam, 0.0, None)
+        lam /= lam.sum(axis=1, keepdims=True)
+        val = np.einsum("pi,pij,pj->p", lam, Gs, lam)
+        better = ok & (val < best_val - 1e-15)
+        best_val = np.where(better, val, best_val)
+        best[better] = lam[better]
+    return best
+
+
+def _qp(G: np.ndarray) -> np.ndarray:
+    """``q ≥ 4``: ``min λᵀGλ`` on the simplex with DAQP through qpsolvers, row by row."""
+    try:
+        from qpsolvers import solve_qp
+    except ModuleNotFoundError as exc:  # pragma: no cover - a declared dependency
+        raise ModuleNotFoundError("the q >= 4 Pareto direction needs qpsolvers[daqp]") from exc
+    P, q = G.shape[0], G.shape[1]
+    out = np.empty((P, q))
+    for p in range(P):
+        scale = max(float(np.abs(np.diag(G[p])).max()), 1e-300)
+        H = G[p] / scale + 1e-12 * np.eye(q)
+        lam = solve_qp(
+            2.0 * H, np.zeros(q), A=np.ones((1, q)), b=np.ones(1), lb=np.zeros(q), solver="daqp"
+        )
+        if lam is None:  # pragma: no cover - DAQP failing on a feasible convex QP
+            lam = _enumerate(G[p : p + 1])[0]
+        lam = np.clip(lam, 0.0, None)
+        out[p] = lam / lam.sum()
+    return out
+
+
+def min_norm_weights(
+    DJ: np.ndarray, *, normalize: bool = False, solver: str = "auto"
+) -> np.ndarray:
+    """``λ*[P, q]`` of the min-norm element of the convex hull of the gradients ``DJ[P, q, d]``.
+
+    ``normalize`` scales each gradient to unit length first (the sampled RA/PFA of SPEC §5).
+    ``solver``: ``"auto"`` (closed form q=2, enumeration q=3, QP beyond), ``"enumerate"`` or ``"qp"``.
+    """
+    DJ = np.asarray(DJ, dtype=float)
+    if DJ.ndim != 3:
+        raise ValueError(f"gradients must have shape (P, q, d), got {DJ.shape}")
+    if normalize:
+        DJ = _normalised(DJ)
+    q = DJ.shape[1]
+    G = np.einsum("pid,pjd->pij", DJ, DJ)
+    if solver == "auto":
+        solver = "closed" if q == 2 else ("enumerate" if q == 3 else "qp")
+    if q == 1:
+        return np.ones((DJ.shape[0], 1))
+    if solver == "closed":
+        if q != 2:
+            raise ValueError("the closed-form solver is for q = 2 only")
+        return _two(G)
+    if solver == "enumerate":
+        return _enumerate(G)
+    if solver == "qp":
+        return _qp(G)
+    raise ValueError(f"unknown solver {solver!r}; expected 'auto', 'closed', 'enumerate' or 'qp'")
+
+
+def pareto_direction(
+    DJ: np.ndarray, *, normalize: bool = False, solver: str = "auto"
+) -> tuple[np.ndarray, np.ndarray]:
+    """The min-norm Pareto ascent direction ``d[P, d]`` and its weights ``λ*[P, q]``.
+
+    ``d = Σ_i λ*_i g_i`` (with the normalised gradients when ``normalize``); ``‖d‖`` below a
+    tolerance marks a (locally) Pareto-optimal θ.
+    """
+    DJ = np.asarray(DJ, dtype=float)
+    lam = min_norm_weights(DJ, normalize=normalize, solver=solver)
+    g = _normalised(DJ) if normalize else DJ
+    return np.einsum("pi,pid->pd", lam, g), lam
