@@ -250,6 +250,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "evaluate":
             return _cmd_evaluate(args)
         return _cmd_run(args)
+    except BrokenPipeError:  # e.g. `mopg run ... --show-config | head`
+        sys.stdout = open(os.devnull, "w")
+        return 0
     except (CLIError, ValueError, ArithmeticError) as exc:
         if os.environ.get("MOPG_DEBUG"):
             raise

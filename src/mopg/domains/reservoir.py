@@ -101,6 +101,10 @@ class Reservoir:
         if not self.name:
             object.__setattr__(self, "name", f"dam{self.q}")
 
+    #: Fields that are not user settings of a run's domain: the run's domain is the evaluation
+    #: twin; learning protocols are chosen by each algorithm's own config (penalty, normalise).
+    config_hidden = ("protocol", "penalty", "normalise")
+
     # ----------------------------------------------------------------------------- metadata
     @property
     def n_obj(self) -> int:

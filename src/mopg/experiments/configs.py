@@ -23,14 +23,25 @@ SETTINGS = ("exact", "sampled")
 
 @dataclass(frozen=True)
 class AlgorithmSpec:
-    """What the runner needs to know about one algorithm."""
+    """What the runner needs to know about one algorithm.
+
+    ``settings`` maps each domain family the algorithm runs on to the settings it supports there
+    (the first is the default); ``defaults(domain, setting)`` gives every tunable value;
+    ``run(domain, cfg, setting=, seed=)`` returns a :class:`Result`; ``evaluate(domain, cfg,
+    result, seed)``, when given, returns the returns ``J`` used for the metrics (exact for the LQG,
+    the evaluation protocol for the reservoir) instead of the learning-time estimates.
+    """
 
     name: str
     description: str
-    families: tuple[str, ...]
-    settings: tuple[str, ...]
+    settings: Mapping[str, tuple[str, ...]]
     defaults: Callable[[Any, str], dict[str, Any]]
     run: Callable[..., Result]
+    evaluate: Callable[..., Any] | None = None
+
+    @property
+    def families(self) -> tuple[str, ...]:
+        return tuple(self.settings)
 
 
 def _ws_defaults(domain: Any, setting: str) -> dict[str, Any]:
@@ -45,14 +56,40 @@ def _ws_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> 
     return weighted_sum(domain, divisions=int(cfg["divisions"]))
 
 
+def _lazy(name: str) -> Callable[..., Any]:
+    """A function of :mod:`mopg.experiments.presets`, imported on first call (fast CLI start)."""
+
+    def call(*args: Any, **kwargs: Any) -> Any:
+        from mopg.experiments import presets
+
+        return getattr(presets, name)(*args, **kwargs)
+
+    return call
+
+
 ALGORITHMS: dict[str, AlgorithmSpec] = {
     "ws": AlgorithmSpec(
         name="ws",
         description="exact weighted-sum reference front (Riccati gain per weight), SPEC §10",
-        families=("lqg",),
-        settings=("exact",),
+        settings={"lqg": ("exact",)},
         defaults=_ws_defaults,
         run=_ws_run,
+    ),
+    "ra": AlgorithmSpec(
+        name="ra",
+        description="Radial algorithm (paper Algorithm 1), SPEC §6",
+        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",)},
+        defaults=_lazy("ra_defaults"),
+        run=_lazy("run_ra"),
+        evaluate=_lazy("evaluate_policies"),
+    ),
+    "pfa": AlgorithmSpec(
+        name="pfa",
+        description="Pareto-following algorithm (paper Algorithm 2), SPEC §7",
+        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",)},
+        defaults=_lazy("pfa_defaults"),
+        run=_lazy("run_pfa"),
+        evaluate=_lazy("evaluate_policies"),
     ),
 }
 
@@ -66,7 +103,8 @@ def algorithm_spec(name: str) -> AlgorithmSpec:
 def domain_defaults(name: str) -> dict[str, Any]:
     """The domain's constructor options with their default values (its dataclass fields)."""
     dom = make_domain(name)
-    return {f.name: getattr(dom, f.name) for f in fields(dom) if f.name not in ("name", "q")}
+    hidden = ("name", "q", *getattr(dom, "config_hidden", ()))
+    return {f.name: getattr(dom, f.name) for f in fields(dom) if f.name not in hidden}
 
 
 def default_config(domain: str, algorithm: str, setting: str | None = None, seed: int = 0) -> dict:
@@ -78,13 +116,14 @@ def default_config(domain: str, algorithm: str, setting: str | None = None, seed
             f"algorithm {algorithm!r} does not run on {domain!r}; it supports domain families: "
             f"{', '.join(spec.families)}"
         )
+    allowed = spec.settings[family]
     if setting is None:
-        setting = spec.settings[0]
+        setting = allowed[0]
     if setting not in SETTINGS:
         raise ValueError(f"unknown setting {setting!r}; valid settings: {', '.join(SETTINGS)}")
-    if setting not in spec.settings:
+    if setting not in allowed:
         raise ValueError(
-            f"algorithm {algorithm!r} supports --setting {' or '.join(spec.settings)} only"
+            f"algorithm {algorithm!r} supports --setting {' or '.join(allowed)} only on {domain!r}"
         )
     dom = make_domain(domain)
     return {
@@ -114,10 +153,15 @@ def parse_value(text: str, default: Any, key: str) -> Any:
             return value
         if isinstance(default, str):
             return text
-        value = json.loads(text)
-        if isinstance(default, (list, tuple)) and not isinstance(value, list):
-            raise ValueError
-        return value
+        if isinstance(default, (list, tuple)):
+            body = text.strip()
+            if not body.startswith("["):
+                body = f"[{body}]"  # accept v1,v2,... as well as a JSON list
+            value = json.loads(body)
+            if not isinstance(value, list):
+                raise ValueError
+            return value
+        return json.loads(text)
     except ValueError:
         kind = type(default).__name__ if default is not None else "JSON value"
         raise ValueError(f"malformed value {text!r} for {key}: expected {kind}") from None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import platform
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +71,9 @@ def run_config(config: dict[str, Any]) -> RunOutput:
     t0 = time.perf_counter()
     result = spec.run(domain, algo_cfg, setting=config["setting"], seed=int(config["seed"]))
     wall = time.perf_counter() - t0
+    if spec.evaluate is not None:
+        J = np.asarray(spec.evaluate(domain, algo_cfg, result, int(config["seed"])))
+        result = replace(result, J=J, extra={**result.extra, "learning_J": result.J})
     measured = evaluate_front(domain, result.J)
     summary = {
         "domain": config["domain"]["name"],
