@@ -53,7 +53,7 @@ def batched(domain: LQG, structure: str, theta: np.ndarray, episodes: int, horiz
         episodes=episodes,
         horizon=horizon,
         rng=np.random.default_rng(seed),
-        per_step=True,
+        gpomdp=True,
         scores=True,
     )
     return batch.returns, batch.score_sum

@@ -168,3 +168,18 @@ def test_sampled_oracle_rejects_bad_options() -> None:
     oracle = SampledOracle(dom, lqg_policy(dom, "diagonal"), episodes=10, horizon=5)
     with pytest.raises(ValueError, match="Generator"):
         oracle(np.array([[-0.5, -0.5]]))
+
+
+@pytest.mark.parametrize("structure", ["diagonal", "full"])
+def test_online_gpomdp_equals_stored_per_step_version(structure: str) -> None:
+    dom = LQG(3)
+    pol = lqg_policy(dom, structure)
+    th = np.tile(theta_for(3, structure), (2, 1))
+    kwargs = dict(episodes=200, horizon=30, scores=True)
+    stored = rollout(dom, pol, th, rng=np.random.default_rng(4), per_step=True, **kwargs)
+    online = rollout(dom, pol, th, rng=np.random.default_rng(4), gpomdp=True, **kwargs)
+    np.testing.assert_array_equal(stored.returns, online.returns)
+    reference = gpomdp(stored)
+    np.testing.assert_allclose(
+        gpomdp(online), reference, rtol=1e-10, atol=1e-10 * np.abs(reference).max()
+    )

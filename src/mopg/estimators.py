@@ -48,7 +48,8 @@ class Batch:
 
     ``returns[P,N,q]``, ``score_sum[P,N,d]`` (``G_n``); optional ``step_rewards[P,N,H,q]``
     (``ω_t r_t``) and ``cum_score[P,N,H,d]`` (``C_{n,t}``) for G(PO)MDP; optional
-    ``hess_sum[P,N,d,d]`` (``Σ_t ∇²log π``) for the Hessian estimator.
+    ``hess_sum[P,N,d,d]`` (``Σ_t ∇²log π``) for the Hessian estimator; optional
+    ``gpomdp_grad[P,q,d]``, the G(PO)MDP estimate accumulated during the rollout.
     """
 
     returns: np.ndarray
@@ -56,6 +57,7 @@ class Batch:
     step_rewards: np.ndarray | None = None
     cum_score: np.ndarray | None = None
     hess_sum: np.ndarray | None = None
+    gpomdp_grad: np.ndarray | None = None
 
     @property
     def episodes(self) -> int:
@@ -80,12 +82,18 @@ def rollout(
     per_step: bool = False,
     hessian: bool = False,
     scores: bool = True,
+    gpomdp: bool = False,
 ) -> Batch:
     """Simulate ``episodes`` episodes of ``horizon`` steps for each row of ``theta[P, d]``.
 
     All ``P·N`` episodes advance together; the score uses the raw sampled action (SPEC §2).
     A domain whose ``step`` also returns ``done[n]`` ends episodes early: after the step that ends
     an episode, its rewards and scores no longer count.
+
+    ``per_step`` stores ``ω_t r_t`` and ``C_t`` for every step (memory ``P·N·H·(q + d)``);
+    ``gpomdp`` instead accumulates the G(PO)MDP estimate online, step by step, from the four sums
+    over episodes it needs (``Σ_n C r``, ``Σ_n C² r``, ``Σ_n C²``, ``Σ_n C``) — the same number as
+    :func:`gpomdp` on a ``per_step`` batch, in memory ``P·N·(q + d)``.
     """
     theta = policy.check_theta(theta)
     P, N, H = theta.shape[0], int(episodes), int(horizon)
@@ -100,6 +108,7 @@ def rollout(
     rw = np.empty((P, N, H, q)) if per_step else None
     C = np.empty((P, N, H, d)) if per_step else None
     Hs = np.zeros((P, N, d, d)) if hessian else None
+    g_online = np.zeros((P, q, d)) if gpomdp else None
     alive: np.ndarray | None = None  # (P, N, 1) mask, only for domains that end episodes early
     for t in range(H):
         a = policy.sample(theta, s, rng)
@@ -122,8 +131,16 @@ def rollout(
         if per_step:
             rw[:, :, t] = r
             C[:, :, t] = G
+        if gpomdp:
+            G2 = G * G
+            b = _safe_ratio(np.einsum("pnk,pni->pik", G2, r), G2.sum(1)[:, None, :])
+            g_online += np.einsum("pnk,pni->pik", G, r) - G.sum(1)[:, None, :] * b
         s = s_next.reshape(s.shape)
-    return Batch(returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs)
+    if gpomdp:
+        g_online /= N
+    return Batch(
+        returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs, gpomdp_grad=g_online
+    )
 
 
 def _safe_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
@@ -151,8 +168,10 @@ def gpomdp(batch: Batch) -> np.ndarray:
     ``ĝ_ik = (1/N) Σ_n Σ_t C_ntk (ω_t r_nti − b_tik)``,
     ``b_tik = Σ_n C_ntk² ω_t r_nti / Σ_n C_ntk²``. Returns ``DJ[P, q, d]``.
     """
+    if batch.gpomdp_grad is not None:
+        return batch.gpomdp_grad
     if batch.cum_score is None or batch.step_rewards is None:
-        raise ValueError("G(PO)MDP needs a rollout with per_step=True")
+        raise ValueError("G(PO)MDP needs a rollout with per_step=True or gpomdp=True")
     C, rw = batch.cum_score, batch.step_rewards
     C2 = C * C
     b = _safe_ratio(np.einsum("pnhk,pnhi->phik", C2, rw), C2.sum(1)[:, :, None, :])

@@ -116,7 +116,7 @@ class SampledOracle:
             episodes=self.episodes,
             horizon=self.horizon,
             rng=rng,
-            per_step=order >= 1 and self.estimator == "gpomdp",
+            gpomdp=order >= 1 and self.estimator == "gpomdp",
             hessian=order >= 2,
             scores=order >= 1,
         )

@@ -147,11 +147,14 @@ class LinearGaussianPolicy:
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Score ``(P, N, d)`` and, if asked, the score Hessian ``(P, N, d, d)`` in one pass."""
         phi = self.phi(s)
-        Phi = self.mean_jacobian(phi)  # (P, N, m, dm)
         e = a - self.action_mean(theta, phi)
         v, dv, d2v = (x[:, None, :] for x in self.variance_terms(theta))
         dm = self.d_mean
-        g_mean = np.einsum("pnam,pna->pnm", Phi, e / v)
+        full = self.mean == "full"
+        if full:  # Φᵀx = vec(x φᵀ) (column-major): an outer product, Φ is never built
+            g_mean = np.einsum("pna,pnj->pnja", e / v, phi).reshape(*e.shape[:-1], dm)
+        else:
+            g_mean = phi * e / v
         if self.d_var:
             u = 0.5 * e * e / (v * v) - 0.5 / v
             g = np.concatenate([g_mean, u * dv], axis=-1)
@@ -160,8 +163,15 @@ class LinearGaussianPolicy:
         if not hessian:
             return g, None
         Hs = np.zeros((*g.shape, self.d))
-        Hs[..., :dm, :dm] = -np.einsum("pnal,pna,pnam->pnlm", Phi, 1.0 / v, Phi)
+        m = self.n_actions
+        if full:  # −(φφᵀ) ⊗ diag(1/v) in column-major order
+            block = -np.einsum("pnj,pnl,pna,ab->pnjalb", phi, phi, 1.0 / v, np.eye(m))
+            Hs[..., :dm, :dm] = block.reshape(*e.shape[:-1], dm, dm)
+        else:
+            idx = np.arange(m)
+            Hs[..., idx, idx] = -(phi * phi) / v
         if self.d_var:
+            Phi = self.mean_jacobian(phi)  # (P, N, m, dm)
             cross = -Phi * (e * dv / (v * v))[..., None]  # (P, N, m, dm): row a is ∂²/∂θ_mean∂w_a
             Hs[..., :dm, dm:] = cross.swapaxes(-1, -2)
             Hs[..., dm:, :dm] = cross
