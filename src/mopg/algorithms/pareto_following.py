@@ -14,7 +14,7 @@
 The recursion is run breadth-first and batched: all pending points of one generation are stepped
 and corrected together through the oracle (the same set of points as the paper's depth-first
 recursion, in another order). A branch also stops when the step no longer improves ``J_k`` (the
-extreme is reached within the step size) or after ``max_points`` points in all.
+extreme is reached within the step size; optional) or after ``max_points`` points in all.
 """
 
 from __future__ import annotations
@@ -85,6 +85,7 @@ def pareto_following(
     max_points: int = 20_000,
     normalize: bool = False,
     unit_step: bool = False,
+    require_improvement: bool = True,
     rng: np.random.Generator | None = None,
 ) -> Result:
     """Run PFA from ``theta0[d]``; see the module docstring.
@@ -93,6 +94,8 @@ def pareto_following(
     the single-objective phase (sampled setting, SPEC §5); ``unit_step`` makes the step of (1) a
     step of length ``alpha`` along ``∇J_k/‖∇J_k‖`` (evenly spaced points in parameter space instead
     of steps proportional to the gradient, which crowd the points where the gradient is small).
+    ``require_improvement`` ends a branch whose corrected point does not improve ``J_k`` (exact
+    setting); with noisy estimates a branch ends only by ``‖∇J_k‖ < tol_opt`` or ``max_points``.
     """
     t0 = time.perf_counter()
     q = oracle.n_obj
@@ -142,7 +145,7 @@ def pareto_following(
         iterations, samples = iterations + it, samples + sm
         # a child that does not improve the objective it followed ends its branch
         improved = cJ[np.arange(len(k_a)), k_a] > front_J[parent_a, k_a]
-        keep = improved
+        keep = improved if require_improvement else np.ones(len(k_a), dtype=bool)
         points_theta.append(child[keep])
         points_J.append(cJ[keep])
         n_points += int(keep.sum())

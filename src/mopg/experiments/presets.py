@@ -85,14 +85,16 @@ def pfa_defaults(domain: Any, setting: str) -> dict[str, Any]:
             "tol_corr": 0.5 if q == 2 else 1.0,
             "unit_step": True,
             "normalize": False,
+            "require_improvement": True,
             "max_opt_iter": 10_000,
             "max_corr_iter": 100,
             "max_points": 20_000,
         }
         if setting == "sampled":
             cfg.update(
-                tol_corr=3.0, max_corr_iter=20, max_points=5_000, **_sampled_defaults(domain)
-            )
+                tol_opt=3.0, tol_corr=3.0, max_corr_iter=20, max_points=2_000,
+                require_improvement=False, **_sampled_defaults(domain),
+            )  # fmt: skip
         return cfg
     return {
         "theta0": list(DAM_THETA0),
@@ -103,6 +105,7 @@ def pfa_defaults(domain: Any, setting: str) -> dict[str, Any]:
         "tol_corr": 0.05,
         "unit_step": True,
         "normalize": True,
+        "require_improvement": False,
         "max_opt_iter": 200,
         "max_corr_iter": 10,
         "max_points": 500,
@@ -117,6 +120,7 @@ def build_oracle(domain: Any, cfg: Mapping[str, Any], setting: str) -> tuple[Ora
             return ExactLQGOracle(domain, "full"), "full"
         policy = lqg_policy(domain, "full")
         learn: Any = domain
+        structure = "full"
     elif isinstance(domain, Reservoir):
         if setting == "exact":
             raise ValueError(f"{domain.name} has no exact oracle; use --setting sampled")
@@ -124,13 +128,14 @@ def build_oracle(domain: Any, cfg: Mapping[str, Any], setting: str) -> tuple[Ora
             penalty=cfg["penalty"], normalise=bool(cfg["normalise"]), horizon=int(cfg["horizon"])
         )
         policy = domain.policy(variance="logistic", tau=float(cfg["tau"]))
+        structure = "policy"
     else:  # pragma: no cover - gym domains are wired by the gym adapter
         raise ValueError(f"no oracle for domain {domain!r}")
     oracle = SampledOracle(
         learn, policy, episodes=int(cfg["episodes"]), horizon=int(cfg["horizon"]),
         estimator=str(cfg["estimator"]),
     )  # fmt: skip
-    return oracle, "policy"
+    return oracle, structure
 
 
 def _theta0(cfg: Mapping[str, Any], oracle: Oracle) -> np.ndarray:
@@ -164,7 +169,7 @@ def run_pfa(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> 
         tol_corr=float(cfg["tol_corr"]), max_opt_iter=int(cfg["max_opt_iter"]),
         max_corr_iter=int(cfg["max_corr_iter"]), max_points=int(cfg["max_points"]),
         normalize=bool(cfg["normalize"]), unit_step=bool(cfg["unit_step"]),
-        rng=np.random.default_rng(seed),
+        require_improvement=bool(cfg["require_improvement"]), rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
