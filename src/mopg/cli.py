@@ -86,6 +86,20 @@ def _seed(text: str) -> int:
     return value
 
 
+def _parse_domain_sets(sets: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` domain options; VALUE is read as JSON, else kept as a string."""
+    options: dict[str, Any] = {}
+    for item in sets:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise CLIError(f"malformed --set {item!r}: expected key=value")
+        try:
+            options[key.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            options[key.strip()] = text
+    return options
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="mopg",
@@ -115,6 +129,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument(
         "--grad", action="store_true", help="also print the Jacobian DJ (and with --exact, HJ)"
+    )
+    ev.add_argument(
+        "--set",
+        dest="sets",
+        metavar="KEY=VALUE",
+        nargs="+",
+        action="extend",
+        default=[],
+        help="a domain option of gym:ENV_ID (features, centres, widths, env_kwargs, ...; "
+        "VALUE is JSON, else a string); repeatable",
     )
 
     run = sub.add_parser(
@@ -156,7 +180,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         raise CLIError(
             "--horizon applies to --episodes only (--exact is the infinite-horizon value)"
         )
-    domain = make_domain(args.domain)
+    options = _parse_domain_sets(args.sets)
+    if options and family != "gym":
+        raise CLIError(f"--set is for gym:ENV_ID domains; {args.domain} takes no options here")
+    domain = make_domain(args.domain, **options)
     out: dict[str, Any] = {"domain": args.domain}
     if family == "lqg":
         if theta.size == q:
@@ -198,6 +225,25 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             theta=theta.tolist(), setting="sampled", protocol="evaluation", returns="per-step average",
             episodes=args.episodes, horizon=horizon, seed=args.seed,
         )  # fmt: skip
+    elif family == "gym":
+        if args.exact:
+            raise CLIError(f"{args.domain} has no closed form; use --episodes N (Monte Carlo)")
+        policy = domain.policy()
+        if theta.size != policy.d:
+            raise CLIError(
+                f"--theta has {theta.size} values; {args.domain} with features "
+                f"{domain.features!r} takes {policy.d} ({domain.action_dim} action(s) x "
+                f"{domain.n_features} features, column-major; sigma = {policy.sigma} is fixed)"
+            )
+        horizon = args.horizon or domain.horizon
+        oracle = SampledOracle(domain, policy, episodes=args.episodes, horizon=horizon)
+        est = oracle(theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed))
+        domain.close()
+        out.update(
+            theta=theta.tolist(), setting="sampled",
+            returns="per-step average" if domain.averaged else f"discounted (gamma {domain.gamma})",
+            episodes=args.episodes, horizon=horizon, seed=args.seed,
+        )  # fmt: skip
     out["J"] = est.J[0].tolist()
     if est.J_se is not None:
         out["J_se"] = est.J_se[0].tolist()
@@ -233,9 +279,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     path = write_run(out_dir, output)
     s = output.summary
     loss = "n/a" if s["loss"] is None else f"{s['loss']:.6g}"
+    hv = "n/a" if s["hypervolume"] is None else f"{s['hypervolume']:.6g}"
     print(
         f"{s['domain']} {s['algorithm']} ({s['setting']}, seed {s['seed']}): "
-        f"{s['solutions']} solutions, loss {loss}, hypervolume {s['hypervolume']:.6g}, "
+        f"{s['solutions']} solutions, loss {loss}, hypervolume {hv}, "
         f"{s['iterations']} iterations, {s['samples']} samples, {s['wall_seconds']:.2f} s -> {path}"
     )
     return 0

@@ -111,9 +111,10 @@ def rollout(
     g_online = np.zeros((P, q, d)) if gpomdp else None
     alive: np.ndarray | None = None  # (P, N, 1) mask, only for domains that end episodes early
     for t in range(H):
-        a = policy.sample(theta, s, rng)
+        phi = policy.phi(s)  # once per step, shared by the sample and the score
+        a = policy.sample(theta, s, rng, phi=phi)
         if scores:
-            g, h = policy.score_and_hessian(theta, s, a, hessian=hessian)
+            g, h = policy.score_and_hessian(theta, s, a, hessian=hessian, phi=phi)
             if alive is not None:
                 g = g * alive
                 h = None if h is None else h * alive[..., None]

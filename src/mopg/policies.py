@@ -105,7 +105,7 @@ class LinearGaussianPolicy:
         if self.mean == "diagonal":
             return phi * tm[:, None, :]
         Mm = tm.reshape(-1, self.n_features, self.n_actions)  # Mm[p, j, a] = M[a, j]
-        return np.einsum("pnj,pja->pna", phi, Mm)
+        return np.matmul(phi, Mm)
 
     def variance_terms(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(v, v', v'')`` per policy and action dimension, each ``(P, m)``."""
@@ -122,9 +122,17 @@ class LinearGaussianPolicy:
         return v, dv, dv * (1.0 - 2.0 * sg)
 
     # ----------------------------------------------------------------------------- API
-    def sample(self, theta: np.ndarray, s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Actions ``a[P, N, m]`` for ``theta[P, d]`` and states ``s[P, N, ·]``."""
-        mu = self.action_mean(theta, self.phi(s))
+    def sample(
+        self,
+        theta: np.ndarray,
+        s: np.ndarray,
+        rng: np.random.Generator,
+        *,
+        phi: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Actions ``a[P, N, m]`` for ``theta[P, d]`` and states ``s[P, N, ·]``
+        (``phi``: the features ``φ(s)`` when already computed)."""
+        mu = self.action_mean(theta, self.phi(s) if phi is None else phi)
         v = self.variance_terms(theta)[0]
         return mu + np.sqrt(v)[:, None, :] * rng.standard_normal(mu.shape)
 
@@ -143,10 +151,18 @@ class LinearGaussianPolicy:
         return self.score_and_hessian(theta, s, a, hessian=True)[1]
 
     def score_and_hessian(
-        self, theta: np.ndarray, s: np.ndarray, a: np.ndarray, *, hessian: bool = True
+        self,
+        theta: np.ndarray,
+        s: np.ndarray,
+        a: np.ndarray,
+        *,
+        hessian: bool = True,
+        phi: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Score ``(P, N, d)`` and, if asked, the score Hessian ``(P, N, d, d)`` in one pass."""
-        phi = self.phi(s)
+        """Score ``(P, N, d)`` and, if asked, the score Hessian ``(P, N, d, d)`` in one pass
+        (``phi``: the features ``φ(s)`` when already computed)."""
+        if phi is None:
+            phi = self.phi(s)
         e = a - self.action_mean(theta, phi)
         v, dv, d2v = (x[:, None, :] for x in self.variance_terms(theta))
         dm = self.d_mean

@@ -160,8 +160,19 @@ class Reservoir:
         c, w = (
             (PAPER_CENTRES, PAPER_WIDTHS) if self.features == "paper" else (ALT_CENTRES, ALT_WIDTHS)
         )
-        rbf = np.exp(-np.abs(s - np.asarray(c)) / np.asarray(w))
-        return np.concatenate([np.ones((*s.shape[:-1], 1)), rbf], axis=-1)
+        # feature-major buffer: every operation runs over the contiguous batch axis (a trailing
+        # axis of length 4 makes numpy's inner loops short and slow); returned as a (..., 5) view
+        x = np.asarray(s, dtype=float)[..., 0]
+        out = np.empty((5, *x.shape))
+        out[0] = 1.0
+        rbf = out[1:]
+        shape = (4,) + (1,) * x.ndim
+        np.subtract(x, np.reshape(c, shape), out=rbf)
+        np.abs(rbf, out=rbf)
+        np.divide(rbf, np.reshape(w, shape), out=rbf)
+        np.negative(rbf, out=rbf)
+        np.exp(rbf, out=rbf)
+        return np.moveaxis(out, 0, -1)
 
     def policy(
         self,
@@ -196,19 +207,29 @@ class Reservoir:
         """The deterministic part of a step for given inflows ``eps`` (same shape as ``s``)."""
         a_lo = np.maximum(s - self.s_min_rel, 0.0)
         a_hi = s
-        rel = np.clip(a, a_lo, a_hi)
-        s_next = np.maximum(s + eps - rel, 0.0)
+        rel = np.minimum(np.maximum(a, a_lo), a_hi)  # = clip(a, a_lo, a_hi), a_lo <= a_hi
+        s_next = s + eps
+        s_next -= rel
+        np.maximum(s_next, 0.0, out=s_next)
         h = s_next / self.S
         r = np.empty((*s.shape[:-1], self.q))
-        r[..., 0] = -np.maximum(h - self.h_flo, 0.0)[..., 0]
-        r[..., 1] = -np.maximum(self.w_irr - rel, 0.0)[..., 0]
+        x = h - self.h_flo
+        np.maximum(x, 0.0, out=x)
+        np.negative(x[..., 0], out=r[..., 0])
+        x = self.w_irr - rel
+        np.maximum(x, 0.0, out=x)
+        np.negative(x[..., 0], out=r[..., 1])
         if self.q >= 3:
             power = (
                 self.eta * self.g * self.gamma_h2o * h * np.maximum(rel - self.q_mef, 0.0) / 3.6e6
             )
-            r[..., 2] = -np.maximum(self.w_hyd - power, 0.0)[..., 0]
+            x = self.w_hyd - power
+            np.maximum(x, 0.0, out=x)
+            np.negative(x[..., 0], out=r[..., 2])
         if self.q >= 4:
-            r[..., 3] = -np.maximum(rel - self.q_flo_d, 0.0)[..., 0]
+            x = rel - self.q_flo_d
+            np.maximum(x, 0.0, out=x)
+            np.negative(x[..., 0], out=r[..., 3])
         if self.penalty == "printed":
             r += -np.maximum(a - a_hi, a_lo - a)
         elif self.penalty == "hinge":

@@ -78,7 +78,7 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
     "ra": AlgorithmSpec(
         name="ra",
         description="Radial algorithm (paper Algorithm 1), SPEC §6",
-        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",)},
+        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",), "gym": ("sampled",)},
         defaults=_lazy("ra_defaults"),
         run=_lazy("run_ra"),
         evaluate=_lazy("evaluate_policies"),
@@ -86,7 +86,7 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
     "pfa": AlgorithmSpec(
         name="pfa",
         description="Pareto-following algorithm (paper Algorithm 2), SPEC §7",
-        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",)},
+        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",), "gym": ("sampled",)},
         defaults=_lazy("pfa_defaults"),
         run=_lazy("run_pfa"),
         evaluate=_lazy("evaluate_policies"),
@@ -103,6 +103,8 @@ def algorithm_spec(name: str) -> AlgorithmSpec:
 def domain_defaults(name: str) -> dict[str, Any]:
     """The domain's constructor options with their default values (its dataclass fields)."""
     dom = make_domain(name)
+    if hasattr(dom, "options"):  # gym:ENV_ID: the options as given, None = the environment's
+        return dom.options()
     hidden = ("name", "q", *getattr(dom, "config_hidden", ()))
     return {f.name: getattr(dom, f.name) for f in fields(dom) if f.name not in hidden}
 

@@ -29,6 +29,18 @@ def _lqg_theta0(q: int) -> list[float]:
     return (-0.5 * np.eye(q)).reshape(-1, order="F").tolist()
 
 
+def _is_gym(domain: Any) -> bool:
+    return str(getattr(domain, "name", "")).startswith("gym:")
+
+
+def _gym_defaults(domain: Any) -> dict[str, Any]:
+    """gym:ENV_ID: θ0 = 0 (None) on the domain's features, fixed σ; learning and evaluation
+    episodes have the domain's ``horizon`` (a domain option)."""
+    del domain
+    return {"theta0": None, "sigma": 0.1, "estimator": "gpomdp", "episodes": 100,
+            "eval_episodes": 1000}  # fmt: skip
+
+
 def _sampled_defaults(domain: Any) -> dict[str, Any]:
     if isinstance(domain, LQG):
         return {"estimator": "gpomdp", "episodes": 200, "horizon": domain.horizon}
@@ -60,6 +72,11 @@ def ra_defaults(domain: Any, setting: str) -> dict[str, Any]:
         if setting == "sampled":
             cfg.update(tol=3.0, max_iter=300, **_sampled_defaults(domain))
         return cfg
+    if _is_gym(domain):
+        return {
+            "directions": {2: 20, 3: 10}.get(q, 5), "alpha": 0.1, "tol": 0.05, "step_tol": 0.0,
+            "max_iter": 100, "normalize": True, **_gym_defaults(domain),
+        }  # fmt: skip
     return {
         "theta0": list(DAM_THETA0),
         "directions": {2: 20, 3: 10}.get(q, 5),
@@ -96,6 +113,12 @@ def pfa_defaults(domain: Any, setting: str) -> dict[str, Any]:
                 require_improvement=False, **_sampled_defaults(domain),
             )  # fmt: skip
         return cfg
+    if _is_gym(domain):
+        return {
+            "alpha_opt": 0.1, "alpha": 0.1, "alpha_corr": 0.1, "tol_opt": 0.05, "tol_corr": 0.05,
+            "unit_step": True, "normalize": True, "max_opt_iter": 200, "max_corr_iter": 10,
+            "max_points": 500, "require_improvement": False, **_gym_defaults(domain),
+        }  # fmt: skip
     return {
         "theta0": list(DAM_THETA0),
         "alpha_opt": 1.0,
@@ -129,16 +152,22 @@ def build_oracle(domain: Any, cfg: Mapping[str, Any], setting: str) -> tuple[Ora
         )
         policy = domain.policy(variance="logistic", tau=float(cfg["tau"]))
         structure = "policy"
-    else:  # pragma: no cover - gym domains are wired by the gym adapter
+    elif _is_gym(domain):
+        if setting == "exact":
+            raise ValueError(f"{domain.name} has no exact oracle; use --setting sampled")
+        learn, policy, structure = domain, domain.policy(sigma=float(cfg["sigma"])), "policy"
+    else:  # pragma: no cover
         raise ValueError(f"no oracle for domain {domain!r}")
     oracle = SampledOracle(
-        learn, policy, episodes=int(cfg["episodes"]), horizon=int(cfg["horizon"]),
+        learn, policy, episodes=int(cfg["episodes"]), horizon=int(cfg.get("horizon", learn.horizon)),
         estimator=str(cfg["estimator"]),
     )  # fmt: skip
     return oracle, structure
 
 
 def _theta0(cfg: Mapping[str, Any], oracle: Oracle) -> np.ndarray:
+    if cfg["theta0"] is None:  # gym:ENV_ID default: zeros on the domain's features
+        return np.zeros(oracle.dim)
     theta0 = np.asarray(cfg["theta0"], dtype=float)
     if theta0.shape != (oracle.dim,):
         raise ValueError(f"theta0 must have {oracle.dim} values, got {theta0.size}")
@@ -202,4 +231,14 @@ def evaluate_policies(domain: Any, cfg: Mapping[str, Any], result: Result, seed:
             )  # fmt: skip
             J[i : i + chunk] = batch.returns.mean(1)
         return J
+    if _is_gym(domain):  # fresh episodes of the learning domain, on their own random stream
+        from mopg.estimators import rollout
+
+        batch = rollout(
+            domain, domain.policy(sigma=float(cfg["sigma"])), theta,
+            episodes=int(cfg["eval_episodes"]), horizon=domain.horizon,
+            rng=np.random.default_rng([seed, 1]), scores=False,
+        )  # fmt: skip
+        domain.close()
+        return batch.returns.mean(1)
     return result.J  # pragma: no cover

@@ -52,6 +52,9 @@ def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
     else:
         out["loss"] = None
         out["igd"] = None
+    if domain.utopia is None or domain.antiutopia is None:  # a gym domain that defines none
+        out.update(hypervolume=None, hypervolume_method=None, utopia=None, antiutopia=None)
+        return out
     out["hypervolume"] = (
         metrics.hypervolume(nd, utopia=domain.utopia, antiutopia=domain.antiutopia)
         if len(nd)

@@ -1,0 +1,189 @@
+"""Reservoir (dam3) sampling throughput: mopg's batched ``rollout`` vs MO-Gymnasium one step at a time.
+
+Both paths simulate the 3-objective water reservoir (SPEC §2; MO-Gymnasium's
+``water-reservoir-v0`` with ``nO=3``, which has the same dynamics, see ``tests/test_gym.py``)
+under the same linear-Gaussian policy ``a = θᵀφ(s) + σ ξ`` with mopg's paper features
+``φ(s) = [1, exp(−|s − c_i|/w_i)]`` and fixed ``σ = 0.1`` (``Reservoir(3).policy()``):
+
+1. **mopg** — one call of ``mopg.estimators.rollout(Reservoir(3), ..., scores=True)``: all
+   ``episodes`` episodes advance together (numpy), the only Python loop is over the ``horizon``
+   steps; it also accumulates the trajectory scores ``Σ_t ∇log π`` a gradient estimate needs;
+2. **MO-Gymnasium** — the usual Gymnasium loop: ``env.reset(seed=...)`` then ``env.step`` one step
+   at a time, the action computed from the observation with the same ``φ`` and ``θ`` (no score
+   computation: this favours MO-Gymnasium);
+3. (information only) **adapter** — ``rollout`` on ``make_gym_domain("water-reservoir-v0")``,
+   i.e. MO-Gymnasium's environments in a ``MOSyncVectorEnv``, to show that a vector of Python
+   environments does not remove the per-step cost.
+
+Throughput is environment steps per second: ``episodes × horizon`` over the best wall time of
+``--mopg-repeats`` runs (path 1, cheap), or the steps of ``--gym-steps`` over the best of
+``--repeats`` runs (paths 2, 3).
+One core: ``OMP_NUM_THREADS=1`` and ``OPENBLAS_NUM_THREADS=1`` are set before numpy is imported
+(numpy runs one thread); ``--pin CPU`` also pins the process to one CPU (on a shared machine pick
+an idle one). The paths run one after the other in the same process, so the ratio does not depend
+on the machine's speed, but it does on load that changes during the run. The script prints both
+rates, their ratio (target: ≥ 1,000×) and the mean per-step-average returns of both paths with
+z-scores (independent random streams: statistical, not bit-for-bit, agreement).
+
+    python benchmarks/bench_reservoir_vs_mogym.py [--episodes 1000] [--horizon 100]
+        [--gym-steps 20000] [--repeats 3] [--mopg-repeats 20] [--seed 0] [--no-adapter]
+        [--pin CPU]
+
+Needs MO-Gymnasium (``pip install 'mopg[gym]'``).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["OMP_NUM_THREADS"] = "1"
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+os.environ["MKL_NUM_THREADS"] = "1"
+
+import argparse
+import platform
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from mopg.domains.reservoir import Reservoir
+from mopg.estimators import rollout
+
+THETA = np.array([50.0, -40.0, -10.0, 30.0, 80.0])  # a release that grows with the storage
+SIGMA = 0.1
+
+
+def pin_one_core(cpu: int | None) -> str:
+    if cpu is None:
+        return "single-threaded BLAS, not pinned (--pin CPU pins the process)"
+    if not hasattr(os, "sched_setaffinity"):
+        return "not pinned (no sched_setaffinity on this OS)"
+    os.sched_setaffinity(0, {cpu})
+    return f"pinned to CPU {cpu}"
+
+
+def run_mopg(episodes: int, horizon: int, seed: int) -> tuple[float, np.ndarray]:
+    dom = Reservoir(3, horizon=horizon)
+    policy = dom.policy(sigma=SIGMA)
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    batch = rollout(
+        dom, policy, THETA[None], episodes=episodes, horizon=horizon, rng=rng, scores=True
+    )
+    return time.perf_counter() - t0, batch.returns[0]
+
+
+def run_mogym(steps: int, horizon: int, seed: int) -> tuple[float, np.ndarray, int]:
+    import mo_gymnasium as mo_gym
+
+    with warnings.catch_warnings():  # DamEnv's float64 reward bounds in a float32 Box
+        warnings.simplefilter("ignore", UserWarning)
+        env = mo_gym.make("water-reservoir-v0", nO=3, time_limit=horizon)
+    phi = Reservoir(3).phi
+    rng = np.random.default_rng(seed)
+    episodes = max(1, steps // horizon)
+    returns = np.zeros((episodes, 3))
+    t0 = time.perf_counter()
+    for n in range(episodes):
+        obs, _ = env.reset(seed=int(rng.integers(2**31 - 1)))
+        for _ in range(horizon):
+            a = float(phi(np.asarray(obs, dtype=float)) @ THETA) + SIGMA * rng.standard_normal()
+            obs, r, _, _, _ = env.step(np.array([a]))
+            returns[n] += r
+    wall = time.perf_counter() - t0
+    env.close()
+    return wall, returns / horizon, episodes * horizon
+
+
+def run_adapter(steps: int, horizon: int, seed: int) -> tuple[float, int]:
+    from mopg.domains.gym import make_gym_domain
+    from mopg.domains.reservoir import PAPER_CENTRES, PAPER_WIDTHS
+
+    dom = make_gym_domain(
+        "water-reservoir-v0", env_kwargs={"nO": 3}, horizon=horizon, features="rbf",
+        centres=list(PAPER_CENTRES), widths=list(PAPER_WIDTHS),
+    )  # fmt: skip
+    episodes = max(1, steps // horizon)
+    rng = np.random.default_rng(seed)
+    dom.reset(episodes, rng)  # build the vector env outside the timing
+    t0 = time.perf_counter()
+    rollout(
+        dom, dom.policy(sigma=SIGMA), THETA[None], episodes=episodes, horizon=horizon, rng=rng,
+        scores=True,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    dom.close()
+    return wall, episodes * horizon
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--episodes", type=int, default=1000, help="mopg episodes (default 1000)")
+    ap.add_argument("--horizon", type=int, default=100, help="steps per episode (default 100)")
+    ap.add_argument(
+        "--gym-steps", type=int, default=20000, help="MO-Gymnasium steps timed (default 20000)"
+    )
+    ap.add_argument(
+        "--repeats", type=int, default=3, help="MO-Gymnasium paths: best of R runs (default 3)"
+    )
+    ap.add_argument(
+        "--mopg-repeats", type=int, default=20, help="mopg path: best of R runs (default 20)"
+    )
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-adapter", action="store_true", help="skip the adapter measurement")
+    ap.add_argument("--pin", type=int, metavar="CPU", help="pin the process to this CPU")
+    args = ap.parse_args(argv)
+    try:
+        import mo_gymnasium
+    except ImportError:
+        print("this benchmark needs MO-Gymnasium: pip install 'mopg[gym]'", file=sys.stderr)
+        return 2
+
+    pinned = pin_one_core(args.pin)
+    H = args.horizon
+    print(
+        f"dam3, linear-Gaussian policy on the paper features, sigma={SIGMA}, horizon {H}; "
+        f"python {platform.python_version()}, numpy {np.__version__}, "
+        f"mo-gymnasium {mo_gymnasium.__version__}; {pinned}"
+    )
+    run_mopg(min(args.episodes, 10), H, args.seed)  # warm-up
+    t_mopg, R_mopg = min(
+        (run_mopg(args.episodes, H, args.seed + i) for i in range(args.mopg_repeats)),
+        key=lambda x: x[0],
+    )
+    t_gym, R_gym, gym_steps = min(
+        (run_mogym(args.gym_steps, H, args.seed + 100 + i) for i in range(args.repeats)),
+        key=lambda x: x[0],
+    )
+    rate_mopg = args.episodes * H / t_mopg
+    rate_gym = gym_steps / t_gym
+    rows = [
+        (f"mopg rollout ({args.episodes} episodes batched, scores)", args.episodes * H, t_mopg),
+        ("MO-Gymnasium water-reservoir-v0, one step at a time", gym_steps, t_gym),
+    ]
+    if not args.no_adapter:
+        t_ad, ad_steps = min(
+            (run_adapter(args.gym_steps, H, args.seed + 200 + i) for i in range(args.repeats)),
+            key=lambda x: x[0],
+        )
+        rows.append(("mopg rollout on the gym adapter (MOSyncVectorEnv)", ad_steps, t_ad))
+    print(f"\n{'path':58s} {'steps':>9s} {'best s':>9s} {'steps/s':>12s}")
+    for label, steps, t in rows:
+        print(f"{label:58s} {steps:9d} {t:9.4f} {steps / t:12.4g}")
+    ratio = rate_mopg / rate_gym
+    verdict = "meets" if ratio >= 1000 else "misses"
+    print(f"\nratio mopg / MO-Gymnasium: {ratio:,.0f}x ({verdict} the 1,000x target)")
+
+    se = np.sqrt(R_mopg.var(0, ddof=1) / len(R_mopg) + R_gym.var(0, ddof=1) / len(R_gym))
+    z = (R_mopg.mean(0) - R_gym.mean(0)) / np.maximum(se, 1e-12)
+    print("\nmean per-step-average returns (flooding, irrigation, hydropower):")
+    print(f"  mopg          {np.array2string(R_mopg.mean(0), precision=4)}")
+    print(f"  MO-Gymnasium  {np.array2string(R_gym.mean(0), precision=4)}")
+    print(f"  z             {np.array2string(z, precision=2)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

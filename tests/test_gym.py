@@ -1,0 +1,377 @@
+"""The reservoir against its slow twin and MO-Gymnasium's ``water-reservoir-v0``; the gym adapter.
+
+* Exactness (no MO-Gymnasium needed): the batched ``Reservoir.transition`` / ``step`` equal the
+  per-element pure-Python reference of ``tests/_reference_reservoir.py`` bit for bit on the same
+  inflow draws, for q = 2, 3, 4, every penalty variant, raw and normalised rewards.
+* Distribution (skipped only where ``mo_gymnasium`` is not importable): mopg's ``Reservoir`` and
+  MO-Gymnasium's ``DamEnv`` run the same fixed policies with independent seeds; per-objective mean
+  per-step-average returns must agree within 4 combined standard errors and the per-episode
+  return distributions must pass a two-sample KS test (p > 1e-3) at the fixed seeds.
+
+Mapping (mo_gymnasium 1.3.2, ``mo_gymnasium/envs/water_reservoir/dam_env.py``). The constants
+(``S = 1``, ``W_IRR = 50``, ``H_FLO_U = 50``, ``S_MIN_REL = 100``, inflow ``N(40, 10²)``,
+``Q_MEF = 0``, ``GAMMA_H2O = 1000``, ``W_HYD = 4.36``, ``Q_FLO_D = 30``, ``ETA = 1``, ``G = 9.81``),
+the release bounds ``[max(s − 100, 0), s]``, the transition ``s' = max(s + ε − ã, 0)`` and the four
+objectives (the hydropower term uses ``h' = s'/S``, as mopg does) are the same, so
+
+* ``DamEnv(nO=q, penalize=False, normalized_action=False)`` (the default), returns averaged over
+  the steps, ≡ ``Reservoir(q, protocol="evaluation")``: both start uniformly on the same ten
+  storages (MO-Gymnasium stores them as float32);
+* ``DamEnv(nO=q, penalize=True)`` ≡ ``Reservoir(q, protocol="learning", penalty="hinge")``
+  (``−|ã − a|`` added to every objective) **except the start**: MO-Gymnasium draws
+  ``s0 ~ integers(0, 160)`` (0, 1, …, 159), mopg ``U(0, 160)``; the test gives mopg's simulator
+  MO-Gymnasium's integer start to compare the dynamics.
+
+No counterpart: mopg's ``penalty="printed"`` and ``normalise=True`` (MO-Gymnasium has neither),
+MO-Gymnasium's ``normalized_action=True`` (a release fraction mapped linearly onto the bounds
+without clipping). MO-Gymnasium keeps the state in float32 (mopg float64: differences ~1e-6,
+far below the tolerances). Its utopia / antiutopia differ from mopg's SPEC §2 values in the 3rd
+utopia entry (−0.0001 vs −0.001) and the 4th objective's (−9 / −12 vs −0.5 / −40); these are
+metadata, not dynamics, and are not compared.
+"""
+
+from __future__ import annotations
+
+import pickle
+import sys
+import warnings
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from _reference_reservoir import reference_step, reference_trajectories, reference_transition
+from mopg.domains.reservoir import PAPER_CENTRES, PAPER_WIDTHS, Reservoir
+from mopg.estimators import rollout
+
+SIGMA = 0.1
+LINEAR = np.array([50.0, -40.0, -10.0, 30.0, 80.0])  # release grows with the storage
+
+
+def _variants():
+    for q in (2, 3, 4):
+        yield Reservoir(q)
+        for penalty in ("none", "printed", "hinge"):
+            for normalise in (False, True):
+                yield Reservoir(q).learning(penalty=penalty, normalise=normalise)
+
+
+VARIANTS = list(_variants())
+IDS = [f"q{d.q}-{d.protocol}-{d.penalty}-{'norm' if d.normalise else 'raw'}" for d in VARIANTS]
+
+
+def _states_actions(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Storages incl. 0 and > 100 (a_lo > 0); releases below, inside and above the bounds."""
+    s = np.concatenate([[0.0, 0.0, 100.0, 150.0, 30.0], rng.uniform(0.0, 220.0, n - 5)])
+    a = np.concatenate([[-5.0, 10.0, 20.0, 200.0, 30.0], rng.normal(50.0, 60.0, n - 5)])
+    return s[:, None], a[:, None]
+
+
+# ----------------------------------------------------------------------------- exactness
+@pytest.mark.parametrize("dom", VARIANTS, ids=IDS)
+def test_transition_equals_reference_exactly(dom):
+    rng = np.random.default_rng(20240611)
+    s, a = _states_actions(rng, 400)
+    eps = rng.normal(40.0, 30.0, size=s.shape)  # wide, so that s' = 0 (empty reservoir) occurs
+    s_next, r = dom.transition(s, a, eps)
+    ref = [reference_transition(dom, s[i, 0], a[i, 0], eps[i, 0]) for i in range(len(s))]
+    assert np.array_equal(s_next[:, 0], [x[0] for x in ref])
+    assert np.array_equal(r, np.array([x[1] for x in ref]))
+    assert r.shape == (len(s), dom.q)
+
+
+@pytest.mark.parametrize("dom", VARIANTS, ids=IDS)
+def test_step_equals_reference_for_the_same_draws(dom):
+    s, a = _states_actions(np.random.default_rng(7), 300)
+    s1, r1 = dom.step(s, a, np.random.default_rng(11))
+    s2, r2 = reference_step(dom, s, a, np.random.default_rng(11))  # one scalar draw per element
+    assert np.array_equal(s1, s2)
+    assert np.array_equal(r1, r2)
+
+
+@pytest.mark.parametrize("q", [2, 3, 4])
+@pytest.mark.parametrize("penalty", ["none", "printed", "hinge"])
+def test_trajectories_equal_reference_exactly(q, penalty):
+    dom = Reservoir(q).learning(penalty=penalty, normalise=penalty != "none", horizon=30)
+    rng = np.random.default_rng(3)
+    n, H = 64, 30
+    s0 = dom.reset(n, rng)
+    actions = rng.normal(45.0, 40.0, size=(H, n))
+    inflows = rng.normal(dom.inflow_mean, dom.inflow_std, size=(H, n))
+    states_ref, rewards_ref = reference_trajectories(dom, s0[:, 0], actions, inflows)
+    s = s0
+    for t in range(H):
+        s, r = dom.transition(s, actions[t][:, None], inflows[t][:, None])
+        assert np.array_equal(s[:, 0], states_ref[t + 1])
+        assert np.array_equal(r, rewards_ref[t])
+
+
+# ----------------------------------------------------------------------------- MO-Gymnasium
+@pytest.fixture(scope="module")
+def mo_gym():
+    return pytest.importorskip("mo_gymnasium")
+
+
+class _IntegerStart:
+    """mopg's reservoir with MO-Gymnasium's ``penalize=True`` start ``s0 ~ integers(0, 160)``."""
+
+    def __init__(self, base: Reservoir):
+        self.base = base
+
+    def __getattr__(self, key):
+        return getattr(self.base, key)
+
+    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return rng.integers(0, 160, size=(n, 1)).astype(float)
+
+
+def mogym_returns(
+    mo_gym, theta: np.ndarray, *, q: int, penalize: bool, episodes: int, horizon: int, seed: int
+) -> np.ndarray:
+    """Per-episode per-step-average returns ``(episodes, q)`` of ``water-reservoir-v0``, stepped
+    one environment step at a time with ``a = θᵀφ(s) + σ ξ`` (mopg's paper features ``φ``)."""
+    with warnings.catch_warnings():  # DamEnv's float64 reward bounds in a float32 Box
+        warnings.simplefilter("ignore", UserWarning)
+        env = mo_gym.make("water-reservoir-v0", nO=q, penalize=penalize, time_limit=horizon)
+    phi = Reservoir(q).phi
+    rng = np.random.default_rng(seed)
+    out = np.zeros((episodes, q))
+    for n in range(episodes):
+        obs, _ = env.reset(seed=int(rng.integers(2**31 - 1)))
+        for _ in range(horizon):
+            a = float(phi(np.asarray(obs, dtype=float)) @ theta) + SIGMA * rng.standard_normal()
+            obs, r, _, _, _ = env.step(np.array([a]))
+            out[n] += r
+    env.close()
+    return out / horizon
+
+
+def mopg_returns(dom, theta: np.ndarray, *, episodes: int, seed: int) -> np.ndarray:
+    batch = rollout(
+        dom, Reservoir(dom.q).policy(sigma=SIGMA), theta[None], episodes=episodes,
+        horizon=dom.horizon, rng=np.random.default_rng(seed), scores=False,
+    )  # fmt: skip
+    return batch.returns[0]
+
+
+def assert_same_distribution(R_gym: np.ndarray, R_mopg: np.ndarray, label: str) -> None:
+    se = np.sqrt(R_gym.var(0, ddof=1) / len(R_gym) + R_mopg.var(0, ddof=1) / len(R_mopg))
+    diff = R_gym.mean(0) - R_mopg.mean(0)
+    # 4 combined standard errors; 1e-4 absolute covers MO-Gymnasium's float32 state
+    assert np.all(np.abs(diff) <= 4.0 * se + 1e-4), (
+        f"{label}: mean returns differ, MO-Gym {R_gym.mean(0)}, mopg {R_mopg.mean(0)}, "
+        f"z = {diff / np.maximum(se, 1e-12)}"
+    )
+    for i in range(R_gym.shape[1]):
+        if np.ptp(R_gym[:, i]) == 0 and np.ptp(R_mopg[:, i]) == 0:
+            assert R_gym[0, i] == pytest.approx(R_mopg[0, i], abs=1e-4)
+            continue
+        p = stats.ks_2samp(R_gym[:, i], R_mopg[:, i]).pvalue
+        assert p > 1e-3, f"{label}: objective {i + 1} return distributions differ (KS p = {p:.2g})"
+
+
+EVAL_POLICIES = {
+    "const30": np.array([30.0, 0, 0, 0, 0]),
+    "const50": np.array([50.0, 0, 0, 0, 0]),
+    "const80": np.array([80.0, 0, 0, 0, 0]),
+    "linear": LINEAR,
+}
+H_DIST, N_GYM, N_MOPG = 20, 600, 4000
+
+
+@pytest.mark.parametrize("label", list(EVAL_POLICIES))
+def test_reservoir_matches_mogym_evaluation(mo_gym, label):
+    theta = EVAL_POLICIES[label]
+    R_gym = mogym_returns(
+        mo_gym, theta, q=4, penalize=False, episodes=N_GYM, horizon=H_DIST, seed=101
+    )
+    R_mopg = mopg_returns(Reservoir(4, horizon=H_DIST), theta, episodes=N_MOPG, seed=202)
+    assert_same_distribution(R_gym, R_mopg, f"evaluation/{label}")
+
+
+@pytest.mark.parametrize("label", ["const120", "linear"])
+def test_reservoir_hinge_penalty_matches_mogym_penalize(mo_gym, label):
+    theta = {"const120": np.array([120.0, 0, 0, 0, 0]), "linear": LINEAR}[label]
+    R_gym = mogym_returns(
+        mo_gym, theta, q=4, penalize=True, episodes=N_GYM, horizon=H_DIST, seed=303
+    )
+    dom = _IntegerStart(Reservoir(4).learning(penalty="hinge", horizon=H_DIST))
+    R_mopg = mopg_returns(dom, theta, episodes=N_MOPG, seed=404)
+    assert_same_distribution(R_gym, R_mopg, f"penalize/{label}")
+
+
+# ----------------------------------------------------------------------------- the adapter
+@pytest.fixture(scope="module")
+def dam_gym(mo_gym):
+    from mopg.domains.gym import make_gym_domain
+
+    dom = make_gym_domain(
+        "gym:water-reservoir-v0", env_kwargs={"nO": 3}, features="rbf",
+        centres=list(PAPER_CENTRES), widths=list(PAPER_WIDTHS),
+    )  # fmt: skip
+    yield dom
+    dom.close()
+
+
+def test_gym_domain_metadata(dam_gym):
+    assert dam_gym.name == "gym:water-reservoir-v0"
+    assert (dam_gym.n_obj, dam_gym.state_dim, dam_gym.action_dim) == (3, 1, 1)
+    assert dam_gym.horizon == 100 and dam_gym.averaged and dam_gym.discount == 1.0
+    assert dam_gym.utopia == (-0.5, -9.0, -0.0001)  # the environment's own points
+    assert dam_gym.antiutopia == (-65.0, -12.0, -0.7)
+    s = np.linspace(0.0, 200.0, 9)[:, None]
+    assert np.array_equal(dam_gym.phi(s), Reservoir(3).phi(s))  # SPEC §3's features, exactly
+
+
+def test_gym_rollout_shapes_and_reproducibility(dam_gym):
+    from mopg.domains.gym import gym_policy
+
+    policy = gym_policy(dam_gym, sigma=SIGMA)
+    theta = np.stack([LINEAR, EVAL_POLICIES["const50"]])
+
+    def run(seed):
+        return rollout(dam_gym, policy, theta, episodes=6, horizon=12,
+                       rng=np.random.default_rng(seed), per_step=True, hessian=True)  # fmt: skip
+
+    a, b, c = run(5), run(5), run(6)
+    assert a.returns.shape == (2, 6, 3) and a.score_sum.shape == (2, 6, 5)
+    assert np.all(np.isfinite(a.returns)) and np.all(a.returns <= 0)
+    for x, y in [(a.returns, b.returns), (a.score_sum, b.score_sum), (a.hess_sum, b.hess_sum)]:
+        assert np.array_equal(x, y)
+    assert not np.array_equal(a.returns, c.returns)
+
+
+def test_gym_adapter_matches_reservoir_in_distribution(dam_gym):
+    policy = dam_gym.policy(sigma=SIGMA)
+    R_gym = rollout(dam_gym, policy, LINEAR[None], episodes=600, horizon=H_DIST,
+                    rng=np.random.default_rng(8), scores=False).returns[0]  # fmt: skip
+    R_mopg = mopg_returns(Reservoir(3, horizon=H_DIST), LINEAR, episodes=N_MOPG, seed=9)
+    assert_same_distribution(R_gym, R_mopg, "adapter/linear")
+
+
+def test_gym_done_stops_counting(mo_gym):
+    """An episode that ends (the env's time limit) contributes nothing after its last step."""
+    from mopg.domains.gym import make_gym_domain
+
+    theta = LINEAR[None]
+    out = {}
+    for limit in (5, 10):
+        dom = make_gym_domain(
+            "water-reservoir-v0", env_kwargs={"time_limit": limit}, features="rbf",
+            centres=list(PAPER_CENTRES), widths=list(PAPER_WIDTHS),
+        )  # fmt: skip
+        out[limit] = rollout(dom, dom.policy(), theta, episodes=4, horizon=10,
+                             rng=np.random.default_rng(1), per_step=True)  # fmt: skip
+        dom.close()
+    short, full = out[5], out[10]
+    assert np.allclose(short.returns, full.step_rewards[:, :, :5].sum(2), rtol=0, atol=1e-12)
+    assert np.array_equal(short.step_rewards[:, :, 5:], np.zeros_like(short.step_rewards[:, :, 5:]))
+    assert np.allclose(short.score_sum, full.cum_score[:, :, 4], rtol=0, atol=1e-12)
+
+
+def test_gym_mountaincar_continuous(mo_gym):
+    from mopg.domains.gym import make_gym_domain
+
+    dom = make_gym_domain(
+        "mo-mountaincarcontinuous-v0", horizon=40, averaged=False, gamma=0.99, features="rbf",
+        centres=[[-0.9, 0.0], [-0.3, 0.0], [0.3, 0.0]], widths=0.5,
+    )  # fmt: skip
+    assert (dom.n_obj, dom.state_dim, dom.action_dim, dom.n_features) == (2, 2, 1, 4)
+    weight = sum(0.99**t for t in range(40))
+    assert np.allclose(dom.utopia, (0.0, 0.0)) and np.allclose(dom.antiutopia, (-weight, -weight))
+    policy = dom.policy(sigma=0.5)
+    theta = np.array([[0.0, 0.5, 0.0, -0.5], [0.1, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    a = rollout(dom, policy, theta, episodes=3, horizon=40, rng=np.random.default_rng(2))
+    b = rollout(dom, policy, theta, episodes=3, horizon=40, rng=np.random.default_rng(2))
+    assert a.returns.shape == (3, 3, 2) and a.score_sum.shape == (3, 3, 4)
+    assert np.array_equal(a.returns, b.returns) and np.array_equal(a.score_sum, b.score_sum)
+    dom.close()
+
+
+def test_gym_options_rebuild_and_reresolve(mo_gym):
+    from mopg.domains.gym import make_gym_domain
+
+    dom = make_gym_domain("water-reservoir-v0")
+    opts = dom.options()
+    assert opts["utopia"] is None and opts["horizon"] is None  # "the environment's"
+    assert dom.utopia == (-0.5, -9.0) and dom.horizon == 100  # resolved
+    again = make_gym_domain(dom.name, env_id=dom.env_id, **opts)  # what a config round trip does
+    assert (again.utopia, again.antiutopia, again.horizon) == (dom.utopia, dom.antiutopia, 100)
+    three = make_gym_domain(dom.name, **{**opts, "env_kwargs": {"nO": 3}})
+    assert three.n_obj == 3 and three.utopia == (-0.5, -9.0, -0.0001)
+    summed = make_gym_domain(dom.name, **{**opts, "averaged": False, "horizon": 10})
+    assert summed.utopia == (-5.0, -90.0)  # per-step points x sum of the step weights
+
+
+def test_gym_domain_pickles(dam_gym):
+    theta = LINEAR[None]
+    rollout(dam_gym, dam_gym.policy(), theta, episodes=2, horizon=3, rng=np.random.default_rng(0))
+    clone = pickle.loads(pickle.dumps(dam_gym))
+    a = rollout(clone, clone.policy(), theta, episodes=2, horizon=3, rng=np.random.default_rng(0))
+    b = rollout(dam_gym, dam_gym.policy(), theta, episodes=2, horizon=3,
+                rng=np.random.default_rng(0))  # fmt: skip
+    assert np.array_equal(a.returns, b.returns)
+    clone.close()
+
+
+# ----------------------------------------------------------------------------- errors
+def _one_line_error(excinfo) -> str:
+    msg = str(excinfo.value)
+    assert "\n" not in msg
+    return msg
+
+
+def test_unknown_env_id_lists_close_matches(mo_gym):
+    from mopg.domains.gym import make_gym_domain
+
+    with pytest.raises(ValueError) as excinfo:
+        make_gym_domain("gym:water-reservior-v0")
+    msg = _one_line_error(excinfo)
+    assert "unknown" in msg and "water-reservoir-v0" in msg
+
+
+def test_discrete_action_env_is_refused(mo_gym):
+    from mopg.domains.gym import make_gym_domain
+
+    with pytest.raises(ValueError) as excinfo:
+        make_gym_domain("deep-sea-treasure-v0")
+    msg = _one_line_error(excinfo)
+    assert "Discrete(4)" in msg and "continuous Box" in msg
+
+
+def test_single_objective_env_is_refused(mo_gym):
+    from mopg.domains.gym import make_gym_domain
+
+    with pytest.raises(ValueError, match="not a multi-objective") as excinfo:
+        make_gym_domain("Pendulum-v1")
+    _one_line_error(excinfo)
+
+
+@pytest.mark.parametrize(
+    ("options", "needle"),
+    [
+        ({"horizn": 10}, "unknown option horizn"),
+        ({"features": "poly"}, "unknown gym features"),
+        ({"features": "rbf"}, "needs centres"),
+        ({"features": "rbf", "centres": [[0.0, 1.0]], "widths": 1.0}, "shape (k, 1)"),
+        ({"utopia": [0.0]}, "utopia must be 2"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"env_kwargs": {"bogus": 1}}, "bad env_kwargs"),
+    ],
+)
+def test_bad_options_are_one_line_errors(mo_gym, options, needle):
+    from mopg.domains.gym import make_gym_domain
+
+    with pytest.raises(ValueError) as excinfo:
+        make_gym_domain("water-reservoir-v0", **options)
+    assert needle in _one_line_error(excinfo)
+
+
+def test_missing_extra_names_the_install(monkeypatch):
+    from mopg.domains.gym import MissingExtraError, make_gym_domain
+
+    monkeypatch.setitem(sys.modules, "mo_gymnasium", None)  # `import mo_gymnasium` now fails
+    with pytest.raises(MissingExtraError) as excinfo:
+        make_gym_domain("water-reservoir-v0")
+    assert isinstance(excinfo.value, ImportError) and isinstance(excinfo.value, ValueError)
+    assert "pip install 'mopg[gym]'" in _one_line_error(excinfo)
