@@ -167,7 +167,44 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--show-config", action="store_true", help="print the full configuration and exit"
     )
+    rep = sub.add_parser(
+        "reproduce",
+        help="reproduce a table of the paper (mean ± std over seeds beside the paper's values)",
+        description="Run every cell of a paper table (each seed a separate, cached run under "
+        "DIR/cache, so an interrupted reproduction resumes) and print it as markdown; also "
+        "written to DIR/TABLE.md and DIR/TABLE.json.",
+    )
+    rep.add_argument("table", metavar="TABLE", help="table1 (LQG) or table2 (reservoir)")
+    rep.add_argument("--workers", type=_positive_int("--workers"), default=os.cpu_count() or 1,
+                     help="parallel runs (default: the number of CPUs)")  # fmt: skip
+    rep.add_argument("--seeds", type=_positive_int("--seeds"),
+                     help="seeds per sampled cell (default: the paper's 10)")  # fmt: skip
+    rep.add_argument("--out", metavar="DIR", default="runs", help="output directory (default runs)")
+    rep.add_argument("--only", nargs="+", default=[], metavar="TEXT",
+                     help="only the cells whose label contains TEXT (e.g. 'RA ex.')")  # fmt: skip
+    rep.add_argument("--backend", choices=("local", "ray"), default="local",
+                     help="local processes (default) or Ray; the numbers do not depend on it")  # fmt: skip
     return parser
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from mopg.experiments.tables import reproduce
+
+    def progress(summary: dict[str, Any]) -> None:
+        loss = "n/a" if summary["loss"] is None else f"{summary['loss']:.4e}"
+        print(
+            f"  done {summary['domain']} {summary['algorithm']} {summary['setting']} "
+            f"seed {summary['seed']}: loss {loss}, {summary['wall_seconds']:.1f} s",
+            file=sys.stderr,
+        )
+
+    print(
+        reproduce(
+            args.table, out_dir=args.out, workers=args.workers, seeds=args.seeds,
+            only=args.only, backend=args.backend, progress=progress,
+        )
+    )  # fmt: skip
+    return 0
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -296,6 +333,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(_join_value_options(argv))
         if args.command == "evaluate":
             return _cmd_evaluate(args)
+        if args.command == "reproduce":
+            return _cmd_reproduce(args)
         return _cmd_run(args)
     except BrokenPipeError:  # e.g. `mopg run ... --show-config | head`
         sys.stdout = open(os.devnull, "w")
