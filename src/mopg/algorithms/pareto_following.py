@@ -125,6 +125,8 @@ def pareto_following(
         generations += 1
         grad_norm = np.linalg.norm(front_DJ, axis=-1)  # (n, q)
         optimal = grad_norm[np.arange(len(front_i)), front_i] < tol_opt
+        if generations == 1:
+            optimal[:] = True  # the end of phase 1 is the optimum of objective 1 by construction
         start = front_i + optimal
         parent, objective = [], []
         for n_idx in range(len(front_i)):

@@ -67,6 +67,20 @@ def _lazy(name: str) -> Callable[..., Any]:
     return call
 
 
+def _sdp_defaults(domain: Any, setting: str) -> dict[str, Any]:
+    from mopg.algorithms import sdp
+
+    del setting
+    return {k: v for k, v in sdp.defaults(domain.q).items() if k != "seed"}  # the run's seed
+
+
+def _sdp_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> Result:
+    from mopg.algorithms.sdp import sdp_front
+
+    del setting
+    return sdp_front(domain, **cfg, seed=seed)
+
+
 ALGORITHMS: dict[str, AlgorithmSpec] = {
     "ws": AlgorithmSpec(
         name="ws",
@@ -74,6 +88,13 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         settings={"lqg": ("exact",)},
         defaults=_ws_defaults,
         run=_ws_run,
+    ),
+    "sdp": AlgorithmSpec(
+        name="sdp",
+        description="stochastic dynamic programming reference front of the reservoir, SPEC §10",
+        settings={"dam": ("exact",)},
+        defaults=_sdp_defaults,
+        run=_sdp_run,
     ),
     "ra": AlgorithmSpec(
         name="ra",

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from mopg import __version__, metrics
-from mopg.domains import domain_family, make_domain
+from mopg.domains import LQG, Reservoir, make_domain
 from mopg.experiments.configs import algorithm_spec
 from mopg.io import front_csv, to_json, write_files_atomically
 from mopg.results import Result
@@ -31,12 +31,15 @@ def build_domain(config: dict[str, Any]) -> Any:
 
 def reference_front(domain: Any) -> tuple[np.ndarray, np.ndarray] | None:
     """``(weights, J)`` of the domain's reference front, or ``None`` when none is known."""
-    family, _ = domain_family(domain.name)
-    if family == "lqg":
+    if isinstance(domain, LQG):
         from mopg.algorithms.weighted_sum import reference_front as lqg_reference
 
         return lqg_reference(domain)
-    return None  # pragma: no cover
+    if isinstance(domain, Reservoir):
+        from mopg.algorithms.sdp import reference_front as sdp_reference
+
+        return sdp_reference(domain)
+    return None
 
 
 def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
