@@ -49,7 +49,7 @@ def _sampled_defaults(domain: Any) -> dict[str, Any]:
         "estimator": "gpomdp",
         "episodes": 1000,
         "horizon": 10,
-        "penalty": "printed",
+        "penalty": "hinge",
         "normalise": True,
         "tau": 50.0,
         "eval_episodes": 10_000,
@@ -109,9 +109,10 @@ def pfa_defaults(domain: Any, setting: str) -> dict[str, Any]:
         }
         if setting == "sampled":
             cfg.update(
-                tol_opt=3.0, tol_corr=3.0, max_corr_iter=20, max_points=2_000,
+                tol_opt=3.0, tol_corr=5.0, max_corr_iter=5, max_points=400 if q == 2 else 3_000,
                 require_improvement=False, **_sampled_defaults(domain),
             )  # fmt: skip
+            cfg["episodes"] = 400
         return cfg
     if _is_gym(domain):
         return {
@@ -122,16 +123,16 @@ def pfa_defaults(domain: Any, setting: str) -> dict[str, Any]:
     return {
         "theta0": list(DAM_THETA0),
         "alpha_opt": 1.0,
-        "alpha": 1.0,
+        "alpha": 2.0,
         "alpha_corr": 1.0,
-        "tol_opt": 0.05,
+        "tol_opt": 0.01,
         "tol_corr": 0.05,
         "unit_step": True,
         "normalize": True,
         "require_improvement": False,
         "max_opt_iter": 200,
         "max_corr_iter": 10,
-        "max_points": 500,
+        "max_points": 100 if q == 2 else 1_000,
         **_sampled_defaults(domain),
     }
 
