@@ -110,9 +110,9 @@ class LinearGaussianPolicy:
     def variance_terms(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(v, v', v'')`` per policy and action dimension, each ``(P, m)``."""
         P, m = theta.shape[0], self.n_actions
-        if self.variance == "fixed":
-            v = np.full((P, m), self.sigma**2)
-            return v, np.zeros((P, m)), np.zeros((P, m))
+        if self.variance == "fixed":  # read-only broadcasts: no allocation on the hot path
+            zero = np.broadcast_to(0.0, (P, m))
+            return np.broadcast_to(self.sigma**2, (P, m)), zero, zero
         w = theta[:, self.d_mean :]
         if self.variance == "sigma":
             return w * w, 2.0 * w, np.full((P, m), 2.0)
