@@ -71,6 +71,10 @@ def ra_defaults(domain: Any, setting: str) -> dict[str, Any]:
         }
         if setting == "sampled":
             cfg.update(tol=3.0, max_iter=300, **_sampled_defaults(domain))
+            if q >= 3:
+                # the sampled Pareto-direction norm at the front is ~16-25 (noise) with 100-200
+                # episodes, far above any useful tol: run a fixed budget of 25 steps per chain
+                cfg.update(tol=0.0, max_iter=25, episodes=100)
         return cfg
     if _is_gym(domain):
         return {
@@ -109,10 +113,10 @@ def pfa_defaults(domain: Any, setting: str) -> dict[str, Any]:
         }
         if setting == "sampled":
             cfg.update(
-                tol_opt=3.0, tol_corr=5.0, max_corr_iter=5, max_points=400 if q == 2 else 3_000,
+                tol_opt=3.0, tol_corr=5.0, max_corr_iter=5, max_points=400 if q == 2 else 1_000,
                 require_improvement=False, **_sampled_defaults(domain),
             )  # fmt: skip
-            cfg["episodes"] = 400
+            cfg["episodes"] = 400 if q == 2 else 200
         return cfg
     if _is_gym(domain):
         return {
