@@ -20,7 +20,7 @@ from mopg import __version__
 
 #: Options whose value may start with '-' (negative numbers): ``--theta -0.5,-0.5`` is rewritten
 #: to ``--theta=-0.5,-0.5`` before argparse sees it.
-_VALUE_OPTIONS = ("--theta",)
+_VALUE_OPTIONS = ("--theta", "--t")
 
 
 class CLIError(Exception):
@@ -167,6 +167,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--show-config", action="store_true", help="print the full configuration and exit"
     )
+    qry = sub.add_parser(
+        "query",
+        help="policy parameters and returns of a saved PMGA front at any t",
+        description="Reload the continuous front of a PMGA run directory and print one JSON "
+        "object with the policy parameters theta and the returns J at each requested t "
+        "(exact on the LQG; the evaluation protocol by simulation on the reservoir).",
+    )
+    qry.add_argument("run_dir", metavar="DIR", help="a directory written by 'mopg run ... pmga'")
+    qry.add_argument("--t", dest="ts", action="append", required=True, metavar="T",
+                     help="a point of the generative space: t for 2 objectives, t1,t2 for 3; "
+                     "repeatable")  # fmt: skip
+    qry.add_argument("--episodes", type=_positive_int("--episodes"), default=10_000,
+                     help="evaluation episodes on sampled domains (default 10000)")  # fmt: skip
     rep = sub.add_parser(
         "reproduce",
         help="reproduce a table of the paper (mean ± std over seeds beside the paper's values)",
@@ -204,6 +217,23 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             only=args.only, backend=args.backend, progress=progress,
         )
     )  # fmt: skip
+    return 0
+
+
+def _cmd_query(args: argparse.Namespace) -> int:
+    from mopg.fronts import load_front
+
+    front = load_front(args.run_dir)
+    points = np.array([_parse_theta(t) for t in args.ts], dtype=float)
+    if points.shape[1] != front.b:
+        raise CLIError(f"--t takes {front.b} value(s) per point for this front, got {points.shape[1]}")
+    out = {
+        "run": str(args.run_dir),
+        "t": points.tolist(),
+        "theta": front.theta(points).tolist(),
+        "J": front.J(points, episodes=args.episodes).tolist(),
+    }
+    print(json.dumps(out))
     return 0
 
 
@@ -335,6 +365,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_evaluate(args)
         if args.command == "reproduce":
             return _cmd_reproduce(args)
+        if args.command == "query":
+            return _cmd_query(args)
         return _cmd_run(args)
     except BrokenPipeError:  # e.g. `mopg run ... --show-config | head`
         sys.stdout = open(os.devnull, "w")

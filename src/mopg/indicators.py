@@ -236,9 +236,8 @@ class ParetoNorm:
             raise ValueError(f"DJ must have shape (N, q={len(self.p_AU)}, d), got {G.shape}")
         if self.normalize:
             norms = np.linalg.norm(G, axis=2, keepdims=True)
-            if np.any(norms == 0.0):
-                raise ValueError("ParetoNorm(normalize=True) needs non-zero objective gradients")
-            Gh = G / norms
+            # a vanishing gradient makes θ Pareto-stationary: ĝ_i = 0, hence v = 0 and I_P = 0
+            Gh = np.divide(G, norms, out=np.zeros_like(G), where=norms > 0.0)
         else:
             Gh = G
         solve = _min_norm_weights_q2 if self.min_norm_weights is None else self.min_norm_weights
@@ -254,7 +253,8 @@ class ParetoNorm:
                 dP = np.where(P[:, None, None] > 0.0, dsq / (2.0 * P[:, None, None]), 0.0)
         if self.normalize:
             # (I − ĝĝᵀ)/‖g‖ applied to dP (symmetric projector)
-            dP = (dP - np.einsum("nqd,nq->nqd", Gh, np.einsum("nqd,nqd->nq", Gh, dP))) / norms
+            dP = dP - np.einsum("nqd,nq->nqd", Gh, np.einsum("nqd,nqd->nq", Gh, dP))
+            dP = np.divide(dP, norms, out=np.zeros_like(dP), where=norms > 0.0)
         return P, dP
 
     def value_and_partials(

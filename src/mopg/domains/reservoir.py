@@ -187,6 +187,32 @@ class Reservoir:
             features=self.phi,
         )  # fmt: skip
 
+    def evaluate_policies(
+        self,
+        policy: LinearGaussianPolicy,
+        theta: np.ndarray,
+        *,
+        episodes: int = 10_000,
+        rng: np.random.Generator,
+        max_steps: int = 2_000_000,
+    ) -> np.ndarray:
+        """Returns ``J[n, q]`` of the policies ``theta[n, d]`` under the evaluation protocol of
+        SPEC §2 (``episodes`` × 100 steps from the ten storages, raw per-step averages, no penalty),
+        in chunks of at most ``max_steps`` simulated steps per batch."""
+        from mopg.estimators import rollout
+
+        ev = self.evaluation()
+        theta = np.atleast_2d(theta)
+        J = np.empty((len(theta), self.n_obj))
+        chunk = max(1, max_steps // (episodes * ev.horizon))
+        for i in range(0, len(theta), chunk):
+            batch = rollout(
+                ev, policy, theta[i : i + chunk], episodes=episodes, horizon=ev.horizon, rng=rng,
+                scores=False,
+            )  # fmt: skip
+            J[i : i + chunk] = batch.returns.mean(1)
+        return J
+
     # ----------------------------------------------------------------------------- simulator
     def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Initial storages ``(n, 1)`` under this domain's protocol."""

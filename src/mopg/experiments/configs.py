@@ -81,6 +81,17 @@ def _sdp_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) ->
     return sdp_front(domain, **cfg, seed=seed)
 
 
+def _pmga(name: str) -> Callable[..., Any]:
+    """A function of :mod:`mopg.algorithms.pmga`, imported on first call."""
+
+    def call(*args: Any, **kwargs: Any) -> Any:
+        from mopg.algorithms import pmga
+
+        return getattr(pmga, name)(*args, **kwargs)
+
+    return call
+
+
 ALGORITHMS: dict[str, AlgorithmSpec] = {
     "ws": AlgorithmSpec(
         name="ws",
@@ -111,6 +122,14 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         defaults=_lazy("pfa_defaults"),
         run=_lazy("run_pfa"),
         evaluate=_lazy("evaluate_policies"),
+    ),
+    "pmga": AlgorithmSpec(
+        name="pmga",
+        description="Policy-manifold gradient algorithm (paper V, equation (2)), SPEC §9",
+        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",)},
+        defaults=_pmga("pmga_defaults"),
+        run=_pmga("run_pmga"),
+        evaluate=_pmga("evaluate_pmga"),
     ),
 }
 

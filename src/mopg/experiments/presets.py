@@ -221,21 +221,10 @@ def evaluate_policies(domain: Any, cfg: Mapping[str, Any], result: Result, seed:
     if isinstance(domain, LQG):
         return domain.exact(theta, result.extra.get("structure", "full"), order=0)[0]
     if isinstance(domain, Reservoir):
-        from mopg.estimators import rollout
-
-        ev = domain.evaluation()
-        policy = domain.policy(variance="logistic", tau=float(cfg["tau"]))
-        rng = np.random.default_rng([seed, 1])
-        episodes = int(cfg.get("eval_episodes", 10_000))
-        J = np.empty((len(theta), domain.n_obj))
-        chunk = max(1, 2_000_000 // (episodes * ev.horizon))
-        for i in range(0, len(theta), chunk):
-            batch = rollout(
-                ev, policy, theta[i : i + chunk], episodes=episodes, horizon=ev.horizon, rng=rng,
-                scores=False,
-            )  # fmt: skip
-            J[i : i + chunk] = batch.returns.mean(1)
-        return J
+        return domain.evaluate_policies(
+            domain.policy(variance="logistic", tau=float(cfg["tau"])), theta,
+            episodes=int(cfg.get("eval_episodes", 10_000)), rng=np.random.default_rng([seed, 1]),
+        )  # fmt: skip
     if _is_gym(domain):  # fresh episodes of the learning domain, on their own random stream
         from mopg.estimators import rollout
 

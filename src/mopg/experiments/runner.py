@@ -109,10 +109,12 @@ def run_config(config: dict[str, Any]) -> RunOutput:
 def write_run(out_dir: str | Path, output: RunOutput) -> Path:
     """Write ``result.json`` and ``front.csv`` atomically into ``out_dir``."""
     res = output.result
-    return write_files_atomically(
-        out_dir,
-        {
-            "result.json": to_json(output.summary) + "\n",
-            "front.csv": front_csv(res.J, res.theta),
-        },
-    )
+    files = {
+        "result.json": to_json(output.summary) + "\n",
+        "front.csv": front_csv(res.J, res.theta),
+    }
+    if "manifold" in res.extra:  # a continuous front: keep φ_ρ so it can be queried at any t
+        from mopg.fronts import MANIFOLD_FILE, manifold_record
+
+        files[MANIFOLD_FILE] = to_json(manifold_record(res.extra, output.config)) + "\n"
+    return write_files_atomically(out_dir, files)

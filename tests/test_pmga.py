@@ -1,0 +1,369 @@
+"""PMGA (SPEC §9): equation (2) against finite differences and a direct chain rule, the stacking
+of the Hessian, the exact LQG results of Table I, the sampled setting, and the front record."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mopg import indicators as ind
+from mopg import manifolds, metrics
+from mopg.algorithms.pmga import (
+    commutation_matrix,
+    describe_indicator,
+    equation2,
+    evaluate_pmga,
+    front_at,
+    indicator_from_description,
+    manifold_from_description,
+    objective_and_gradient,
+    pmga,
+    pmga_defaults,
+    run_pmga,
+    stack_hessian,
+    volume,
+)
+from mopg.directions import min_norm_weights
+from mopg.domains.lqg import LQG
+from mopg.domains.reservoir import Reservoir
+from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
+
+
+def _indicators(dom: LQG) -> dict[str, object]:
+    q = dom.q
+    solver = None if q == 2 else min_norm_weights
+    return {
+        "utopia": ind.Utopia(dom.utopia),
+        "antiutopia": ind.Antiutopia(dom.antiutopia),
+        "mixed": ind.Mixed(dom.utopia, dom.antiutopia),
+        "mixed_b": ind.Mixed(dom.utopia, dom.antiutopia, beta1=3.0, beta2=1.0),
+        "antiutopia_utopia": ind.AntiutopiaUtopia(dom.utopia, dom.antiutopia, beta=0.5),
+        "pareto": ind.ParetoNorm(dom.antiutopia, beta=1.5, min_norm_weights=solver),
+        "pareto_sq": ind.ParetoNorm(dom.antiutopia, squared=True, min_norm_weights=solver),
+        "pareto_raw": ind.ParetoNorm(dom.antiutopia, normalize=False, min_norm_weights=solver),
+    }
+
+
+def _setup(q: int, seed: int = 0):
+    dom = LQG(q)
+    oracle = ExactLQGOracle(dom, "diagonal")
+    m = manifolds.lqg2_pinned() if q == 2 else manifolds.lqg3_pinned()
+    # interior Gauss nodes: ParetoNorm(normalize=True) is undefined where a gradient is 0, i.e.
+    # exactly at the pinned single-objective optima (see the issue note)
+    t, w = manifolds.simplex_points(q - 1, 24 if q == 2 else 49, "gauss")
+    rho = np.random.default_rng(seed).normal(scale=1.0, size=m.n_params)
+    return dom, oracle, m, t, w, rho
+
+
+def _fd(f, rho: np.ndarray, h: float) -> np.ndarray:
+    out = np.empty(rho.size)
+    for i in range(rho.size):
+        e = np.zeros(rho.size)
+        e[i] = h
+        out[i] = (f(rho + e) - f(rho - e)) / (2.0 * h)
+    return out
+
+
+# ------------------------------------------------------------------------- equation (2) vs FD
+@pytest.mark.parametrize("q", [2, 3])
+@pytest.mark.parametrize(
+    "name",
+    ["utopia", "antiutopia", "mixed", "mixed_b", "antiutopia_utopia", "pareto", "pareto_sq",
+     "pareto_raw"],
+)  # fmt: skip
+def test_gradient_matches_finite_differences(q: int, name: str) -> None:
+    dom, oracle, m, t, w, rho = _setup(q, seed=q)
+    indicator = _indicators(dom)[name]
+    L, dL, _ = objective_and_gradient(m, rho, t, w, oracle, indicator)
+    assert np.isfinite(L) and dL.shape == (m.n_params,)
+    fd = _fd(lambda r: objective_and_gradient(m, r, t, w, oracle, indicator)[0], rho, 1e-5)
+    err = np.abs(dL - fd).max() / np.abs(dL).max()
+    assert err < 1e-6, f"q={q} {name}: relative error {err:.2e}\nexact {dL}\nfd    {fd}"
+
+
+def test_gradient_full_gain_manifold_matches_finite_differences() -> None:
+    """A manifold in the full ``vec(K)`` space (d = 4): the Hessians are not diagonal."""
+    dom, oracle, m, t, w, rho = _full_gain_setup()
+    for indicator in (ind.Mixed(dom.utopia, dom.antiutopia), ind.ParetoNorm(dom.antiutopia)):
+        _, dL, _ = objective_and_gradient(m, rho, t, w, oracle, indicator)
+        fd = _fd(lambda r, i=indicator: objective_and_gradient(m, r, t, w, oracle, i)[0], rho, 1e-6)
+        assert np.abs(dL - fd).max() / np.abs(dL).max() < 1e-6
+
+
+# ------------------------------------------------------------------------- direct chain rule
+def _direct_chain_rule(m, rho, t, oracle, indicator) -> np.ndarray:
+    """Slow reference: ∂(I·Vol)/∂ρ_i per node by the plain chain rule, loops and no Kronecker
+    products. ``dVol = d det(G) / (2 Vol)`` with ``d det G = det G · tr(G⁻¹ dG)``,
+    ``dG = dTᵀT + TᵀdT``, ``dT = Σ_m (∂DJ/∂θ_m) (D_ρφ)_m D_tφ + DJ ∂(D_tφ)/∂ρ_i``."""
+    jet = m.jet(rho, t)
+    est = oracle(jet.theta, order=2)
+    out = np.zeros((t.shape[0], m.n_params))
+    for n in range(t.shape[0]):
+        J, DJ, HJ = est.J[n : n + 1], est.DJ[n], est.HJ[n]
+        Dt, Dr, DrDt = jet.D_t[n], jet.D_rho[n], jet.D_rho_D_t[n]
+        T = DJ @ Dt
+        G = T.T @ T
+        detG = np.linalg.det(G)
+        vol = np.sqrt(detG)
+        if isinstance(indicator, ind.ParetoNorm):
+            I, dI_dJ, dI_dDJ = indicator.value_and_partials(J, DJ[None])
+            dI_dJ, dI_dDJ = dI_dJ[0], dI_dDJ[0]
+        else:
+            I, dI_dJ = indicator.value_and_grad(J)
+            dI_dJ, dI_dDJ = dI_dJ[0], np.zeros_like(DJ)
+        for i in range(m.n_params):
+            dtheta = Dr[:, i]
+            dDJ = np.einsum("qdm,m->qd", HJ, dtheta)  # ∂DJ/∂ρ_i
+            dJ = DJ @ dtheta
+            dI = dI_dJ @ dJ + np.sum(dI_dDJ * dDJ)
+            dT = dDJ @ Dt + DJ @ DrDt[:, :, i]
+            dG = dT.T @ T + T.T @ dT
+            dvol = detG * np.trace(np.linalg.solve(G, dG)) / (2.0 * vol)
+            out[n, i] = dI * vol + I[0] * dvol
+    return out
+
+
+@pytest.mark.parametrize("q", [2, 3])
+@pytest.mark.parametrize("name", ["mixed", "antiutopia_utopia", "pareto"])
+def test_equation2_equals_direct_chain_rule(q: int, name: str) -> None:
+    dom, oracle, m, t, w, rho = _setup(q, seed=10 + q)
+    indicator = _indicators(dom)[name]
+    _, _, info = objective_and_gradient(m, rho, t, w, oracle, indicator)
+    ref = _direct_chain_rule(m, rho, t, oracle, indicator)
+    scale = np.abs(ref).max()
+    assert np.abs(info.grad_nodes - ref).max() < 1e-10 * scale
+
+
+# ------------------------------------------------------------------------- Hessian stacking
+def test_stacked_hessian_is_the_jacobian_of_vec_DJ() -> None:
+    dom = LQG(2)
+    oracle = ExactLQGOracle(dom, "full")
+    theta = np.array([[-0.5, 0.1, -0.05, -0.4]])
+    h = 1e-6
+    cols = []
+    for m in range(4):
+        e = np.zeros(4)
+        e[m] = h
+        up, dn = oracle(theta + e).DJ[0], oracle(theta - e).DJ[0]
+        cols.append(((up - dn) / (2 * h)).reshape(-1, order="F"))  # column-major vec(DJ)
+    fd = np.stack(cols, axis=1)  # (q·d, d)
+    D = stack_hessian(oracle(theta, order=2).HJ)[0]
+    assert np.allclose(D, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+    # row i + q·m holds ∂²J_i/∂θ_m∂θ_·
+    HJ = oracle(theta, order=2).HJ[0]
+    assert np.array_equal(D[1 + 2 * 3], HJ[1, 3])
+
+
+def _full_gain_setup():
+    dom = LQG(2)
+    oracle = ExactLQGOracle(dom, "full")
+    V = [[-0.6, 0.05, 0.0, -0.3], [-0.3, 0.0, 0.05, -0.7]]
+    m = manifolds.PolynomialManifold(b=1, degree=3, dim=4, vertex_theta=V)
+    rho = np.random.default_rng(3).normal(scale=0.05, size=m.n_params)
+    t, w = manifolds.simplex_points(1, 16, "gauss")
+    return dom, oracle, m, t, w, rho
+
+
+@pytest.mark.parametrize("case", ["lqg2", "lqg3", "lqg2_full"])
+def test_blockwise_stacking_gives_a_wrong_gradient(case: str) -> None:
+    """The reference toolbox's block-wise stacking (SPEC §14) against the interleaved one."""
+    if case == "lqg2_full":
+        dom, oracle, m, t, w, rho = _full_gain_setup()
+        h, min_err = 1e-6, 1e-2
+    else:
+        q = int(case[3])
+        dom, oracle, m, t, w, rho = _setup(q, seed=20 + q)
+        # diagonal K: only the cross-objective rows are permuted, a smaller but clear error
+        h, min_err = 1e-5, 1e-3
+    indicator = ind.Mixed(dom.utopia, dom.antiutopia)
+    jet = m.jet(rho, t)
+    est = oracle(jet.theta, order=2)
+    good = w @ equation2(jet, est, indicator)[3]
+    blockwise = stack_hessian(est.HJ, layout="blockwise")
+    bad = w @ equation2(jet, est, indicator, D_theta_DJ=blockwise)[3]
+    fd = _fd(lambda r: objective_and_gradient(m, r, t, w, oracle, indicator)[0], rho, h)
+    scale = np.abs(fd).max()
+    assert np.abs(good - fd).max() < 1e-6 * scale
+    err = np.abs(bad - fd).max() / scale
+    assert err > min_err, f"{case}: block-wise relative error only {err:.2e}"
+
+
+def test_blockwise_equals_interleaved_only_in_degenerate_shapes() -> None:
+    HJ = np.random.default_rng(0).normal(size=(3, 1, 4, 4))  # q = 1
+    assert np.array_equal(stack_hessian(HJ), stack_hessian(HJ, layout="blockwise"))
+    HJ = np.random.default_rng(0).normal(size=(3, 2, 2, 2))
+    assert not np.array_equal(stack_hessian(HJ), stack_hessian(HJ, layout="blockwise"))
+    with pytest.raises(ValueError, match="layout"):
+        stack_hessian(HJ, layout="rows")
+
+
+def test_commutation_matrix_and_volume() -> None:
+    rng = np.random.default_rng(1)
+    for b in (1, 2, 3):
+        A = rng.normal(size=(b, b))
+        K = commutation_matrix(b)
+        assert np.array_equal(K @ A.reshape(-1, order="F"), A.T.reshape(-1, order="F"))
+    T = rng.normal(size=(5, 3, 2))
+    v = volume(T)
+    # the area of the parallelogram spanned by the two columns
+    assert np.allclose(v, np.linalg.norm(np.cross(T[:, :, 0], T[:, :, 1]), axis=1))
+
+
+# ------------------------------------------------------------------------- exact LQG, Table I
+def _loss(dom: LQG, J: np.ndarray) -> float:
+    W, _, F = dom.weighted_sum_front()
+    return metrics.loss(metrics.nondominated(J), F, W)
+
+
+def test_exact_lqg2_mixed_reaches_table1() -> None:
+    dom = LQG(2)
+    cfg = pmga_defaults(dom, "exact")
+    assert cfg["rho0"] == [2.0, 2.0] and cfg["indicator"] == "mixed"
+    res = run_pmga(dom, cfg, setting="exact", seed=0)
+    assert res.iterations <= 46
+    assert res.samples == 0
+    assert res.theta.shape == (1001, 2) and res.J.shape == (1001, 2)
+    assert _loss(dom, res.J) <= 4.2515e-4
+    # L never decreases under revert-and-halve
+    L = [h["L"] for h in res.history]
+    assert all(b >= a for a, b in itertools.pairwise(L))
+    assert np.allclose(evaluate_pmga(dom, cfg, res, 0), res.J)
+
+
+def test_exact_lqg3_mixed_reaches_table1() -> None:
+    dom = LQG(3)
+    cfg = pmga_defaults(dom, "exact")
+    res = run_pmga(dom, cfg, setting="exact", seed=0)
+    assert res.iterations == 141
+    assert res.theta.shape[0] >= 1000 and res.J.shape[1] == 3
+    assert _loss(dom, res.J) <= 0.0045
+
+
+# ------------------------------------------------------------------------- sampled setting
+def _sampled_cfg(iterations: int = 60) -> dict:
+    cfg = pmga_defaults(LQG(2), "sampled")
+    cfg["iterations"] = iterations
+    return cfg
+
+
+def test_sampled_lqg2_is_reproducible_and_improves() -> None:
+    dom = LQG(2)
+    cfg = _sampled_cfg()
+    a = run_pmga(dom, cfg, setting="sampled", seed=7)
+    b = run_pmga(dom, cfg, setting="sampled", seed=7)
+    c = run_pmga(dom, cfg, setting="sampled", seed=8)
+    assert a.extra["rho"] == b.extra["rho"]
+    assert np.array_equal(a.J, b.J)
+    assert [h["L"] for h in a.history] == [h["L"] for h in b.history]
+    assert a.extra["rho"] != c.extra["rho"]
+    # counters: every learning evaluation is n_points x episodes x horizon steps
+    per_eval = cfg["n_points"] * cfg["episodes"] * cfg["horizon"]
+    assert a.iterations == cfg["iterations"]
+    assert a.samples == a.extra["evaluations"] * per_eval
+    assert a.history[-1]["samples"] == a.samples
+    # L (the exact integral) and the loss improve from rho0
+    oracle = ExactLQGOracle(dom, "diagonal")
+    m = manifolds.lqg2_pinned()
+    t, w = manifolds.simplex_points(1, 512)
+    indicator = ind.Mixed(dom.utopia, dom.antiutopia)
+    L0 = objective_and_gradient(m, np.array(cfg["rho0"]), t, w, oracle, indicator)[0]
+    L1 = objective_and_gradient(m, np.array(a.extra["rho"]), t, w, oracle, indicator)[0]
+    assert L1 > L0
+    J0 = front_at(m, np.array(cfg["rho0"]), t, oracle)[1]
+    assert _loss(dom, evaluate_pmga(dom, cfg, a, 7)) < _loss(dom, J0)
+
+
+def test_monte_carlo_revert_halve_terminates_and_adam_runs() -> None:
+    dom = LQG(2)
+    oracle = SampledOracle(dom, lqg_policy(dom, "diagonal"), episodes=5, horizon=20)
+    m = manifolds.lqg2_pinned()
+    indicator = ind.Mixed(dom.utopia, dom.antiutopia)
+    front = np.linspace(0, 1, 3)[:, None]
+    res = pmga(
+        oracle, m, np.array([2.0, 2.0]), indicator, alpha=1.0, iterations=10_000,
+        integration="monte_carlo", n_points=2, tuning="revert_halve", min_alpha=1e-3,
+        front_t=front, rng=np.random.default_rng(0),
+    )  # fmt: skip
+    assert res.history[-1]["alpha"] < 1e-3 or res.iterations == 10_000
+    assert res.extra["evaluations"] == res.iterations + res.extra["rejected"] + 1
+    exact = ExactLQGOracle(dom, "diagonal")
+    res = pmga(
+        exact, m, np.array([2.0, 2.0]), indicator, alpha=0.3, iterations=30, step="adam",
+        tuning="none", front_t=front,
+    )  # fmt: skip
+    assert res.history[-1]["L"] > res.history[0]["L"]
+
+
+def test_invalid_options_are_rejected() -> None:
+    dom = LQG(2)
+    oracle = ExactLQGOracle(dom, "diagonal")
+    m = manifolds.lqg2_pinned()
+    I = ind.Mixed(dom.utopia, dom.antiutopia)
+    rho0 = np.zeros(2)
+    for kwargs, match in [
+        ({"integration": "simpson"}, "integration"),
+        ({"step": "sgd"}, "step"),
+        ({"tuning": "armijo"}, "tuning"),
+        ({"alpha": 0.0}, "alpha"),
+    ]:
+        opts = {"alpha": 1.0, "iterations": 1, **kwargs}
+        with pytest.raises(ValueError, match=match):
+            pmga(oracle, m, rho0, I, **opts)
+    cfg = pmga_defaults(dom, "exact")
+    cfg["rho0"] = [0.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="rho0"):
+        run_pmga(dom, cfg, setting="exact", seed=0)
+    with pytest.raises(ValueError, match="no exact oracle"):
+        run_pmga(Reservoir(2), pmga_defaults(Reservoir(2), "sampled"), setting="exact", seed=0)
+
+
+# ------------------------------------------------------------------------- the front record
+def test_front_at_saved_rho_reproduces_the_run() -> None:
+    dom = LQG(3)
+    cfg = pmga_defaults(dom, "exact")
+    cfg["iterations"] = 5
+    res = run_pmga(dom, cfg, setting="exact", seed=0)
+    saved = json.loads(json.dumps(res.extra))  # everything in extra is JSON-able
+    m = manifold_from_description(saved["manifold"])
+    assert m == manifolds.lqg3_pinned()
+    theta, J = front_at(m, np.array(saved["rho"]), np.array(saved["t"]), ExactLQGOracle(dom))
+    assert np.array_equal(theta, res.theta)
+    assert np.array_equal(J, res.J)
+    rebuilt = indicator_from_description(saved["indicator"])
+    assert rebuilt == ind.Mixed(dom.utopia, dom.antiutopia)
+    # any t can be queried, e.g. the vertices: the single-objective optima
+    _, Jv = front_at(m, np.array(saved["rho"]), manifolds.simplex_vertices(2), ExactLQGOracle(dom))
+    assert np.allclose(Jv, dom.extreme_points())
+
+
+def test_indicator_descriptions_round_trip() -> None:
+    for q in (2, 3):
+        dom = LQG(q)
+        for indicator in _indicators(dom).values():
+            desc = json.loads(json.dumps(describe_indicator(indicator)))
+            again = indicator_from_description(desc)
+            J = dom.extreme_points().mean(0, keepdims=True)
+            DJ = ExactLQGOracle(dom)(J * 0 - 0.5).DJ
+            HJ = ExactLQGOracle(dom)(J * 0 - 0.5, order=2).HJ
+            a = indicator.value_and_grad_theta(J, DJ, HJ)
+            b = again.value_and_grad_theta(J, DJ, HJ)
+            assert np.allclose(a[0], b[0]) and np.allclose(a[1], b[1])
+
+
+def test_reservoir_run_smoke() -> None:
+    dom = Reservoir(2)
+    cfg = pmga_defaults(dom, "sampled")
+    assert len(cfg["vertex_theta"]) == 2 and cfg["rho0"] == [-20.0] * 5
+    cfg.update(iterations=2, episodes=4, horizon=10, eval_episodes=3)
+    res = run_pmga(dom, cfg, setting="sampled", seed=0)
+    assert res.theta.shape == (1001, 5) and res.J.shape == (1001, 2)
+    assert res.samples == res.extra["evaluations"] * cfg["n_points"] * 4 * 10
+    # the pinned vertices are the configured release policies
+    assert np.allclose(res.theta[[0, -1]], cfg["vertex_theta"])
+    rows = [0, 500, 1000]
+    J = evaluate_pmga(dom, cfg, replace(res, theta=res.theta[rows], J=res.J[rows]), 0)
+    assert J.shape == (3, 2) and np.all(J <= 0)
