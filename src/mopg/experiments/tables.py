@@ -72,6 +72,12 @@ TABLES: dict[str, list[Cell]] = {
                 "solutions": "2,302 ± 180",
             },
         ),
+        _t1("pmga", "exact", 2, {"loss": "4.2515e-4", "iterations": "46", "solutions": "∞"}),
+        _t1("pmga", "sampled", 2, {"loss": "1.3178e-4 ± 7.92e-5", "iterations": "141",
+                                   "solutions": "∞"}),
+        _t1("pmga", "exact", 3, {"loss": "0.0045", "iterations": "141", "solutions": "∞"}),
+        _t1("pmga", "sampled", 3, {"loss": "5.2849e-4 ± 3.39e-4", "iterations": "151",
+                                   "solutions": "∞"}),
     ],
     "table2": [
         Cell(
@@ -110,8 +116,12 @@ TABLES: dict[str, list[Cell]] = {
                 "solutions": "1126.7 ± 101.2",
             },
         ),
+        Cell("PMGA 2-obj", "dam2", "pmga", "sampled", 10,
+             {"loss": "0.0826 ± 0.0010", "iterations": "401", "solutions": "∞"}),
+        Cell("PMGA 3-obj", "dam3", "pmga", "sampled", 10,
+             {"loss": "0.0216 ± 0.0005", "iterations": "81", "solutions": "∞"}),
     ],
-}
+}  # fmt: skip
 
 
 def register_cells(table: str, cells: Sequence[Cell]) -> None:
