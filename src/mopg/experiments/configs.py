@@ -92,6 +92,24 @@ def _pmga(name: str) -> Callable[..., Any]:
     return call
 
 
+def _fitted_q(algorithm: str) -> tuple[Callable[..., Any], Callable[..., Result]]:
+    """Defaults and runner of ``fqi`` / ``mofqi`` (:mod:`mopg.algorithms.fqi`)."""
+
+    def defaults(domain: Any, setting: str) -> dict[str, Any]:
+        from mopg.algorithms import fqi
+
+        del setting
+        return fqi.defaults(domain.q, algorithm)
+
+    def run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> Result:
+        from mopg.algorithms import fqi
+
+        del setting
+        return fqi.run(domain, cfg, algorithm=algorithm, seed=seed)
+
+    return defaults, run
+
+
 ALGORITHMS: dict[str, AlgorithmSpec] = {
     "ws": AlgorithmSpec(
         name="ws",
@@ -122,6 +140,18 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         defaults=_lazy("pfa_defaults"),
         run=_lazy("run_pfa"),
         evaluate=_lazy("evaluate_policies"),
+    ),
+    "fqi": AlgorithmSpec(
+        "fqi",
+        "fitted Q-iteration with Extra-Trees, one run per weight (Ernst et al. 2005), SPEC §11",
+        {"dam": ("sampled",)},
+        *_fitted_q("fqi"),
+    ),
+    "mofqi": AlgorithmSpec(
+        "mofqi",
+        "multi-objective FQI, one regressor with the weight as input (Castelletti et al. 2012)",
+        {"dam": ("sampled",)},
+        *_fitted_q("mofqi"),
     ),
     "pmga": AlgorithmSpec(
         name="pmga",

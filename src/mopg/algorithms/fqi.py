@@ -1,0 +1,612 @@
+"""Fitted-Q baselines on the water reservoir: FQI and MOFQI with Extra-Trees (SPEC §11).
+
+* :func:`fqi` — tree-based fitted Q-iteration (Ernst, Geurts & Wehenkel 2005), one run per weight
+  ``w`` of the scalarised reward ``r_w = wᵀ(r ⊘ c)``;
+* :func:`mofqi` — multi-objective FQI (Castelletti, Pianosi & Restelli 2012): one regressor
+  ``Q(s, a, w)`` with the weight vector as an extra input, trained once for all weights.
+
+Both learn from the same batch of transitions and are evaluated the same way; everything is a
+deterministic function of the ``np.random.Generator`` passed in.
+
+**Data** (:func:`collect`). ``n_samples`` transitions ``(s, a, r[q], s')`` of the reservoir's
+*learning* physics (SPEC §2: ``s0 ~ U(0, 160)``, raw rewards, **no penalty**), produced by
+``⌈n_samples / horizon⌉`` episodes of ``horizon`` steps advancing side by side. The penalty of
+SPEC §2 exists so that gradient methods with an unbounded Gaussian release can learn; here every
+release the behaviour policy or the greedy policy can choose is admissible, so the penalty would
+always be zero (hinge form) or a bonus unrelated to the objectives (printed form) — it is left out.
+*Behaviour policy*: at storage ``s`` the release is drawn uniformly from the candidate set
+``A(s)`` = the release-grid points (default ``0, 10, …, 160``) inside the admissible interval
+``[a_lo, a_hi] = [max(s − 100, 0), s]`` plus the two bounds themselves ("release the minimum",
+"release everything"). Every candidate is admissible, so the applied release equals the chosen one
+and no sample is wasted on a duplicate clipped action; the bounds make the empty-the-reservoir
+release exact instead of rounded down to the grid (it is the flood-only optimum). The same
+``A(s)`` is the action set of the greedy policies; knowing ``[a_lo, a_hi]`` is knowing SPEC §2's
+release constraint, which the SDP reference uses too.
+
+**Rewards** are stored raw and divided by a per-objective scale ``c`` before weighting,
+``r_w = Σ_i w_i r_i / c_i``. ``normalisation="box"`` (default) is the width of the domain's
+utopia/antiutopia box, ``c = p_U − p_AU`` (2 objectives ``(2, 2)``, 3 objectives
+``(64.5, 3, 0.699)``): the normalisation of the SDP reference (``mopg.algorithms.sdp``, whose
+``objective_scale(domain, "box")`` it equals), so a weight means the same trade-off for FQI,
+MOFQI and SDP, and the loss weights the SDP reference returns are the matching raw-unit weights.
+``"reference"`` divides by the reference code's ``(20, 20, 2, 1)`` (SPEC §2), ``"none"`` uses
+raw units. (For 2 objectives all three only rescale ``r_w`` by a constant, to which the trees are
+equivariant; for 3 objectives ``"reference"`` lets the flooding term, 30 times wider than the
+hydropower one, dominate the MOFQI regression — measured in docs/fqi.md.)
+
+**Q-iteration**: ``Q_0 = 0``, ``Q_k = regress((s, a) ↦ r_w + γ max_{a' ∈ A(s')} Q_{k−1}(s', a'))``
+for ``k = 1..n_iterations``, a discounted criterion with ``γ = 0.99`` by default (the evaluation
+criterion is the 100-step average, ``γ = 1``, which FQI cannot iterate to a fixed point; 0.99 has
+an effective horizon of 100 steps). ``A(s)`` is the candidate set above. The
+regressor is scikit-learn's ``ExtraTreesRegressor`` (Extra-Trees, Geurts et al. 2006) with all
+inputs tried at every split (``max_features=1.0``, Ernst's ``K`` = number of inputs), no bootstrap;
+its ``random_state`` is drawn from the generator for every fit. Forest predictions are summed tree
+by tree in a fixed order (scikit-learn's threaded ``predict`` adds the trees in thread-completion
+order, which changes the last bits and can flip a near-tied ``max``).
+
+**MOFQI tuples**: the paper's "10,000 samples with a dataset of 50,000 tuples" (2-obj) and
+"20,000 samples / 500,000 tuples" (3-obj) are read as in Castelletti et al. (2012): a *sample* is
+one simulated transition ``(s, a, r[q], s')``; MOFQI enriches the data set by pairing each sample
+with several weight vectors, every pair ``(s, a, w, wᵀr, s')`` being one regression *tuple*; so
+``n_tuples / n_samples`` = 5 (2-obj) and 25 (3-obj) weights per sample. Row ``i`` uses sample
+``i mod n_samples`` and a weight drawn uniformly on the simplex (``tuple_weights="random"``) or
+the ``i``-th point of the evaluation weight grid, cyclically (``"grid"``). The regressor input
+is ``(s, a, w_1, …, w_q)`` (all ``q`` coordinates: the redundant last one lets the trees split
+along an extra, oblique direction of the simplex). FQI has no tuples: each of its per-weight
+regressions uses the ``n_samples`` transitions once (the simulator budget of both methods is
+``n_samples``, the number reported as ``Result.samples``).
+
+**Policies and evaluation**: the greedy release of each learned ``Q`` is tabulated on a storage
+grid ``0, Δ, …, s_max`` (``storage_step = Δ``); ``Result.theta[w]`` is that table (the
+release at each grid storage), and the policy at storage ``s`` applies the release of the nearest
+grid storage (the physics clips it to the admissible interval at ``s``). All tables are then
+simulated together under the evaluation protocol of SPEC §2 (``domain.evaluation()``:
+``eval_episodes`` = 10,000 episodes of 100 steps, ``s0`` from the ten storages of Castelletti et
+al., per-step average raw returns), with common random numbers: every weight's policy sees the
+same initial storages and the same inflow sequences. ``Result.J`` holds those returns, one row per
+weight (not filtered: the weights are in ``extra['weights']``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from mopg.domains.reservoir import NORMALISATION, Reservoir
+from mopg.results import Result
+from mopg.simplex import simplex_grid
+
+__all__ = [
+    "Transitions",
+    "collect",
+    "collect_from_draws",
+    "defaults",
+    "evaluate_tables",
+    "fqi",
+    "greedy",
+    "make_release_grid",
+    "make_storage_grid",
+    "mofqi",
+    "objective_scale",
+    "run",
+    "weight_grid",
+]
+
+TupleWeights = Literal["random", "grid"]
+
+#: Rows per block when a forest predicts (bounds the scratch memory to a few tens of MB).
+_PREDICT_CHUNK = 1 << 19
+
+#: Default number of simplex divisions of the weight grid (SPEC §10/§11: the SDP weights).
+_WEIGHT_DIVISIONS = {2: 10, 3: 6, 4: 4}
+
+
+# --------------------------------------------------------------------------------------------
+# grids
+# --------------------------------------------------------------------------------------------
+def make_release_grid(step: float = 10.0, high: float = 160.0) -> np.ndarray:
+    """The discrete releases ``0, step, …, high`` (both ends included when ``high/step`` is whole)."""
+    if not (step > 0 and math.isfinite(step)):
+        raise ValueError(f"release step must be a positive number, got {step!r}")
+    if not (high >= 100.0 and math.isfinite(high)):
+        raise ValueError(f"release grid maximum must be >= 100 (the storage band), got {high!r}")
+    n = math.floor(high / step + 1e-9) + 1
+    return np.arange(n) * float(step)
+
+
+def make_storage_grid(step: float = 0.5, high: float = 200.0) -> np.ndarray:
+    """Storages ``0, step, …, high`` on which greedy releases are tabulated."""
+    if not (step > 0 and math.isfinite(step)):
+        raise ValueError(f"storage step must be a positive number, got {step!r}")
+    if not (high > 0 and math.isfinite(high)):
+        raise ValueError(f"storage grid maximum must be positive, got {high!r}")
+    n = math.floor(high / step + 1e-9) + 1
+    return np.arange(n) * float(step)
+
+
+def weight_grid(q: int, divisions: int | None = None) -> np.ndarray:
+    """The weights of the SDP reference (SPEC §10): ``simplex_grid(2, 10)``, ``simplex_grid(3, 6)``."""
+    return simplex_grid(q, divisions if divisions is not None else _WEIGHT_DIVISIONS[q])
+
+
+def _check_release_grid(grid: Any) -> np.ndarray:
+    g = np.asarray(grid, dtype=float)
+    if g.ndim != 1 or g.size < 2:
+        raise ValueError(f"release_grid must be a 1-D array of >= 2 releases, got shape {g.shape}")
+    if not np.all(np.isfinite(g)) or g[0] < 0.0 or np.any(np.diff(g) <= 0):
+        raise ValueError("release_grid must be finite, non-negative and strictly increasing")
+    return g
+
+
+def _check_weights(weights: Any, q: int) -> np.ndarray:
+    W = np.asarray(weights, dtype=float)
+    if W.ndim != 2 or W.shape[1] != q or W.shape[0] < 1:
+        raise ValueError(f"weights must have shape (n, {q}), got {W.shape}")
+    if not np.all(np.isfinite(W)) or np.any(W < 0) or np.any(np.abs(W.sum(1) - 1) > 1e-9):
+        raise ValueError("weights must be finite, non-negative and sum to 1 per row")
+    return W
+
+
+def _candidates(domain: Reservoir, s: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The candidate releases ``A(s)`` at storages ``s[m]``, left-aligned: ``(values[m, K], n[m])``.
+
+    ``A(s)`` = the admissible bounds ``a_lo = max(s − 100, 0)`` and ``a_hi = s`` together with the
+    grid releases between them, sorted and without duplicates (a bound is added only when it is not
+    a grid point); row ``i`` holds its ``n[i]`` candidates in ``values[i, :n[i]]`` (the rest is
+    padding), ``K = len(grid) + 2``. ``A(s)`` is never empty (``a_lo <= a_hi``).
+    """
+    a_lo = np.maximum(s - domain.s_min_rel, 0.0)
+    a_hi = s
+    n_g = grid.size
+    lo = np.searchsorted(grid, a_lo, side="left")  # first grid point >= a_lo
+    hi = np.searchsorted(grid, a_hi, side="right")  # one past the last grid point <= a_hi
+    count = np.maximum(hi - lo, 0)
+    first = grid[np.minimum(lo, n_g - 1)]
+    last = grid[np.clip(hi - 1, 0, n_g - 1)]
+    add_lo = (count == 0) | (a_lo < first)
+    add_hi = (a_hi > a_lo) & ((count == 0) | (a_hi > last))
+    n = add_lo.astype(np.int64) + count + add_hi
+    k = np.arange(n_g + 2)[None, :]
+    j = k - add_lo[:, None]  # position inside the grid block
+    values = np.where(
+        k < add_lo[:, None],
+        a_lo[:, None],
+        np.where(j < count[:, None], grid[np.clip(lo[:, None] + j, 0, n_g - 1)], a_hi[:, None]),
+    )
+    return values, n
+
+
+# --------------------------------------------------------------------------------------------
+# data collection
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Transitions:
+    """A batch of ``n`` transitions: storages ``s[n]``, releases ``a[n]``, raw rewards
+    ``r[n, q]``, next storages ``s_next[n]`` (the chosen release is admissible, so applied)."""
+
+    s: np.ndarray
+    a: np.ndarray
+    r: np.ndarray
+    s_next: np.ndarray
+
+    def __len__(self) -> int:
+        return self.s.shape[0]
+
+
+def collect_from_draws(
+    domain: Reservoir, s0: np.ndarray, u: np.ndarray, eps: np.ndarray, release_grid: np.ndarray
+) -> Transitions:
+    """Episodes side by side from given draws: ``s0[E]``, uniforms ``u[E, H]``, inflows ``eps[E, H]``.
+
+    At step ``t`` of episode ``e`` the release is candidate number ``⌊u[e,t]·n⌋`` of the ``n``
+    candidates ``A(s)`` (uniform over them, see :func:`_candidates`) and the step is
+    ``domain.transition``. Rows are episode-major: row ``e·H + t``.
+    """
+    grid = _check_release_grid(release_grid)
+    E, H = u.shape
+    s = np.asarray(s0, dtype=float).reshape(E)
+    S = np.empty((E, H))
+    A = np.empty((E, H))
+    R = np.empty((E, H, domain.q))
+    S2 = np.empty((E, H))
+    for t in range(H):
+        values, n = _candidates(domain, s, grid)
+        k = np.minimum(np.floor(u[:, t] * n).astype(np.int64), n - 1)
+        a = values[np.arange(E), k]
+        s_next, r = domain.transition(s[:, None], a[:, None], eps[:, t, None])
+        S[:, t], A[:, t], R[:, t], S2[:, t] = s, a, r, s_next[:, 0]
+        s = s_next[:, 0]
+    return Transitions(S.reshape(-1), A.reshape(-1), R.reshape(E * H, -1), S2.reshape(-1))
+
+
+def collect(
+    domain: Reservoir,
+    *,
+    n_samples: int,
+    horizon: int,
+    release_grid: np.ndarray,
+    rng: np.random.Generator,
+) -> Transitions:
+    """``n_samples`` transitions of the learning physics (``s0 ~ U(0, 160)``, no penalty, raw).
+
+    Draws, in this order, ``s0[E]``, ``u[E, H]`` and ``eps[E, H]`` for ``E = ⌈n_samples/H⌉``
+    episodes, runs :func:`collect_from_draws` and keeps the first ``n_samples`` rows.
+    """
+    if n_samples < 1 or horizon < 1:
+        raise ValueError(f"n_samples and horizon must be >= 1, got {n_samples} and {horizon}")
+    learn = domain.learning(penalty="none", normalise=False, horizon=int(horizon))
+    E = -(-int(n_samples) // int(horizon))
+    s0 = learn.reset(E, rng)[:, 0]
+    u = rng.random((E, horizon))
+    eps = rng.normal(learn.inflow_mean, learn.inflow_std, size=(E, horizon))
+    data = collect_from_draws(learn, s0, u, eps, release_grid)
+    n = int(n_samples)
+    return Transitions(data.s[:n], data.a[:n], data.r[:n], data.s_next[:n])
+
+
+# --------------------------------------------------------------------------------------------
+# Extra-Trees with a deterministic, threaded prediction
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _TreeOptions:
+    n_estimators: int
+    min_samples_leaf: int
+    max_features: float
+    n_jobs: int
+
+
+def _fit(X: np.ndarray, y: np.ndarray, opts: _TreeOptions, rng: np.random.Generator) -> Any:
+    from sklearn.ensemble import ExtraTreesRegressor
+
+    forest = ExtraTreesRegressor(
+        n_estimators=opts.n_estimators,
+        min_samples_leaf=opts.min_samples_leaf,
+        max_features=opts.max_features,
+        bootstrap=False,
+        n_jobs=opts.n_jobs,
+        random_state=int(rng.integers(2**31 - 1)),
+    )
+    with warnings.catch_warnings():
+        # scikit-learn's thread workers sometimes miss the propagated config and warn (harmless,
+        # scikit-learn issue #32631); thousands of copies would bury the run's output
+        warnings.filterwarnings(
+            "ignore", message=".*sklearn.utils.parallel.delayed", category=UserWarning
+        )
+        return forest.fit(X, y)
+
+
+def _predict(forest: Any, X: np.ndarray, n_jobs: int) -> np.ndarray:
+    """Mean of the trees' predictions, summed in a fixed order (threads over fixed tree groups)."""
+    X = np.ascontiguousarray(X, dtype=np.float32)
+    trees = forest.estimators_
+    groups = [g for g in np.array_split(np.arange(len(trees)), max(1, n_jobs)) if g.size]
+    out = np.empty(X.shape[0])
+
+    def part(idx: np.ndarray, rows: slice) -> np.ndarray:
+        acc = np.zeros(rows.stop - rows.start)
+        for i in idx:
+            acc += trees[i].predict(X[rows], check_input=False)
+        return acc
+
+    with ThreadPoolExecutor(max_workers=len(groups)) as pool:
+        for start in range(0, X.shape[0], _PREDICT_CHUNK):
+            rows = slice(start, min(start + _PREDICT_CHUNK, X.shape[0]))
+            parts = list(pool.map(lambda g, r=rows: part(g, r), groups))
+            total = parts[0]
+            for p in parts[1:]:
+                total = total + p
+            out[rows] = total / len(trees)
+    return out
+
+
+def greedy(
+    domain: Reservoir,
+    q_fn: Callable[[np.ndarray], np.ndarray],
+    s: np.ndarray,
+    release_grid: np.ndarray,
+    extra: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(max_a Q(s, a), argmax_a Q(s, a))`` over the candidate releases ``A(s)`` of each ``s[m]``.
+
+    ``q_fn`` maps regressor inputs ``X[k, 2 + e]`` (storage, release, then the ``extra[m, e]``
+    columns of the state's row, e.g. MOFQI's weights) to values ``Q[k]``; only the candidate pairs
+    are predicted. Ties go to the smallest release. Returns values ``[m]`` and releases ``[m]``.
+    """
+    values, n = _candidates(domain, s, release_grid)
+    mask = np.arange(values.shape[1])[None, :] < n[:, None]
+    rows = np.repeat(np.arange(s.size), n)
+    parts = [s[rows, None], values[mask][:, None]]
+    if extra is not None:
+        parts.append(extra[rows])
+    Q = np.full(values.shape, -np.inf)
+    Q[mask] = q_fn(np.hstack(parts))
+    k = np.argmax(Q, axis=1)
+    i = np.arange(s.size)
+    return Q[i, k], values[i, k]
+
+
+# --------------------------------------------------------------------------------------------
+# evaluation
+# --------------------------------------------------------------------------------------------
+def evaluate_tables(
+    domain: Reservoir,
+    storage_grid: np.ndarray,
+    releases: np.ndarray,
+    *,
+    episodes: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Per-step average raw returns ``J[P, q]`` of ``P`` tabulated policies ``releases[P, G]``.
+
+    The evaluation twin of ``domain`` (SPEC §2) runs ``episodes`` episodes of its 100 steps for
+    every policy at once, with common random numbers (the same ``s0[N]`` and inflows ``ε[N]``
+    per step for all ``P`` policies). The release at storage ``s`` is the table's value at the
+    nearest grid storage.
+    """
+    ev = domain.evaluation()
+    releases = np.asarray(releases, dtype=float)
+    P, G = releases.shape
+    step = float(storage_grid[1] - storage_grid[0])
+    s = np.broadcast_to(ev.reset(int(episodes), rng)[None, :, :], (P, int(episodes), 1))
+    R = np.zeros((P, int(episodes), ev.q))
+    pidx = np.arange(P)[:, None]
+    for _ in range(ev.horizon):
+        g = np.clip(np.rint(s[..., 0] / step).astype(np.int64), 0, G - 1)
+        a = releases[pidx, g][..., None]
+        eps = rng.normal(ev.inflow_mean, ev.inflow_std, size=(int(episodes), 1))
+        s, r = ev.transition(s, a, eps)
+        R += r
+    return R.mean(axis=1) / ev.horizon
+
+
+# --------------------------------------------------------------------------------------------
+# the algorithms
+# --------------------------------------------------------------------------------------------
+def _streams(rng: np.random.Generator) -> tuple[np.random.Generator, ...]:
+    """Data, fitting and evaluation generators (independent, derived once from ``rng``).
+
+    With the same seed, FQI and MOFQI see the same transitions and the same evaluation draws.
+    """
+    return tuple(np.random.default_rng(int(x)) for x in rng.integers(2**63 - 1, size=3))
+
+
+Normalisation = Literal["box", "reference", "none"]
+
+
+def objective_scale(domain: Reservoir, normalisation: Normalisation = "box") -> np.ndarray:
+    """Divisors ``c[q]`` of the rewards before weighting (module docstring, **Rewards**)."""
+    if normalisation == "box":
+        return np.asarray(domain.utopia, float) - np.asarray(domain.antiutopia, float)
+    if normalisation == "reference":
+        return NORMALISATION[: domain.q].astype(float)
+    if normalisation == "none":
+        return np.ones(domain.q)
+    raise ValueError(
+        f"unknown normalisation {normalisation!r}; expected 'box', 'reference' or 'none'"
+    )
+
+
+def _common_checks(domain: Reservoir, weights: Any, **sizes: int) -> np.ndarray:
+    if not isinstance(domain, Reservoir):
+        raise ValueError(f"FQI/MOFQI run on the reservoir (damQ) only, got {type(domain).__name__}")
+    for k, v in sizes.items():
+        if int(v) < 1:
+            raise ValueError(f"{k} must be >= 1, got {v}")
+    return _check_weights(weights, domain.q)
+
+
+def fqi(
+    domain: Reservoir,
+    *,
+    weights: np.ndarray,
+    n_samples: int,
+    n_iterations: int,
+    release_grid: np.ndarray,
+    n_estimators: int = 50,
+    min_samples_leaf: int = 50,
+    max_features: float = 1.0,
+    gamma: float = 0.99,
+    horizon: int = 10,
+    normalisation: Normalisation = "box",
+    storage_grid: np.ndarray | None = None,
+    eval_episodes: int = 10_000,
+    n_jobs: int = 2,
+    rng: np.random.Generator,
+) -> Result:
+    """Tree-based FQI, one independent run per weight row of ``weights[P, q]`` (module docstring).
+
+    Returns a :class:`Result` with ``theta[P, G]`` the greedy release on ``storage_grid[G]``,
+    ``J[P, q]`` the evaluated returns, ``samples = n_samples`` and ``iterations`` the number of
+    Extra-Trees fits (``P · n_iterations``); ``extra`` holds the weights and the grids.
+    """
+    t0 = time.perf_counter()
+    W = _common_checks(
+        domain, weights, n_samples=n_samples, n_iterations=n_iterations, horizon=horizon,
+        n_estimators=n_estimators, min_samples_leaf=min_samples_leaf, eval_episodes=eval_episodes,
+        n_jobs=n_jobs,
+    )  # fmt: skip
+    grid = _check_release_grid(release_grid)
+    scale = objective_scale(domain, normalisation)
+    sgrid = make_storage_grid() if storage_grid is None else np.asarray(storage_grid, float)
+    data_rng, fit_rng, eval_rng = _streams(rng)
+    data = collect(domain, n_samples=n_samples, horizon=horizon, release_grid=grid, rng=data_rng)
+    opts = _TreeOptions(int(n_estimators), int(min_samples_leaf), float(max_features), int(n_jobs))
+    X = np.column_stack([data.s, data.a]).astype(np.float32)
+    r_norm = data.r / scale
+    tables = np.empty((W.shape[0], sgrid.size))
+    for p, w in enumerate(W):
+        r_w = r_norm @ w
+        forest = None
+        for _ in range(int(n_iterations)):
+            y = r_w.copy()
+            if forest is not None:
+                q_next, _ = greedy(
+                    domain, lambda Z, f=forest: _predict(f, Z, opts.n_jobs), data.s_next, grid
+                )
+                y += gamma * q_next
+            forest = _fit(X, y, opts, fit_rng)
+        _, a_best = greedy(domain, lambda Z, f=forest: _predict(f, Z, opts.n_jobs), sgrid, grid)
+        tables[p] = a_best
+    J = evaluate_tables(domain, sgrid, tables, episodes=eval_episodes, rng=eval_rng)
+    return Result(
+        algorithm="fqi",
+        theta=tables,
+        J=J,
+        iterations=int(W.shape[0] * n_iterations),
+        samples=int(n_samples),
+        wall_seconds=time.perf_counter() - t0,
+        extra={
+            "weights": W,
+            "storage_grid": sgrid,
+            "release_grid": grid,
+            "gamma": float(gamma),
+            "theta": "greedy release at each storage of extra['storage_grid']",
+        },
+    )
+
+
+def mofqi(
+    domain: Reservoir,
+    *,
+    weights: np.ndarray,
+    n_samples: int,
+    n_tuples: int,
+    n_iterations: int,
+    release_grid: np.ndarray,
+    n_estimators: int = 50,
+    min_samples_leaf: int = 50,
+    max_features: float = 1.0,
+    gamma: float = 0.99,
+    horizon: int = 10,
+    normalisation: Normalisation = "box",
+    tuple_weights: TupleWeights = "random",
+    storage_grid: np.ndarray | None = None,
+    eval_episodes: int = 10_000,
+    n_jobs: int = 2,
+    rng: np.random.Generator,
+) -> Result:
+    """MOFQI: one Extra-Trees ``Q(s, a, w)`` fitted on ``n_tuples`` (sample, weight) pairs.
+
+    The greedy policy of each evaluation weight ``weights[p]`` is read from the same regressor.
+    ``iterations`` = ``n_iterations`` (one fit each); other fields as :func:`fqi`.
+    """
+    t0 = time.perf_counter()
+    W = _common_checks(
+        domain, weights, n_samples=n_samples, n_tuples=n_tuples, n_iterations=n_iterations,
+        horizon=horizon, n_estimators=n_estimators, min_samples_leaf=min_samples_leaf,
+        eval_episodes=eval_episodes, n_jobs=n_jobs,
+    )  # fmt: skip
+    if tuple_weights not in ("random", "grid"):
+        raise ValueError(f"unknown tuple_weights {tuple_weights!r}; expected 'random' or 'grid'")
+    grid = _check_release_grid(release_grid)
+    scale = objective_scale(domain, normalisation)
+    sgrid = make_storage_grid() if storage_grid is None else np.asarray(storage_grid, float)
+    data_rng, fit_rng, eval_rng = _streams(rng)
+    data = collect(domain, n_samples=n_samples, horizon=horizon, release_grid=grid, rng=data_rng)
+    opts = _TreeOptions(int(n_estimators), int(min_samples_leaf), float(max_features), int(n_jobs))
+    q = domain.q
+    i = np.arange(int(n_tuples)) % len(data)
+    if tuple_weights == "random":
+        Wt = fit_rng.dirichlet(np.ones(q), size=int(n_tuples))
+    else:
+        Wt = W[np.arange(int(n_tuples)) % W.shape[0]]
+    X = np.column_stack([data.s[i], data.a[i], Wt]).astype(np.float32)
+    r_w = np.einsum("nq,nq->n", data.r[i] / scale, Wt)
+    s_next = data.s_next[i]
+    forest = None
+    for _ in range(int(n_iterations)):
+        y = r_w.copy()
+        if forest is not None:
+            q_next, _ = greedy(
+                domain, lambda Z, f=forest: _predict(f, Z, opts.n_jobs), s_next, grid, Wt
+            )
+            y += gamma * q_next
+        forest = _fit(X, y, opts, fit_rng)
+    S = np.tile(sgrid, W.shape[0])
+    Wrep = np.repeat(W, sgrid.size, axis=0)
+    _, a_best = greedy(domain, lambda Z: _predict(forest, Z, opts.n_jobs), S, grid, Wrep)
+    tables = a_best.reshape(W.shape[0], sgrid.size)
+    J = evaluate_tables(domain, sgrid, tables, episodes=eval_episodes, rng=eval_rng)
+    return Result(
+        algorithm="mofqi",
+        theta=tables,
+        J=J,
+        iterations=int(n_iterations),
+        samples=int(n_samples),
+        wall_seconds=time.perf_counter() - t0,
+        extra={
+            "weights": W,
+            "storage_grid": sgrid,
+            "release_grid": grid,
+            "gamma": float(gamma),
+            "n_tuples": int(n_tuples),
+            "theta": "greedy release at each storage of extra['storage_grid']",
+        },
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# configuration (SPEC §11; every size is a key, so `--set` changes it)
+# --------------------------------------------------------------------------------------------
+def defaults(q: int, algorithm: str = "fqi") -> dict[str, Any]:
+    """Every size and hyper-parameter of ``mopg run damQ fqi|mofqi`` (see docs/fqi.md)."""
+    if algorithm not in ("fqi", "mofqi"):
+        raise ValueError(f"unknown fitted-Q algorithm {algorithm!r}; expected 'fqi' or 'mofqi'")
+    cfg: dict[str, Any] = {
+        "n_samples": 10_000 if q == 2 else 20_000,
+        "horizon": 10,
+        "n_iterations": 20,
+        "gamma": 0.99,
+        "release_step": 10.0,
+        "release_max": 160.0,
+        "n_estimators": 50,
+        "min_samples_leaf": 50,
+        "max_features": 1.0,
+        "normalisation": "box",
+        "weight_divisions": _WEIGHT_DIVISIONS.get(q, 4),
+        "storage_step": 0.5,
+        "storage_max": 200.0,
+        "eval_episodes": 10_000,
+        "n_jobs": 2,
+    }
+    if algorithm == "mofqi":
+        cfg["n_tuples"] = 50_000 if q == 2 else 500_000
+        cfg["tuple_weights"] = "random"
+    return cfg
+
+
+def run(domain: Reservoir, cfg: Mapping[str, Any], *, algorithm: str, seed: int) -> Result:
+    """Run ``fqi`` or ``mofqi`` from a (validated) config mapping of :func:`defaults` keys."""
+    known = set(defaults(domain.q, algorithm))
+    unknown = sorted(set(cfg) - known)
+    if unknown:
+        raise ValueError(
+            f"unknown {algorithm} option(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}"
+        )
+    c = {**defaults(domain.q, algorithm), **cfg}
+    common = dict(
+        weights=weight_grid(domain.q, int(c["weight_divisions"])),
+        n_samples=int(c["n_samples"]),
+        n_iterations=int(c["n_iterations"]),
+        release_grid=make_release_grid(float(c["release_step"]), float(c["release_max"])),
+        n_estimators=int(c["n_estimators"]),
+        min_samples_leaf=int(c["min_samples_leaf"]),
+        max_features=float(c["max_features"]),
+        gamma=float(c["gamma"]),
+        horizon=int(c["horizon"]),
+        normalisation=c["normalisation"],
+        storage_grid=make_storage_grid(float(c["storage_step"]), float(c["storage_max"])),
+        eval_episodes=int(c["eval_episodes"]),
+        n_jobs=int(c["n_jobs"]),
+        rng=np.random.default_rng(int(seed)),
+    )
+    if algorithm == "fqi":
+        return fqi(domain, **common)
+    return mofqi(domain, n_tuples=int(c["n_tuples"]), tuple_weights=c["tuple_weights"], **common)
