@@ -22,7 +22,8 @@ import itertools
 import numpy as np
 
 
-def _normalised(DJ: np.ndarray) -> np.ndarray:
+def unit_gradients(DJ: np.ndarray) -> np.ndarray:
+    """Each gradient (last axis) scaled to unit length; zero gradients stay zero."""
     n = np.linalg.norm(DJ, axis=-1, keepdims=True)
     return np.divide(DJ, n, out=np.zeros_like(DJ), where=n > 0)
 
@@ -106,7 +107,7 @@ def min_norm_weights(
     if DJ.ndim != 3:
         raise ValueError(f"gradients must have shape (P, q, d), got {DJ.shape}")
     if normalize:
-        DJ = _normalised(DJ)
+        DJ = unit_gradients(DJ)
     q = DJ.shape[1]
     G = np.einsum("pid,pjd->pij", DJ, DJ)
     if solver == "auto":
@@ -134,5 +135,5 @@ def pareto_direction(
     """
     DJ = np.asarray(DJ, dtype=float)
     lam = min_norm_weights(DJ, normalize=normalize, solver=solver)
-    g = _normalised(DJ) if normalize else DJ
+    g = unit_gradients(DJ) if normalize else DJ
     return np.einsum("pi,pid->pd", lam, g), lam

@@ -79,7 +79,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mopg.domains.reservoir import NORMALISATION, Reservoir
+from mopg.algorithms.sdp import Normalisation, objective_scale
+from mopg.domains.reservoir import Reservoir
 from mopg.results import Result
 from mopg.simplex import simplex_grid
 
@@ -375,22 +376,6 @@ def _streams(rng: np.random.Generator) -> tuple[np.random.Generator, ...]:
     With the same seed, FQI and MOFQI see the same transitions and the same evaluation draws.
     """
     return tuple(np.random.default_rng(int(x)) for x in rng.integers(2**63 - 1, size=3))
-
-
-Normalisation = Literal["box", "reference", "none"]
-
-
-def objective_scale(domain: Reservoir, normalisation: Normalisation = "box") -> np.ndarray:
-    """Divisors ``c[q]`` of the rewards before weighting (module docstring, **Rewards**)."""
-    if normalisation == "box":
-        return np.asarray(domain.utopia, float) - np.asarray(domain.antiutopia, float)
-    if normalisation == "reference":
-        return NORMALISATION[: domain.q].astype(float)
-    if normalisation == "none":
-        return np.ones(domain.q)
-    raise ValueError(
-        f"unknown normalisation {normalisation!r}; expected 'box', 'reference' or 'none'"
-    )
 
 
 def _common_checks(domain: Reservoir, weights: Any, **sizes: int) -> np.ndarray:

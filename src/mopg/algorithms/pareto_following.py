@@ -23,14 +23,9 @@ import time
 
 import numpy as np
 
-from mopg.directions import pareto_direction
+from mopg.directions import pareto_direction, unit_gradients
 from mopg.oracles import Oracle
 from mopg.results import Result
-
-
-def _unit(DJ: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(DJ, axis=-1, keepdims=True)
-    return np.divide(DJ, n, out=np.zeros_like(DJ), where=n > 0)
 
 
 def correct(
@@ -109,7 +104,7 @@ def pareto_following(
         g = est.DJ[:, 0]
         if np.linalg.norm(g) < tol_opt:
             break
-        theta = theta + alpha_opt * (_unit(g) if normalize else g)
+        theta = theta + alpha_opt * (unit_gradients(g) if normalize else g)
     theta, J, DJ, it, sm = correct(
         oracle, theta, alpha_corr=alpha_corr, tol_corr=tol_corr, max_corr_iter=max_corr_iter,
         normalize=normalize, rng=rng,
@@ -139,7 +134,7 @@ def pareto_following(
         room = max_points - n_points
         parent_a, k_a = parent_a[:room], k_a[:room]
         g = front_DJ[parent_a, k_a]
-        step = alpha * (_unit(g) if unit_step else g)
+        step = alpha * (unit_gradients(g) if unit_step else g)
         child, cJ, cDJ, it, sm = correct(
             oracle, front_theta[parent_a] + step, alpha_corr=alpha_corr, tol_corr=tol_corr,
             max_corr_iter=max_corr_iter, normalize=normalize, rng=rng,

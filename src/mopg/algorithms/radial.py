@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mopg.directions import pareto_direction
+from mopg.directions import pareto_direction, unit_gradients
 from mopg.oracles import Oracle
 from mopg.results import Result
 
@@ -56,8 +56,7 @@ def radial(
         samples += est.samples
         DJ = est.DJ
         if normalize:
-            norms = np.linalg.norm(DJ, axis=-1, keepdims=True)
-            DJ = np.divide(DJ, norms, out=np.zeros_like(DJ), where=norms > 0)
+            DJ = unit_gradients(DJ)
         d_pareto, _ = pareto_direction(DJ)
         pareto_norm = np.linalg.norm(d_pareto, axis=-1)
         step = alpha * np.einsum("pi,pid->pd", lam[idx], DJ)  # θ ← θ + α S(λ, θ)
