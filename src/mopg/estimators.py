@@ -112,9 +112,9 @@ def rollout(
     alive: np.ndarray | None = None  # (P, N, 1) mask, only for domains that end episodes early
     for t in range(H):
         phi = policy.phi(s)  # once per step, shared by the sample and the score
-        a = policy.sample(theta, s, rng, phi=phi)
+        a, e = policy.sample(theta, s, rng, phi=phi, residual=True)
         if scores:
-            g, h = policy.score_and_hessian(theta, s, a, hessian=hessian, phi=phi)
+            g, h = policy.score_and_hessian(theta, s, a, hessian=hessian, phi=phi, residual=e)
             if alive is not None:
                 g = g * alive
                 h = None if h is None else h * alive[..., None]

@@ -129,12 +129,15 @@ class LinearGaussianPolicy:
         rng: np.random.Generator,
         *,
         phi: np.ndarray | None = None,
-    ) -> np.ndarray:
+        residual: bool = False,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Actions ``a[P, N, m]`` for ``theta[P, d]`` and states ``s[P, N, ·]``
-        (``phi``: the features ``φ(s)`` when already computed)."""
+        (``phi``: the features ``φ(s)`` when already computed). With ``residual`` also returns
+        ``e = a − μ`` as drawn, which :meth:`score_and_hessian` can reuse."""
         mu = self.action_mean(theta, self.phi(s) if phi is None else phi)
         v = self.variance_terms(theta)[0]
-        return mu + np.sqrt(v)[:, None, :] * rng.standard_normal(mu.shape)
+        e = np.sqrt(v)[:, None, :] * rng.standard_normal(mu.shape)
+        return (mu + e, e) if residual else mu + e
 
     def log_prob(self, theta: np.ndarray, s: np.ndarray, a: np.ndarray) -> np.ndarray:
         """``log π(a|s, θ)``, shape ``(P, N)``."""
@@ -158,12 +161,13 @@ class LinearGaussianPolicy:
         *,
         hessian: bool = True,
         phi: np.ndarray | None = None,
+        residual: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Score ``(P, N, d)`` and, if asked, the score Hessian ``(P, N, d, d)`` in one pass
-        (``phi``: the features ``φ(s)`` when already computed)."""
+        (``phi``: the features ``φ(s)``, ``residual``: ``a − μ``, when already computed)."""
         if phi is None:
             phi = self.phi(s)
-        e = a - self.action_mean(theta, phi)
+        e = a - self.action_mean(theta, phi) if residual is None else residual
         v, dv, d2v = (x[:, None, :] for x in self.variance_terms(theta))
         dm = self.d_mean
         full = self.mean == "full"

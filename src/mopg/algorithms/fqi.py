@@ -39,15 +39,16 @@ for ``k = 1..n_iterations``, a discounted criterion with ``γ = 0.99`` by defaul
 criterion is the 100-step average, ``γ = 1``, which FQI cannot iterate to a fixed point; 0.99 has
 an effective horizon of 100 steps). ``A(s)`` is the candidate set above. The
 regressor is scikit-learn's ``ExtraTreesRegressor`` (Extra-Trees, Geurts et al. 2006) with all
-inputs tried at every split (``max_features=1.0``, Ernst's ``K`` = number of inputs), no bootstrap;
-its ``random_state`` is drawn from the generator for every fit. Forest predictions are summed tree
+inputs tried at every split (``max_features=1.0``, Ernst's ``K`` = number of inputs), no bootstrap,
+50 trees and ``min_samples_leaf=50`` by default (fully grown trees fit the inflow noise; their loss
+is 10–30 times larger, measured in docs/fqi.md); its ``random_state`` is drawn from the generator for every fit. Forest predictions are summed tree
 by tree in a fixed order (scikit-learn's threaded ``predict`` adds the trees in thread-completion
 order, which changes the last bits and can flip a near-tied ``max``).
 
 **MOFQI tuples**: the paper's "10,000 samples with a dataset of 50,000 tuples" (2-obj) and
 "20,000 samples / 500,000 tuples" (3-obj) are read as in Castelletti et al. (2012): a *sample* is
 one simulated transition ``(s, a, r[q], s')``; MOFQI enriches the data set by pairing each sample
-with several weight vectors, every pair ``(s, a, w, wᵀr, s')`` being one regression *tuple*; so
+with several weight vectors, every pair ``(s, a, w, wᵀ(r ⊘ c), s')`` being one regression *tuple*; so
 ``n_tuples / n_samples`` = 5 (2-obj) and 25 (3-obj) weights per sample. Row ``i`` uses sample
 ``i mod n_samples`` and a weight drawn uniformly on the simplex (``tuple_weights="random"``) or
 the ``i``-th point of the evaluation weight grid, cyclically (``"grid"``). The regressor input
