@@ -61,6 +61,14 @@ def _point(p: object, name: str) -> tuple[float, ...]:
     return tuple(float(v) for v in arr)
 
 
+def _set_points(indicator: object) -> None:
+    """Validate and freeze the ``p_U`` / ``p_AU`` fields of a two-point indicator."""
+    object.__setattr__(indicator, "p_U", _point(indicator.p_U, "p_U"))  # type: ignore[attr-defined]
+    object.__setattr__(indicator, "p_AU", _point(indicator.p_AU, "p_AU"))  # type: ignore[attr-defined]
+    if len(indicator.p_U) != len(indicator.p_AU):  # type: ignore[attr-defined]
+        raise ValueError("p_U and p_AU must have the same length")
+
+
 def _check_J(J: np.ndarray, q: int) -> np.ndarray:
     J = np.asarray(J, dtype=float)
     if J.ndim != 2 or J.shape[1] != q:
@@ -133,10 +141,7 @@ class Mixed(_OfJ):
     beta2: float = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "p_U", _point(self.p_U, "p_U"))
-        object.__setattr__(self, "p_AU", _point(self.p_AU, "p_AU"))
-        if len(self.p_U) != len(self.p_AU):
-            raise ValueError("p_U and p_AU must have the same length")
+        _set_points(self)
 
     def value_and_grad(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         J = _check_J(J, len(self.p_U))
@@ -166,10 +171,7 @@ class AntiutopiaUtopia(_OfJ):
     beta: float = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "p_U", _point(self.p_U, "p_U"))
-        object.__setattr__(self, "p_AU", _point(self.p_AU, "p_AU"))
-        if len(self.p_U) != len(self.p_AU):
-            raise ValueError("p_U and p_AU must have the same length")
+        _set_points(self)
 
     def value_and_grad(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         J = _check_J(J, len(self.p_U))
