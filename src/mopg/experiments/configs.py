@@ -9,6 +9,7 @@ override of any other key is refused with the list of valid ones.
 from __future__ import annotations
 
 import copy
+import importlib
 import json
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
@@ -56,13 +57,11 @@ def _ws_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> 
     return weighted_sum(domain, divisions=int(cfg["divisions"]))
 
 
-def _lazy(name: str) -> Callable[..., Any]:
-    """A function of :mod:`mopg.experiments.presets`, imported on first call (fast CLI start)."""
+def _lazy(module: str, name: str) -> Callable[..., Any]:
+    """The function ``name`` of ``module``, imported on first call (keeps the CLI start fast)."""
 
     def call(*args: Any, **kwargs: Any) -> Any:
-        from mopg.experiments import presets
-
-        return getattr(presets, name)(*args, **kwargs)
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
 
     return call
 
@@ -79,17 +78,6 @@ def _sdp_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) ->
 
     del setting
     return sdp_front(domain, **cfg, seed=seed)
-
-
-def _pmga(name: str) -> Callable[..., Any]:
-    """A function of :mod:`mopg.algorithms.pmga`, imported on first call."""
-
-    def call(*args: Any, **kwargs: Any) -> Any:
-        from mopg.algorithms import pmga
-
-        return getattr(pmga, name)(*args, **kwargs)
-
-    return call
 
 
 def _fitted_q(algorithm: str) -> tuple[Callable[..., Any], Callable[..., Result]]:
@@ -129,17 +117,17 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         name="ra",
         description="Radial algorithm (paper Algorithm 1), SPEC §6",
         settings={"lqg": ("exact", "sampled"), "dam": ("sampled",), "gym": ("sampled",)},
-        defaults=_lazy("ra_defaults"),
-        run=_lazy("run_ra"),
-        evaluate=_lazy("evaluate_policies"),
+        defaults=_lazy("mopg.experiments.presets", "ra_defaults"),
+        run=_lazy("mopg.experiments.presets", "run_ra"),
+        evaluate=_lazy("mopg.experiments.presets", "evaluate_policies"),
     ),
     "pfa": AlgorithmSpec(
         name="pfa",
         description="Pareto-following algorithm (paper Algorithm 2), SPEC §7",
         settings={"lqg": ("exact", "sampled"), "dam": ("sampled",), "gym": ("sampled",)},
-        defaults=_lazy("pfa_defaults"),
-        run=_lazy("run_pfa"),
-        evaluate=_lazy("evaluate_policies"),
+        defaults=_lazy("mopg.experiments.presets", "pfa_defaults"),
+        run=_lazy("mopg.experiments.presets", "run_pfa"),
+        evaluate=_lazy("mopg.experiments.presets", "evaluate_policies"),
     ),
     "fqi": AlgorithmSpec(
         "fqi",
@@ -157,9 +145,9 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         name="pmga",
         description="Policy-manifold gradient algorithm (paper V, equation (2)), SPEC §9",
         settings={"lqg": ("exact", "sampled"), "dam": ("sampled",)},
-        defaults=_pmga("pmga_defaults"),
-        run=_pmga("run_pmga"),
-        evaluate=_pmga("evaluate_pmga"),
+        defaults=_lazy("mopg.algorithms.pmga", "pmga_defaults"),
+        run=_lazy("mopg.algorithms.pmga", "run_pmga"),
+        evaluate=_lazy("mopg.algorithms.pmga", "evaluate_pmga"),
     ),
 }
 
