@@ -64,13 +64,15 @@ def pin_one_core(cpu: int | None) -> str:
     return f"pinned to CPU {cpu}"
 
 
-def run_mopg(episodes: int, horizon: int, seed: int) -> tuple[float, np.ndarray]:
+def run_mopg(
+    episodes: int, horizon: int, seed: int, scores: bool = True
+) -> tuple[float, np.ndarray]:
     dom = Reservoir(3, horizon=horizon)
     policy = dom.policy(sigma=SIGMA)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     batch = rollout(
-        dom, policy, THETA[None], episodes=episodes, horizon=horizon, rng=rng, scores=True
+        dom, policy, THETA[None], episodes=episodes, horizon=horizon, rng=rng, scores=scores
     )
     return time.perf_counter() - t0, batch.returns[0]
 
@@ -120,7 +122,10 @@ def run_adapter(steps: int, horizon: int, seed: int) -> tuple[float, int]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--episodes", type=int, default=1000, help="mopg episodes (default 1000)")
+    ap.add_argument(
+        "--episodes", type=int, nargs="+", default=[1000, 10000],
+        help="mopg batch sizes, episodes side by side (default 1000 10000)",
+    )  # fmt: skip
     ap.add_argument("--horizon", type=int, default=100, help="steps per episode (default 100)")
     ap.add_argument(
         "--gym-steps", type=int, default=20000, help="MO-Gymnasium steps timed (default 20000)"
@@ -129,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         "--repeats", type=int, default=3, help="MO-Gymnasium paths: best of R runs (default 3)"
     )
     ap.add_argument(
-        "--mopg-repeats", type=int, default=20, help="mopg path: best of R runs (default 20)"
+        "--mopg-repeats", type=int, default=10, help="mopg paths: best of R runs (default 10)"
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-adapter", action="store_true", help="skip the adapter measurement")
@@ -148,34 +153,51 @@ def main(argv: list[str] | None = None) -> int:
         f"python {platform.python_version()}, numpy {np.__version__}, "
         f"mo-gymnasium {mo_gymnasium.__version__}; {pinned}"
     )
-    run_mopg(min(args.episodes, 10), H, args.seed)  # warm-up
-    t_mopg, R_mopg = min(
-        (run_mopg(args.episodes, H, args.seed + i) for i in range(args.mopg_repeats)),
-        key=lambda x: x[0],
-    )
-    t_gym, R_gym, gym_steps = min(
-        (run_mogym(args.gym_steps, H, args.seed + 100 + i) for i in range(args.repeats)),
-        key=lambda x: x[0],
-    )
-    rate_mopg = args.episodes * H / t_mopg
+    run_mopg(10, H, args.seed)  # warm-up
+    # MO-Gymnasium first and last: the ratio uses the faster of the two, so load that changes
+    # during the run cannot flatter mopg
+    gym_runs = [run_mogym(args.gym_steps, H, args.seed + 100 + i) for i in range(args.repeats)]
+    mopg_rows = []
+    for n_ep in args.episodes:
+        for scores in (False, True):
+            t, R = min(
+                (run_mopg(n_ep, H, args.seed + i, scores) for i in range(args.mopg_repeats)),
+                key=lambda x: x[0],
+            )
+            mopg_rows.append((n_ep, scores, t, R))
+    gym_runs += [run_mogym(args.gym_steps, H, args.seed + 200 + i) for i in range(args.repeats)]
+    t_gym, R_gym, gym_steps = min(gym_runs, key=lambda x: x[0])
     rate_gym = gym_steps / t_gym
-    rows = [
-        (f"mopg rollout ({args.episodes} episodes batched, scores)", args.episodes * H, t_mopg),
-        ("MO-Gymnasium water-reservoir-v0, one step at a time", gym_steps, t_gym),
-    ]
+
+    print(f"\n{'path':62s} {'steps':>9s} {'best s':>9s} {'steps/s':>11s} {'ratio':>7s}")
+    print(
+        f"{'MO-Gymnasium water-reservoir-v0, one step at a time':62s} {gym_steps:9d} "
+        f"{t_gym:9.4f} {rate_gym:11.4g} {'1x':>7s}"
+    )
+    ratios = {}
+    for n_ep, scores, t, _ in mopg_rows:
+        what = "sampling + scores (learning)" if scores else "sampling only (as MO-Gym)"
+        label = f"mopg rollout, {n_ep} episodes batched, {what}"
+        ratio = n_ep * H / t / rate_gym
+        ratios[n_ep, scores] = ratio
+        print(f"{label:62s} {n_ep * H:9d} {t:9.4f} {n_ep * H / t:11.4g} {ratio:6.0f}x")
     if not args.no_adapter:
         t_ad, ad_steps = min(
-            (run_adapter(args.gym_steps, H, args.seed + 200 + i) for i in range(args.repeats)),
+            (run_adapter(args.gym_steps, H, args.seed + 300 + i) for i in range(args.repeats)),
             key=lambda x: x[0],
         )
-        rows.append(("mopg rollout on the gym adapter (MOSyncVectorEnv)", ad_steps, t_ad))
-    print(f"\n{'path':58s} {'steps':>9s} {'best s':>9s} {'steps/s':>12s}")
-    for label, steps, t in rows:
-        print(f"{label:58s} {steps:9d} {t:9.4f} {steps / t:12.4g}")
-    ratio = rate_mopg / rate_gym
-    verdict = "meets" if ratio >= 1000 else "misses"
-    print(f"\nratio mopg / MO-Gymnasium: {ratio:,.0f}x ({verdict} the 1,000x target)")
+        label = "mopg rollout on the gym adapter (MOSyncVectorEnv)"
+        print(
+            f"{label:62s} {ad_steps:9d} {t_ad:9.4f} {ad_steps / t_ad:11.4g} "
+            f"{ad_steps / t_ad / rate_gym:6.1f}x"
+        )
+    print("\nlike-for-like (sampling only) against the 1,000x target:")
+    for n_ep in args.episodes:
+        ratio = ratios[n_ep, False]
+        verdict = "meets" if ratio >= 1000 else "misses"
+        print(f"  {n_ep:>6d} episodes: {ratio:,.0f}x ({verdict} it)")
 
+    R_mopg = mopg_rows[-1][3]  # the largest batch, with scores
     se = np.sqrt(R_mopg.var(0, ddof=1) / len(R_mopg) + R_gym.var(0, ddof=1) / len(R_gym))
     z = (R_mopg.mean(0) - R_gym.mean(0)) / np.maximum(se, 1e-12)
     print("\nmean per-step-average returns (flooding, irrigation, hydropower):")

@@ -226,7 +226,9 @@ def _cmd_query(args: argparse.Namespace) -> int:
     front = load_front(args.run_dir)
     points = np.array([_parse_theta(t) for t in args.ts], dtype=float)
     if points.shape[1] != front.b:
-        raise CLIError(f"--t takes {front.b} value(s) per point for this front, got {points.shape[1]}")
+        raise CLIError(
+            f"--t takes {front.b} value(s) per point for this front, got {points.shape[1]}"
+        )
     out = {
         "run": str(args.run_dir),
         "t": points.tolist(),

@@ -104,20 +104,27 @@ def rollout(
     s = s.reshape(P, N, *s.shape[1:])
     q, d = domain.n_obj, policy.d
     R = np.zeros((P, N, q))
-    G = np.zeros((P, N, d))
+    # the score sum takes the memory layout of the per-step scores (e.g. feature-major when the
+    # features are): accumulating across layouts is a strided loop, several times slower
+    G: np.ndarray | None = None
     rw = np.empty((P, N, H, q)) if per_step else None
     C = np.empty((P, N, H, d)) if per_step else None
     Hs = np.zeros((P, N, d, d)) if hessian else None
     g_online = np.zeros((P, q, d)) if gpomdp else None
     alive: np.ndarray | None = None  # (P, N, 1) mask, only for domains that end episodes early
+    vt = policy.variance_terms(theta)  # constant over the rollout
     for t in range(H):
         phi = policy.phi(s)  # once per step, shared by the sample and the score
-        a, e = policy.sample(theta, s, rng, phi=phi, residual=True)
+        a, e = policy.sample(theta, s, rng, phi=phi, residual=True, var_terms=vt)
         if scores:
-            g, h = policy.score_and_hessian(theta, s, a, hessian=hessian, phi=phi, residual=e)
+            g, h = policy.score_and_hessian(
+                theta, s, a, hessian=hessian, phi=phi, residual=e, var_terms=vt
+            )
             if alive is not None:
                 g = g * alive
                 h = None if h is None else h * alive[..., None]
+            if G is None:
+                G = np.zeros_like(g)
             G += g
             if hessian:
                 Hs += h
@@ -131,14 +138,16 @@ def rollout(
         R += r
         if per_step:
             rw[:, :, t] = r
-            C[:, :, t] = G
+            C[:, :, t] = 0.0 if G is None else G
         if gpomdp:
-            G2 = G * G
+            Gc = np.zeros((P, N, d)) if G is None else np.ascontiguousarray(G)
+            G2 = Gc * Gc
             b = _safe_ratio(np.einsum("pnk,pni->pik", G2, r), G2.sum(1)[:, None, :])
-            g_online += np.einsum("pnk,pni->pik", G, r) - G.sum(1)[:, None, :] * b
+            g_online += np.einsum("pnk,pni->pik", Gc, r) - Gc.sum(1)[:, None, :] * b
         s = s_next.reshape(s.shape)
     if gpomdp:
         g_online /= N
+    G = np.zeros((P, N, d)) if G is None else np.ascontiguousarray(G)
     return Batch(
         returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs, gpomdp_grad=g_online
     )

@@ -130,12 +130,14 @@ class LinearGaussianPolicy:
         *,
         phi: np.ndarray | None = None,
         residual: bool = False,
+        var_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Actions ``a[P, N, m]`` for ``theta[P, d]`` and states ``s[P, N, ·]``
-        (``phi``: the features ``φ(s)`` when already computed). With ``residual`` also returns
-        ``e = a − μ`` as drawn, which :meth:`score_and_hessian` can reuse."""
+        (``phi``: the features ``φ(s)``, ``var_terms``: :meth:`variance_terms` of ``theta``, when
+        already computed). With ``residual`` also returns ``e = a − μ`` as drawn, which
+        :meth:`score_and_hessian` can reuse."""
         mu = self.action_mean(theta, self.phi(s) if phi is None else phi)
-        v = self.variance_terms(theta)[0]
+        v = (self.variance_terms(theta) if var_terms is None else var_terms)[0]
         e = np.sqrt(v)[:, None, :] * rng.standard_normal(mu.shape)
         return (mu + e, e) if residual else mu + e
 
@@ -162,17 +164,20 @@ class LinearGaussianPolicy:
         hessian: bool = True,
         phi: np.ndarray | None = None,
         residual: np.ndarray | None = None,
+        var_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Score ``(P, N, d)`` and, if asked, the score Hessian ``(P, N, d, d)`` in one pass
-        (``phi``: the features ``φ(s)``, ``residual``: ``a − μ``, when already computed)."""
+        (``phi``: the features ``φ(s)``, ``residual``: ``a − μ``, ``var_terms``:
+        :meth:`variance_terms` of ``theta``, when already computed)."""
         if phi is None:
             phi = self.phi(s)
         e = a - self.action_mean(theta, phi) if residual is None else residual
-        v, dv, d2v = (x[:, None, :] for x in self.variance_terms(theta))
+        vt = self.variance_terms(theta) if var_terms is None else var_terms
+        v, dv, d2v = (x[:, None, :] for x in vt)
         dm = self.d_mean
         full = self.mean == "full"
-        if full:  # Φᵀx = vec(x φᵀ) (column-major): an outer product, Φ is never built
-            g_mean = np.einsum("pna,pnj->pnja", e / v, phi).reshape(*e.shape[:-1], dm)
+        if full:  # Φᵀx = vec(x φᵀ) (column-major, index a + m·j): an outer product, Φ never built
+            g_mean = (phi[..., :, None] * (e / v)[..., None, :]).reshape(*e.shape[:-1], dm)
         else:
             g_mean = phi * e / v
         if self.d_var:

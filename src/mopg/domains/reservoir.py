@@ -39,6 +39,11 @@ PAPER_CENTRES = (0.0, 50.0, 120.0, 160.0)
 PAPER_WIDTHS = (50.0, 20.0, 40.0, 50.0)
 ALT_CENTRES = tuple(np.linspace(-20.0, 190.0, 4).tolist())
 ALT_WIDTHS = (60.0, 60.0, 60.0, 60.0)
+#: (centres, −widths) as arrays, built once: :meth:`Reservoir.phi` runs every simulated step
+_RBF = {
+    "paper": (np.array(PAPER_CENTRES), -np.array(PAPER_WIDTHS)),
+    "alt": (np.array(ALT_CENTRES), -np.array(ALT_WIDTHS)),
+}
 
 _POINTS = {
     2: ((-0.5, -9.0), (-2.5, -11.0)),
@@ -157,9 +162,7 @@ class Reservoir:
     # ----------------------------------------------------------------------------- features
     def phi(self, s: np.ndarray) -> np.ndarray:
         """Radial features ``[1, exp(−|s − c_i|/w_i)]`` of SPEC §3, ``s[..., 1] -> φ[..., 5]``."""
-        c, w = (
-            (PAPER_CENTRES, PAPER_WIDTHS) if self.features == "paper" else (ALT_CENTRES, ALT_WIDTHS)
-        )
+        c, neg_w = _RBF[self.features]
         # feature-major buffer: every operation runs over the contiguous batch axis (a trailing
         # axis of length 4 makes numpy's inner loops short and slow); returned as a (..., 5) view
         x = np.asarray(s, dtype=float)[..., 0]
@@ -167,12 +170,12 @@ class Reservoir:
         out[0] = 1.0
         rbf = out[1:]
         shape = (4,) + (1,) * x.ndim
-        np.subtract(x, np.reshape(c, shape), out=rbf)
+        np.subtract(x, c.reshape(shape), out=rbf)
         np.abs(rbf, out=rbf)
-        np.divide(rbf, np.reshape(w, shape), out=rbf)
-        np.negative(rbf, out=rbf)
+        # |s − c|/(−w) is exactly −(|s − c|/w): IEEE division is sign-symmetric
+        np.divide(rbf, neg_w.reshape(shape), out=rbf)
         np.exp(rbf, out=rbf)
-        return np.moveaxis(out, 0, -1)
+        return out.transpose(*range(1, out.ndim), 0)
 
     def policy(
         self,
@@ -237,7 +240,7 @@ class Reservoir:
         s_next = s + eps
         s_next -= rel
         np.maximum(s_next, 0.0, out=s_next)
-        h = s_next / self.S
+        h = s_next / self.S if self.S != 1.0 else s_next  # x / 1 == x exactly
         r = np.empty((*s.shape[:-1], self.q))
         x = h - self.h_flo
         np.maximum(x, 0.0, out=x)
@@ -246,9 +249,11 @@ class Reservoir:
         np.maximum(x, 0.0, out=x)
         np.negative(x[..., 0], out=r[..., 1])
         if self.q >= 3:
-            power = (
-                self.eta * self.g * self.gamma_h2o * h * np.maximum(rel - self.q_mef, 0.0) / 3.6e6
-            )
+            # P = η g γ h max(ã − Q_MEF, 0) / 3.6e6, evaluated left to right; ã >= 0, so with
+            # Q_MEF = 0 the max is ã itself
+            power = (self.eta * self.g * self.gamma_h2o) * h
+            power *= rel if self.q_mef == 0.0 else np.maximum(rel - self.q_mef, 0.0)
+            power /= 3.6e6
             x = self.w_hyd - power
             np.maximum(x, 0.0, out=x)
             np.negative(x[..., 0], out=r[..., 2])
