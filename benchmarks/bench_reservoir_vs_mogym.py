@@ -5,28 +5,32 @@ Both paths simulate the 3-objective water reservoir (SPEC §2; MO-Gymnasium's
 under the same linear-Gaussian policy ``a = θᵀφ(s) + σ ξ`` with mopg's paper features
 ``φ(s) = [1, exp(−|s − c_i|/w_i)]`` and fixed ``σ = 0.1`` (``Reservoir(3).policy()``):
 
-1. **mopg** — one call of ``mopg.estimators.rollout(Reservoir(3), ..., scores=True)``: all
-   ``episodes`` episodes advance together (numpy), the only Python loop is over the ``horizon``
-   steps; it also accumulates the trajectory scores ``Σ_t ∇log π`` a gradient estimate needs;
+1. **mopg** — one call of ``mopg.estimators.rollout(Reservoir(3), ...)`` per batch size in
+   ``--episodes`` (default 1,000 and 10,000, the evaluation protocol's episodes per policy): all
+   episodes advance together (numpy), the only Python loop is over the ``horizon`` steps. Each
+   size is timed twice: sampling only (``scores=False``, the same work as path 2, and what
+   ``Reservoir.evaluate_policies`` does) and with the trajectory scores ``Σ_t ∇log π`` that a
+   gradient estimate needs (``scores=True``, more work than path 2);
 2. **MO-Gymnasium** — the usual Gymnasium loop: ``env.reset(seed=...)`` then ``env.step`` one step
-   at a time, the action computed from the observation with the same ``φ`` and ``θ`` (no score
-   computation: this favours MO-Gymnasium);
+   at a time, the action computed from the observation with the same ``φ`` and ``θ``; timed
+   before and after the mopg paths, and the ratio uses the fastest of those runs;
 3. (information only) **adapter** — ``rollout`` on ``make_gym_domain("water-reservoir-v0")``,
    i.e. MO-Gymnasium's environments in a ``MOSyncVectorEnv``, to show that a vector of Python
    environments does not remove the per-step cost.
 
 Throughput is environment steps per second: ``episodes × horizon`` over the best wall time of
-``--mopg-repeats`` runs (path 1, cheap), or the steps of ``--gym-steps`` over the best of
-``--repeats`` runs (paths 2, 3).
+``--mopg-repeats`` runs (path 1), or the steps of ``--gym-steps`` over the best of
+``2 × --repeats`` runs (path 2; path 3 ``--repeats``).
 One core: ``OMP_NUM_THREADS=1`` and ``OPENBLAS_NUM_THREADS=1`` are set before numpy is imported
 (numpy runs one thread); ``--pin CPU`` also pins the process to one CPU (on a shared machine pick
 an idle one). The paths run one after the other in the same process, so the ratio does not depend
-on the machine's speed, but it does on load that changes during the run. The script prints both
-rates, their ratio (target: ≥ 1,000×) and the mean per-step-average returns of both paths with
-z-scores (independent random streams: statistical, not bit-for-bit, agreement).
+on the machine's speed, but it does on load that changes during the run. The script prints every
+rate, its ratio to path 2, the like-for-like verdicts against the 1,000× target, and the mean
+per-step-average returns of the largest mopg batch and of path 2 with z-scores (independent random
+streams: statistical, not bit-for-bit, agreement).
 
-    python benchmarks/bench_reservoir_vs_mogym.py [--episodes 1000] [--horizon 100]
-        [--gym-steps 20000] [--repeats 3] [--mopg-repeats 20] [--seed 0] [--no-adapter]
+    python benchmarks/bench_reservoir_vs_mogym.py [--episodes 1000 10000] [--horizon 100]
+        [--gym-steps 20000] [--repeats 3] [--mopg-repeats 10] [--seed 0] [--no-adapter]
         [--pin CPU]
 
 Needs MO-Gymnasium (``pip install 'mopg[gym]'``).

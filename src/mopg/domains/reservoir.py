@@ -241,26 +241,21 @@ class Reservoir:
         s_next -= rel
         np.maximum(s_next, 0.0, out=s_next)
         h = s_next / self.S if self.S != 1.0 else s_next  # x / 1 == x exactly
+        # each reward −max(y, 0) is computed as min(−y, 0), with −y the reversed (exactly negated)
+        # subtraction: the same values in two passes instead of three (0 may come out as +0.0)
         r = np.empty((*s.shape[:-1], self.q))
-        x = h - self.h_flo
-        np.maximum(x, 0.0, out=x)
-        np.negative(x[..., 0], out=r[..., 0])
-        x = self.w_irr - rel
-        np.maximum(x, 0.0, out=x)
-        np.negative(x[..., 0], out=r[..., 1])
+        h0, rel0 = h[..., 0], rel[..., 0]
+        np.minimum(self.h_flo - h0, 0.0, out=r[..., 0])
+        np.minimum(rel0 - self.w_irr, 0.0, out=r[..., 1])
         if self.q >= 3:
             # P = η g γ h max(ã − Q_MEF, 0) / 3.6e6, evaluated left to right; ã >= 0, so with
             # Q_MEF = 0 the max is ã itself
-            power = (self.eta * self.g * self.gamma_h2o) * h
-            power *= rel if self.q_mef == 0.0 else np.maximum(rel - self.q_mef, 0.0)
+            power = (self.eta * self.g * self.gamma_h2o) * h0
+            power *= rel0 if self.q_mef == 0.0 else np.maximum(rel0 - self.q_mef, 0.0)
             power /= 3.6e6
-            x = self.w_hyd - power
-            np.maximum(x, 0.0, out=x)
-            np.negative(x[..., 0], out=r[..., 2])
+            np.minimum(np.subtract(power, self.w_hyd, out=power), 0.0, out=r[..., 2])
         if self.q >= 4:
-            x = rel - self.q_flo_d
-            np.maximum(x, 0.0, out=x)
-            np.negative(x[..., 0], out=r[..., 3])
+            np.minimum(self.q_flo_d - rel0, 0.0, out=r[..., 3])
         if self.penalty == "printed":
             r += -np.maximum(a - a_hi, a_lo - a)
         elif self.penalty == "hinge":
