@@ -220,6 +220,7 @@ BAD_INPUT = [
     (["run", "lqg2", "ws", "--setting", "sampled"], ["--setting", "exact"]),
     (["run", "lqg2", "ws", "--setting", "bogus"], ["unknown setting", "exact", "sampled"]),
     (["run", "lqg2", "ws", "--seed", "x"], ["non-negative integer"]),
+    (["run", "dam2", "sdp", "--set", "s0_low=-5"], ["0 <= s0_low <= s0_high", "-5.0"]),
     ([], ["COMMAND"]),
     (["frobnicate"], ["evaluate", "run"]),
 ]

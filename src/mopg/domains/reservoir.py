@@ -103,6 +103,11 @@ class Reservoir:
             )
         if self.horizon < 1:
             raise ValueError(f"reservoir horizon must be >= 1, got {self.horizon}")
+        if not 0.0 <= self.s0_low <= self.s0_high:
+            raise ValueError(
+                f"reservoir initial storages need 0 <= s0_low <= s0_high, got s0_low = "
+                f"{self.s0_low} and s0_high = {self.s0_high}"
+            )
         if not self.name:
             object.__setattr__(self, "name", f"dam{self.q}")
 
@@ -248,10 +253,9 @@ class Reservoir:
         np.minimum(self.h_flo - h0, 0.0, out=r[..., 0])
         np.minimum(rel0 - self.w_irr, 0.0, out=r[..., 1])
         if self.q >= 3:
-            # P = η g γ h max(ã − Q_MEF, 0) / 3.6e6, evaluated left to right; ã >= 0, so with
-            # Q_MEF = 0 the max is ã itself
+            # P = η g γ h max(ã − Q_MEF, 0) / 3.6e6, evaluated left to right (ã − 0 is ã)
             power = (self.eta * self.g * self.gamma_h2o) * h0
-            power *= rel0 if self.q_mef == 0.0 else np.maximum(rel0 - self.q_mef, 0.0)
+            power *= np.maximum(rel0 - self.q_mef if self.q_mef else rel0, 0.0)
             power /= 3.6e6
             np.minimum(np.subtract(power, self.w_hyd, out=power), 0.0, out=r[..., 2])
         if self.q >= 4:
