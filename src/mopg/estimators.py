@@ -105,8 +105,9 @@ def rollout(
     q, d = domain.n_obj, policy.d
     R = np.zeros((P, N, q))
     # the score sum takes the memory layout of the per-step scores (e.g. feature-major when the
-    # features are): accumulating across layouts is a strided loop, several times slower
-    G: np.ndarray | None = None
+    # features are), allocated at the first step: accumulating across layouts is a strided loop,
+    # several times slower
+    G: np.ndarray | None = None if scores else np.zeros((P, N, d))
     rw = np.empty((P, N, H, q)) if per_step else None
     C = np.empty((P, N, H, d)) if per_step else None
     Hs = np.zeros((P, N, d, d)) if hessian else None
@@ -138,16 +139,16 @@ def rollout(
         R += r
         if per_step:
             rw[:, :, t] = r
-            C[:, :, t] = 0.0 if G is None else G
+            C[:, :, t] = G
         if gpomdp:
-            Gc = np.zeros((P, N, d)) if G is None else np.ascontiguousarray(G)
+            Gc = np.ascontiguousarray(G)
             G2 = Gc * Gc
             b = _safe_ratio(np.einsum("pnk,pni->pik", G2, r), G2.sum(1)[:, None, :])
             g_online += np.einsum("pnk,pni->pik", Gc, r) - Gc.sum(1)[:, None, :] * b
         s = s_next.reshape(s.shape)
     if gpomdp:
         g_online /= N
-    G = np.zeros((P, N, d)) if G is None else np.ascontiguousarray(G)
+    G = np.ascontiguousarray(G)
     return Batch(
         returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs, gpomdp_grad=g_online
     )
