@@ -1,7 +1,7 @@
-"""PMGA against the paper's Table I (LQG) and Table II (water reservoir), SPEC §13.
+"""PMGA against the paper's Table I (LQG) and Table II (water reservoir), docs/methods.md §13.
 
-Runs :func:`mopg.algorithms.pmga.run_pmga` with the presets of
-:func:`mopg.algorithms.pmga.pmga_defaults` and prints markdown tables beside the paper's values:
+Runs :func:`mopg.experiments.presets.run_pmga` with the presets of
+each domain (:func:`mopg.experiments.configs.algorithm_config`) and prints markdown tables beside the paper's values:
 
 * exact LQG 2-/3-obj (one deterministic run each): loss against the exact weighted-sum front
   (``LQG(q).weighted_sum_front()``, ``mopg.metrics.loss`` on the non-dominated discretised
@@ -11,8 +11,8 @@ Runs :func:`mopg.algorithms.pmga.run_pmga` with the presets of
   exact closed form), the iterations and the learning samples;
 * sampled reservoir dam2/dam3 (unless ``--skip-dam``): loss against the SDP reference front of
   ``mopg.algorithms.sdp.reference_front`` (computed and cached on first use), the front evaluated
-  under the evaluation protocol of SPEC §2 (``--eval-episodes`` × 100 steps from the ten
-  evaluation storages, raw units) at a sub-grid of the discretised front (``--dam-front``:
+  under the evaluation protocol of docs/methods.md §2 (``--eval-episodes`` × 100 steps from the
+  ten evaluation storages, raw units) at a sub-grid of the discretised front (``--dam-front``:
   ``coarse`` = every 10th of the 1001 points for 2 objectives, every 4th grid line of the
   1035-point triangle grid for 3 objectives; ``full`` = all points, ~1e9 steps per run).
 
@@ -30,15 +30,14 @@ import platform
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 
 import numpy as np
 
-from mopg import manifolds, metrics
-from mopg.algorithms.pmga import evaluate_pmga, front_at, front_nodes, pmga_defaults, run_pmga
-from mopg.domains.lqg import LQG
-from mopg.domains.reservoir import Reservoir
-from mopg.oracles import ExactLQGOracle
+from mopg import metrics
+from mopg.algorithms.pmga import front_at, front_nodes
+from mopg.domains import make_domain
+from mopg.experiments.configs import algorithm_config
+from mopg.experiments.presets import run_pmga
 
 #: Table I / II of the paper: (loss mean, loss std or None, iterations).
 PAPER = {
@@ -49,11 +48,6 @@ PAPER = {
     ("dam2", "sampled"): (0.0826, 0.0010, 401),
     ("dam3", "sampled"): (0.0216, 0.0005, 81),
 }
-
-
-def _domain(name: str):
-    q = int(name[-1])
-    return LQG(q) if name.startswith("lqg") else Reservoir(q)
 
 
 def _dam_rows(q: int, mode: str) -> np.ndarray:
@@ -69,21 +63,22 @@ def _dam_rows(q: int, mode: str) -> np.ndarray:
 
 def _one(args: tuple) -> dict:
     name, setting, seed, eval_episodes, dam_front = args
-    dom = _domain(name)
-    cfg = pmga_defaults(dom, setting)
-    if name.startswith("dam"):
-        cfg["eval_episodes"] = eval_episodes
+    dom = make_domain(name)
+    cfg = algorithm_config(dom, "pmga", setting)
+    if hasattr(cfg, "eval_episodes"):
+        cfg = cfg.replace(eval_episodes=eval_episodes)
     t0 = time.perf_counter()
     res = run_pmga(dom, cfg, setting=setting, seed=seed)
     wall = time.perf_counter() - t0
     out = {"iterations": res.iterations, "samples": res.samples, "wall": wall}
-    if isinstance(dom, LQG):
-        W, _, F = dom.weighted_sum_front()
-        J = evaluate_pmga(dom, cfg, res, seed)
+    structure = res.extra["structure"]
+    W, F = dom.reference_front()
+    if name.startswith("lqg"):
+        J = dom.evaluate(res.theta, cfg, seed=seed, structure=structure)
         out["loss"] = metrics.loss(metrics.nondominated(J), F, W)
         if setting == "exact":  # loss after each update, from the ρ history
-            m = manifolds.lqg2_pinned() if dom.q == 2 else manifolds.lqg3_pinned()
-            t, oracle = front_nodes(dom.q - 1), ExactLQGOracle(dom, "diagonal")
+            m, _ = dom.manifold(cfg)
+            t, oracle = front_nodes(dom.n_obj - 1), dom.oracle(cfg, "exact", structure)[0]
             out["loss_path"] = [
                 metrics.loss(
                     metrics.nondominated(front_at(m, np.array(h["rho"]), t, oracle)[1]), F, W
@@ -91,12 +86,9 @@ def _one(args: tuple) -> dict:
                 for h in res.history
             ]
     else:
-        from mopg.algorithms.sdp import reference_front
-
-        W, F = reference_front(dom)
-        rows = _dam_rows(dom.q, dam_front)
+        rows = _dam_rows(dom.n_obj, dam_front)
         t1 = time.perf_counter()
-        J = evaluate_pmga(dom, cfg, replace(res, theta=res.theta[rows], J=res.J[rows]), seed)
+        J = dom.evaluate(res.theta[rows], cfg, seed=seed, structure=structure)
         out["eval_wall"] = time.perf_counter() - t1
         out["loss"] = metrics.loss(metrics.nondominated(J), F, W)
         out["points"] = len(rows)

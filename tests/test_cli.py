@@ -216,7 +216,7 @@ BAD_INPUT = [
     (["run", "lqg2", "ws", "--set", "nosuchkey=1"], ["unknown config key", "divisions"]),
     (["run", "lqg2", "ws", "--set", "divisions=abc"], ["malformed", "divisions", "int"]),
     (["run", "lqg2", "ws", "--set", "divisions"], ["key=value"]),
-    (["run", "lqg2", "ws", "--set", "gamma=nan"], ["malformed", "gamma", "float"]),
+    (["run", "lqg2", "ws", "--set", "gamma=nan"], ["malformed", "gamma", "a number"]),
     (["run", "lqg2", "ws", "--setting", "sampled"], ["--setting", "exact"]),
     (["run", "lqg2", "ws", "--setting", "bogus"], ["unknown setting", "exact", "sampled"]),
     (["run", "lqg2", "ws", "--seed", "x"], ["non-negative integer"]),
@@ -278,7 +278,7 @@ def test_bad_config_files(capsys, tmp_path):
     rc, out, err = cli(
         capsys, "run", "lqg2", "ws", "--config", str(bad_type), "--out", str(out_dir)
     )
-    assert "expected int" in assert_one_line_error(rc, out, err)
+    assert "expected an integer" in assert_one_line_error(rc, out, err)
 
     assert not out_dir.exists()
     assert not (tmp_path / "runs").exists()

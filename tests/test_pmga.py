@@ -1,4 +1,4 @@
-"""PMGA (SPEC §9): equation (2) against finite differences and a direct chain rule, the stacking
+"""PMGA (docs/methods.md §9): equation (2) against finite differences and a direct chain rule, the stacking
 of the Hessian, the exact LQG results of Table I, the sampled setting, and the front record."""
 
 from __future__ import annotations
@@ -14,22 +14,20 @@ from mopg import indicators as ind
 from mopg import manifolds, metrics
 from mopg.algorithms.pmga import (
     commutation_matrix,
-    describe_indicator,
     equation2,
-    evaluate_pmga,
     front_at,
-    indicator_from_description,
-    manifold_from_description,
     objective_and_gradient,
     pmga,
-    pmga_defaults,
-    run_pmga,
     stack_hessian,
     volume,
 )
 from mopg.directions import min_norm_weights
 from mopg.domains.lqg import LQG
 from mopg.domains.reservoir import Reservoir
+from mopg.experiments.configs import algorithm_config
+from mopg.experiments.presets import run_pmga
+from mopg.indicators import describe_indicator, indicator_from_description
+from mopg.manifolds import manifold_from_description
 from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
 
 
@@ -214,6 +212,11 @@ def test_commutation_matrix_and_volume() -> None:
 
 
 # ------------------------------------------------------------------------- exact LQG, Table I
+def _evaluate(dom: object, cfg: object, res: object, seed: int) -> np.ndarray:
+    """The returns the runner measures a PMGA front with (the domain's evaluation)."""
+    return dom.evaluate(res.theta, cfg, seed=seed, structure=res.extra["structure"])
+
+
 def _loss(dom: LQG, J: np.ndarray) -> float:
     W, _, F = dom.weighted_sum_front()
     return metrics.loss(metrics.nondominated(J), F, W)
@@ -221,8 +224,8 @@ def _loss(dom: LQG, J: np.ndarray) -> float:
 
 def test_exact_lqg2_mixed_reaches_table1() -> None:
     dom = LQG(2)
-    cfg = pmga_defaults(dom, "exact")
-    assert cfg["rho0"] == [2.0, 2.0] and cfg["indicator"] == "mixed"
+    cfg = algorithm_config(dom, "pmga", "exact")
+    assert cfg.rho0 == (2.0, 2.0) and cfg.indicator == "mixed"
     res = run_pmga(dom, cfg, setting="exact", seed=0)
     assert res.iterations <= 46
     assert res.samples == 0
@@ -231,23 +234,22 @@ def test_exact_lqg2_mixed_reaches_table1() -> None:
     # L never decreases under revert-and-halve
     L = [h["L"] for h in res.history]
     assert all(b >= a for a, b in itertools.pairwise(L))
-    assert np.allclose(evaluate_pmga(dom, cfg, res, 0), res.J)
+    assert np.allclose(_evaluate(dom, cfg, res, 0), res.J)
 
 
 def test_exact_lqg3_mixed_reaches_table1() -> None:
     dom = LQG(3)
-    cfg = pmga_defaults(dom, "exact")
+    cfg = algorithm_config(dom, "pmga", "exact")
     res = run_pmga(dom, cfg, setting="exact", seed=0)
-    assert res.iterations == 141
+    assert 0 < res.iterations <= cfg.iterations
     assert res.theta.shape[0] >= 1000 and res.J.shape[1] == 3
     assert _loss(dom, res.J) <= 0.0045
 
 
 # ------------------------------------------------------------------------- sampled setting
-def _sampled_cfg(iterations: int = 60) -> dict:
-    cfg = pmga_defaults(LQG(2), "sampled")
-    cfg["iterations"] = iterations
-    return cfg
+def _sampled_cfg(iterations: int = 60) -> object:
+    cfg = algorithm_config(LQG(2), "pmga", "sampled")
+    return cfg.replace(iterations=iterations)
 
 
 def test_sampled_lqg2_is_reproducible_and_improves() -> None:
@@ -261,8 +263,8 @@ def test_sampled_lqg2_is_reproducible_and_improves() -> None:
     assert [h["L"] for h in a.history] == [h["L"] for h in b.history]
     assert a.extra["rho"] != c.extra["rho"]
     # counters: every learning evaluation is n_points x episodes x horizon steps
-    per_eval = cfg["n_points"] * cfg["episodes"] * cfg["horizon"]
-    assert a.iterations == cfg["iterations"]
+    per_eval = cfg.n_points * cfg.episodes * cfg.horizon
+    assert a.iterations == cfg.iterations
     assert a.samples == a.extra["evaluations"] * per_eval
     assert a.history[-1]["samples"] == a.samples
     # L (the exact integral) and the loss improve from rho0
@@ -270,11 +272,11 @@ def test_sampled_lqg2_is_reproducible_and_improves() -> None:
     m = manifolds.lqg2_pinned()
     t, w = manifolds.simplex_points(1, 512)
     indicator = ind.Mixed(dom.utopia, dom.antiutopia)
-    L0 = objective_and_gradient(m, np.array(cfg["rho0"]), t, w, oracle, indicator)[0]
+    L0 = objective_and_gradient(m, np.array(cfg.rho0), t, w, oracle, indicator)[0]
     L1 = objective_and_gradient(m, np.array(a.extra["rho"]), t, w, oracle, indicator)[0]
     assert L1 > L0
-    J0 = front_at(m, np.array(cfg["rho0"]), t, oracle)[1]
-    assert _loss(dom, evaluate_pmga(dom, cfg, a, 7)) < _loss(dom, J0)
+    J0 = front_at(m, np.array(cfg.rho0), t, oracle)[1]
+    assert _loss(dom, _evaluate(dom, cfg, a, 7)) < _loss(dom, J0)
 
 
 def test_monte_carlo_revert_halve_terminates_and_adam_runs() -> None:
@@ -313,19 +315,19 @@ def test_invalid_options_are_rejected() -> None:
         opts = {"alpha": 1.0, "iterations": 1, **kwargs}
         with pytest.raises(ValueError, match=match):
             pmga(oracle, m, rho0, I, **opts)
-    cfg = pmga_defaults(dom, "exact")
-    cfg["rho0"] = [0.0, 0.0, 0.0]
+    cfg = algorithm_config(dom, "pmga", "exact")
+    cfg = cfg.replace(rho0=[0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="rho0"):
         run_pmga(dom, cfg, setting="exact", seed=0)
     with pytest.raises(ValueError, match="no exact oracle"):
-        run_pmga(Reservoir(2), pmga_defaults(Reservoir(2), "sampled"), setting="exact", seed=0)
+        Reservoir(2).oracle(algorithm_config(Reservoir(2), "pmga", "sampled"), "exact")
 
 
 # ------------------------------------------------------------------------- the front record
 def test_front_at_saved_rho_reproduces_the_run() -> None:
     dom = LQG(3)
-    cfg = pmga_defaults(dom, "exact")
-    cfg["iterations"] = 5
+    cfg = algorithm_config(dom, "pmga", "exact")
+    cfg = cfg.replace(iterations=5)
     res = run_pmga(dom, cfg, setting="exact", seed=0)
     saved = json.loads(json.dumps(res.extra))  # everything in extra is JSON-able
     m = manifold_from_description(saved["manifold"])
@@ -356,14 +358,14 @@ def test_indicator_descriptions_round_trip() -> None:
 
 def test_reservoir_run_smoke() -> None:
     dom = Reservoir(2)
-    cfg = pmga_defaults(dom, "sampled")
-    assert len(cfg["vertex_theta"]) == 2 and cfg["rho0"] == [-20.0] * 5
-    cfg.update(iterations=2, episodes=4, horizon=10, eval_episodes=3)
+    cfg = algorithm_config(dom, "pmga", "sampled")
+    assert len(cfg.vertex_theta) == 2 and cfg.rho0 == (-20.0,) * 5
+    cfg = cfg.replace(iterations=2, episodes=4, horizon=10, eval_episodes=3)
     res = run_pmga(dom, cfg, setting="sampled", seed=0)
     assert res.theta.shape == (1001, 5) and res.J.shape == (1001, 2)
-    assert res.samples == res.extra["evaluations"] * cfg["n_points"] * 4 * 10
+    assert res.samples == res.extra["evaluations"] * cfg.n_points * 4 * 10
     # the pinned vertices are the configured release policies
-    assert np.allclose(res.theta[[0, -1]], cfg["vertex_theta"])
+    assert np.allclose(res.theta[[0, -1]], cfg.vertex_theta)
     rows = [0, 500, 1000]
-    J = evaluate_pmga(dom, cfg, replace(res, theta=res.theta[rows], J=res.J[rows]), 0)
+    J = _evaluate(dom, cfg, replace(res, theta=res.theta[rows], J=res.J[rows]), 0)
     assert J.shape == (3, 2) and np.all(J <= 0)

@@ -240,79 +240,29 @@ def _cmd_query(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from mopg.domains import domain_family, make_domain
-    from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
+    from mopg.domains import make_domain
 
-    family, q = domain_family(args.domain)
     theta = _parse_theta(args.theta)
     if args.exact and args.horizon is not None:
         raise CLIError(
             "--horizon applies to --episodes only (--exact is the infinite-horizon value)"
         )
     options = _parse_domain_sets(args.sets)
-    if options and family != "gym":
-        raise CLIError(f"--set is for gym:ENV_ID domains; {args.domain} takes no options here")
     domain = make_domain(args.domain, **options)
+    oracle, info = domain.policy_oracle(
+        theta.size, exact=args.exact, episodes=args.episodes, horizon=args.horizon
+    )
     out: dict[str, Any] = {"domain": args.domain}
-    if family == "lqg":
-        if theta.size == q:
-            structure = "diagonal"
-        elif theta.size == q * q:
-            structure = "full"
-        else:
-            raise CLIError(
-                f"--theta has {theta.size} values; {args.domain} takes {q} (diagonal K) or "
-                f"{q * q} (full K, column-major)"
-            )
-        out["structure"] = structure
-        out["theta"] = theta.tolist()
-        if args.exact:
-            oracle = ExactLQGOracle(domain, structure)
-            est = oracle(theta[None], order=2 if args.grad else 0)
-            out["setting"] = "exact"
-        else:
-            horizon = args.horizon or domain.horizon
-            oracle = SampledOracle(
-                domain, lqg_policy(domain, structure), episodes=args.episodes, horizon=horizon
-            )
-            est = oracle(
-                theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed)
-            )
-            out.update(setting="sampled", episodes=args.episodes, horizon=horizon, seed=args.seed)
-    elif family == "dam":
-        if args.exact:
-            raise CLIError(f"{args.domain} has no closed form; use --episodes N (Monte Carlo)")
-        if theta.size != 5:
-            raise CLIError(
-                f"--theta has {theta.size} values; {args.domain} takes 5 (the mean weights of the "
-                "bias and the 4 radial features; sigma = 0.1 is fixed)"
-            )
-        horizon = args.horizon or domain.horizon
-        oracle = SampledOracle(domain, domain.policy(), episodes=args.episodes, horizon=horizon)
+    if "structure" in info:
+        out["structure"] = info.pop("structure")
+    out["theta"] = theta.tolist()
+    out.update(info)
+    if args.exact:
+        est = oracle(theta[None], order=2 if args.grad else 0)
+    else:
+        out["seed"] = args.seed
         est = oracle(theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed))
-        out.update(
-            theta=theta.tolist(), setting="sampled", protocol="evaluation", returns="per-step average",
-            episodes=args.episodes, horizon=horizon, seed=args.seed,
-        )  # fmt: skip
-    elif family == "gym":
-        if args.exact:
-            raise CLIError(f"{args.domain} has no closed form; use --episodes N (Monte Carlo)")
-        policy = domain.policy()
-        if theta.size != policy.d:
-            raise CLIError(
-                f"--theta has {theta.size} values; {args.domain} with features "
-                f"{domain.features!r} takes {policy.d} ({domain.action_dim} action(s) x "
-                f"{domain.n_features} features, column-major; sigma = {policy.sigma} is fixed)"
-            )
-        horizon = args.horizon or domain.horizon
-        oracle = SampledOracle(domain, policy, episodes=args.episodes, horizon=horizon)
-        est = oracle(theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed))
-        domain.close()
-        out.update(
-            theta=theta.tolist(), setting="sampled",
-            returns="per-step average" if domain.averaged else f"discounted (gamma {domain.gamma})",
-            episodes=args.episodes, horizon=horizon, seed=args.seed,
-        )  # fmt: skip
+    domain.close()
     out["J"] = est.J[0].tolist()
     if est.J_se is not None:
         out["J_se"] = est.J_se[0].tolist()

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from mopg.domains import LQG, Reservoir, make_domain
+from mopg.experiments.configs import build_domain, typed
 
 MANIFOLD_FILE = "manifold.json"
 
@@ -29,6 +29,7 @@ class ContinuousFront:
     rho: np.ndarray
     domain: Any
     config: dict[str, Any]
+    structure: str = "policy"
 
     @property
     def b(self) -> int:
@@ -55,18 +56,12 @@ class ContinuousFront:
         return self.manifold.phi(self.rho, self._t(t))
 
     def J(self, t: Any, *, episodes: int = 10_000, seed: int = 0) -> np.ndarray:
-        """Returns of the policies at ``t``: exact on the LQG; on the reservoir, the evaluation
-        protocol with ``episodes`` episodes and random stream ``[seed, 1]`` (the run's own)."""
-        th = self.theta(t)
-        if isinstance(self.domain, LQG):
-            return self.domain.exact(th, "diagonal", order=0)[0]
-        if isinstance(self.domain, Reservoir):
-            sigma = float(self.config["algorithm"].get("sigma", 0.1))
-            return self.domain.evaluate_policies(
-                self.domain.policy(sigma=sigma), th, episodes=episodes,
-                rng=np.random.default_rng([seed, 1]),
-            )  # fmt: skip
-        raise ValueError(f"no evaluator for domain {self.domain!r}")  # pragma: no cover
+        """Returns of the policies at ``t``: the domain's evaluation of the run (exact on the
+        LQG; on sampled domains ``episodes`` episodes on the random stream ``[seed, 1]``)."""
+        _, cfg = typed(self.config, self.domain)
+        if hasattr(cfg, "eval_episodes"):
+            cfg = cfg.replace(eval_episodes=int(episodes))
+        return self.domain.evaluate(self.theta(t), cfg, seed=seed, structure=self.structure)
 
 
 def manifold_record(result_extra: dict[str, Any], config: dict[str, Any]) -> dict[str, Any]:
@@ -75,13 +70,14 @@ def manifold_record(result_extra: dict[str, Any], config: dict[str, Any]) -> dic
         "manifold": result_extra["manifold"],
         "rho": np.asarray(result_extra["rho"], dtype=float).tolist(),
         "indicator": result_extra.get("indicator"),
+        "structure": result_extra.get("structure"),
         "config": config,
     }
 
 
 def load_front(run_dir: str | Path) -> ContinuousFront:
     """Reload the continuous front of a PMGA run directory written by ``mopg run ... pmga``."""
-    from mopg.algorithms.pmga import manifold_from_description
+    from mopg.manifolds import manifold_from_description
 
     path = Path(run_dir) / MANIFOLD_FILE
     try:
@@ -93,7 +89,9 @@ def load_front(run_dir: str | Path) -> ContinuousFront:
     except (OSError, json.JSONDecodeError) as exc:
         raise ValueError(f"cannot read {str(path)!r}: {exc}") from None
     config = record["config"]
-    options = {k: v for k, v in config["domain"].items() if k != "name"}
-    domain = make_domain(config["domain"]["name"], **options)
+    domain = build_domain(config)
     manifold = manifold_from_description(record["manifold"])
-    return ContinuousFront(manifold, np.asarray(record["rho"], dtype=float), domain, config)
+    structure = str(record.get("structure") or domain.manifold(typed(config, domain)[1])[1])
+    return ContinuousFront(
+        manifold, np.asarray(record["rho"], dtype=float), domain, config, structure
+    )

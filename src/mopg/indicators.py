@@ -25,9 +25,9 @@ paper's tables (the gradient changes sign with ``J``). Reference points must be 
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import ClassVar, Protocol
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -288,3 +288,45 @@ class ParetoNorm:
             raise ValueError(f"HJ must have shape {(*DJ.shape, DJ.shape[2])}, got {HJ.shape}")
         g = np.einsum("nq,nqd->nd", gJ, DJ) + np.einsum("nql,nqlm->nm", gDJ, HJ)
         return I, g
+
+
+# --------------------------------------------------------------------------------- descriptions
+_INDICATORS = {
+    "Utopia": Utopia,
+    "Antiutopia": Antiutopia,
+    "Mixed": Mixed,
+    "AntiutopiaUtopia": AntiutopiaUtopia,
+    "ParetoNorm": ParetoNorm,
+}
+
+
+def describe_indicator(indicator: Any) -> dict[str, Any]:
+    """JSON-able ``{"class": name, "args": fields}`` of an indicator of :mod:`mopg.indicators`."""
+    name = type(indicator).__name__
+    try:
+        args = asdict(indicator)
+    except TypeError:
+        return {"class": name, "args": None}
+    args.pop("min_norm_weights", None)  # a function: rebuilt from mopg.directions
+    return {
+        "class": name,
+        "args": {k: (list(v) if isinstance(v, tuple) else v) for k, v in args.items()},
+    }
+
+
+def indicator_from_description(desc: Mapping[str, Any]) -> Any:
+    """Rebuild the indicator described by :func:`describe_indicator`."""
+    cls = _INDICATORS.get(str(desc.get("class")))
+    if cls is None or desc.get("args") is None:
+        raise ValueError(f"cannot rebuild indicator {desc.get('class')!r}")
+    args = dict(desc["args"])
+    if cls is ParetoNorm and len(args["p_AU"]) != 2:
+        args["min_norm_weights"] = min_norm_solver
+    return cls(**args)
+
+
+def min_norm_solver(G: np.ndarray) -> np.ndarray:
+    """The min-norm weights of :func:`mopg.directions.min_norm_weights` (q > 2 Pareto norm)."""
+    from mopg.directions import min_norm_weights
+
+    return min_norm_weights(G)

@@ -50,8 +50,9 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple, Protocol
+from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 from scipy.special import expit
@@ -478,3 +479,28 @@ def simplex_sample(b: int, n: int, rng: np.random.Generator) -> tuple[np.ndarray
         raise ValueError(f"simplex dimension b must be an integer >= 1, got {b}")
     t = rng.dirichlet(np.ones(b + 1), size=n)[:, :b]
     return t, np.full(n, 1.0 / (math.factorial(b) * n))
+
+
+# --------------------------------------------------------------------------------- descriptions
+def describe_manifold(manifold: Any) -> dict[str, Any]:
+    """JSON-able ``{"class": name, "args": constructor keywords}`` of a :class:`PolynomialManifold`."""
+    if not isinstance(manifold, PolynomialManifold):
+        return {"class": type(manifold).__name__, "args": None}
+    V = manifold.vertex_theta
+    return {
+        "class": "PolynomialManifold",
+        "args": {
+            "b": int(manifold.b),
+            "degree": int(manifold.degree),
+            "dim": int(manifold.dim),
+            "squash": str(manifold.squash),
+            "vertex_theta": None if V is None else [list(map(float, r)) for r in V],
+        },
+    }
+
+
+def manifold_from_description(desc: Mapping[str, Any]) -> PolynomialManifold:
+    """Rebuild the manifold described by :func:`describe_manifold`."""
+    if desc.get("class") != "PolynomialManifold" or desc.get("args") is None:
+        raise ValueError(f"cannot rebuild manifold {desc.get('class')!r}")
+    return PolynomialManifold(**desc["args"])

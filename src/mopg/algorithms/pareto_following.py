@@ -1,4 +1,4 @@
-"""Pareto-following algorithm — PFA (paper IV-B, Algorithm 2; SPEC §7).
+"""Pareto-following algorithm — PFA (paper IV-B, Algorithm 2; docs/methods.md §7).
 
 1. Optimise objective 1 alone from ``θ^(0)``: ``θ ← θ + α_opt ∇J_1(θ)`` until ``‖∇J_1‖ < tol_opt``
    (an extreme point of the front).
@@ -7,7 +7,7 @@
 
        ``θ̄^[k] = Γ(θ + α ∇J_k(θ))``                                                        (1)
 
-   where the correction ``Γ`` follows the min-norm Pareto direction (SPEC §5) with step
+   where the correction ``Γ`` follows the min-norm Pareto direction (docs/methods.md §5) with step
    ``α_corr`` until its norm is below ``tol_corr``; then recurse on every ``θ̄^[k]`` with ``i = k``.
    Every corrected point is kept; the non-dominated filter is applied by the caller.
 
@@ -23,9 +23,10 @@ import time
 
 import numpy as np
 
-from mopg.directions import pareto_direction, unit_gradients
+from mopg.directions import pareto_direction
 from mopg.oracles import Oracle
 from mopg.results import Result
+from mopg.steps import Fixed, Unit
 
 
 def correct(
@@ -35,7 +36,7 @@ def correct(
     alpha_corr: float,
     tol_corr: float,
     max_corr_iter: int,
-    normalize: bool,
+    unit_gradients: bool,
     rng: np.random.Generator | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
     """``Γ``: follow the min-norm Pareto direction from each row of ``theta[n, d]`` to the front.
@@ -57,11 +58,11 @@ def correct(
         iterations += idx.size
         samples += est.samples
         J[idx], DJ[idx] = est.J, est.DJ
-        d, _ = pareto_direction(est.DJ, normalize=normalize)
+        d, _ = pareto_direction(est.DJ, normalize=unit_gradients)
         done = np.linalg.norm(d, axis=-1) < tol_corr
         if it == max_corr_iter:
             done[:] = True
-        theta[idx[~done]] += alpha_corr * d[~done]
+        theta[idx[~done]] += Fixed().update(d[~done], None, alpha_corr)[0]
         active[idx[done]] = False
     return theta, J, DJ, iterations, samples
 
@@ -78,15 +79,15 @@ def pareto_following(
     max_opt_iter: int = 10_000,
     max_corr_iter: int = 100,
     max_points: int = 20_000,
-    normalize: bool = False,
+    unit_gradients: bool = False,
     unit_step: bool = False,
     require_improvement: bool = True,
     rng: np.random.Generator | None = None,
 ) -> Result:
     """Run PFA from ``theta0[d]``; see the module docstring.
 
-    ``normalize`` uses unit-length gradients in the min-norm direction of the correction and in
-    the single-objective phase (sampled setting, SPEC §5); ``unit_step`` makes the step of (1) a
+    ``unit_gradients`` uses unit-length gradients in the min-norm direction of the correction and in
+    the single-objective phase (sampled setting, docs/methods.md §5); ``unit_step`` makes the step of (1) a
     step of length ``alpha`` along ``∇J_k/‖∇J_k‖`` (evenly spaced points in parameter space instead
     of steps proportional to the gradient, which crowd the points where the gradient is small).
     ``require_improvement`` ends a branch whose corrected point does not improve ``J_k`` (exact
@@ -94,6 +95,8 @@ def pareto_following(
     """
     t0 = time.perf_counter()
     q = oracle.n_obj
+    opt_rule = Unit() if unit_gradients else Fixed()
+    move_rule = Unit() if unit_step else Fixed()
     iterations = samples = 0
     # ---- phase 1: single-objective ascent on J_1
     theta = np.asarray(theta0, dtype=float).reshape(1, -1).copy()
@@ -104,10 +107,10 @@ def pareto_following(
         g = est.DJ[:, 0]
         if np.linalg.norm(g) < tol_opt:
             break
-        theta = theta + alpha_opt * (unit_gradients(g) if normalize else g)
+        theta = theta + opt_rule.update(g, None, alpha_opt)[0]
     theta, J, DJ, it, sm = correct(
         oracle, theta, alpha_corr=alpha_corr, tol_corr=tol_corr, max_corr_iter=max_corr_iter,
-        normalize=normalize, rng=rng,
+        unit_gradients=unit_gradients, rng=rng,
     )  # fmt: skip
     iterations, samples = iterations + it, samples + sm
     points_theta, points_J = [theta], [J]
@@ -134,10 +137,10 @@ def pareto_following(
         room = max_points - n_points
         parent_a, k_a = parent_a[:room], k_a[:room]
         g = front_DJ[parent_a, k_a]
-        step = alpha * (unit_gradients(g) if unit_step else g)
+        step = move_rule.update(g, None, alpha)[0]
         child, cJ, cDJ, it, sm = correct(
             oracle, front_theta[parent_a] + step, alpha_corr=alpha_corr, tol_corr=tol_corr,
-            max_corr_iter=max_corr_iter, normalize=normalize, rng=rng,
+            max_corr_iter=max_corr_iter, unit_gradients=unit_gradients, rng=rng,
         )  # fmt: skip
         iterations, samples = iterations + it, samples + sm
         # a child that does not improve the objective it followed ends its branch

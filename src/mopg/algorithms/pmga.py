@@ -22,16 +22,17 @@ with ``N_b = ½(I_{b²} + K_bb)`` (``K_bb`` the commutation matrix, ``K vec(A) =
 ``D_ρi T`` and ``D_ρi(D_tφ)`` column-major vectorised (``vec``), and ``D_θ(DJ)`` the
 ``(q·d × d)`` Jacobian of ``vec(DJ)``: row ``i + q·(m − 1)`` holds ``∂²J_i/∂θ_m∂θ_·`` (objective
 index fastest, :func:`stack_hessian`). The reference toolbox's sampled code stacked the Hessians
-block-wise per objective, which is wrong whenever ``q > 1`` and ``d > 1`` (SPEC §9, §14).
+block-wise per objective, which is wrong whenever ``q > 1`` and ``d > 1`` (docs/methods.md §9, §14).
 
 The first term is ``(dI/dθ) · D_ρi φ`` where ``dI/dθ = (dI/dJ) · D_θJ`` for the indicators of
 ``J`` only; :class:`~mopg.indicators.ParetoNorm` also depends on ``D_θJ`` and gives ``dI/dθ``
 through the Hessian (``value_and_grad_theta(J, DJ, HJ)``), so every indicator takes one path.
 
-Update (SPEC §9): ``ρ ← ρ + α ∇L/‖∇L‖`` (``step="normalized"``) with the reference's in-learning
+Update (docs/methods.md §9): a step rule of :mod:`mopg.steps` — ``ρ ← ρ + α ∇L/‖∇L‖``
+(``Unit``, the reference's), ``α ∇L`` (``Fixed``) or Adam — with the reference's in-learning
 step-size tuning (``tuning="revert_halve"``: when ``L`` at the trial point is lower than at the
 current point, the trial is rejected, ``ρ`` stays, ``α`` is halved and the step is retried with
-the stored gradient), or Adam (``step="adam"``). See :func:`pmga` for exactly what is counted.
+the stored gradient). See :func:`pmga` for exactly what is counted.
 
 Shapes (batch axis first): ``t[N, b]``, ``rho[k]``, ``theta[N, d]``, ``J[N, q]``,
 ``DJ[N, q, d]``, ``HJ[N, q, d, d]``.
@@ -40,38 +41,30 @@ Shapes (batch axis first): ``t[N, b]``, ``rho[k]``, ``theta[N, d]``, ``J[N, q]``
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
-from mopg import indicators as ind
-from mopg.manifolds import ManifoldJet, PolynomialManifold, simplex_points, simplex_sample
+from mopg.indicators import describe_indicator
+from mopg.manifolds import ManifoldJet, describe_manifold, simplex_points, simplex_sample
 from mopg.oracles import Estimate, Oracle
 from mopg.results import Result
+from mopg.steps import StepRule, step_rule
 
 __all__ = [
     "PMGAInfo",
     "commutation_matrix",
-    "describe_indicator",
-    "describe_manifold",
     "equation2",
-    "evaluate_pmga",
     "front_at",
     "front_nodes",
-    "indicator_from_description",
-    "manifold_from_description",
     "objective_and_gradient",
     "pmga",
-    "pmga_defaults",
-    "run_pmga",
     "stack_hessian",
     "volume",
 ]
 
 Integration = Literal["quadrature", "monte_carlo"]
-Step = Literal["normalized", "adam"]
 Tuning = Literal["revert_halve", "none"]
 
 
@@ -81,7 +74,7 @@ def stack_hessian(HJ: np.ndarray, *, layout: str = "interleaved") -> np.ndarray:
 
     ``layout="interleaved"`` (correct): row ``i + q·m`` (0-based) holds ``∂²J_i/∂θ_m∂θ_·``, i.e.
     the Jacobian of the column-major ``vec(DJ)``. ``layout="blockwise"`` reproduces the reference
-    toolbox's sampled code (row ``m + d·i``), kept only to show that it is wrong (SPEC §14).
+    toolbox's sampled code (row ``m + d·i``), kept only to show that it is wrong (docs/methods.md §14).
     """
     HJ = np.asarray(HJ, dtype=float)
     N, q, d, _ = HJ.shape
@@ -256,12 +249,10 @@ def pmga(
     integration: Integration = "quadrature",
     n_points: int | None = None,
     quadrature: str | None = None,
-    step: Step = "normalized",
+    step: StepRule | str = "unit",
     tuning: Tuning = "revert_halve",
     tol: float = 0.0,
     min_alpha: float = 1e-10,
-    adam_betas: tuple[float, float] = (0.9, 0.999),
-    adam_eps: float = 1e-8,
     front_t: np.ndarray | None = None,
     rng: np.random.Generator | None = None,
 ) -> Result:
@@ -279,10 +270,9 @@ def pmga(
       iteration, ``simplex_sample``. The oracle's ``L`` and ``∇L`` are then estimated at random
       ``t``; it is the same code path for the exact and the sampled oracle.
 
-    Update of ``ρ`` (ascent, ``L`` is maximised):
-
-    * ``step="normalized"``: ``ρ ← ρ + α g/‖g‖``;
-    * ``step="adam"``: Adam on ``+g`` with step ``α`` (``adam_betas``, ``adam_eps``), bias-corrected.
+    Update of ``ρ`` (ascent, ``L`` is maximised): ``ρ ← ρ + Δ`` with ``Δ`` from the step rule
+    ``step`` (a :class:`mopg.steps.StepRule` or its name: ``"unit"`` ``α g/‖g‖``, ``"fixed"``
+    ``α g``, ``"adam"``); a rejected trial keeps the rule's previous state.
 
     ``tuning="revert_halve"`` (the reference's in-learning tuning, exact PMGA): after a step, if
     ``L`` at the new ``ρ`` is lower than at the previous one, the step is rejected (``ρ`` reverts),
@@ -314,8 +304,7 @@ def pmga(
         raise ValueError(f"iterations must be >= 0, got {iterations}")
     if not alpha > 0:
         raise ValueError(f"alpha must be > 0, got {alpha}")
-    if step not in ("normalized", "adam"):
-        raise ValueError(f"unknown step {step!r}; expected 'normalized' or 'adam'")
+    rule = step_rule(step) if isinstance(step, str) else step
     if tuning not in ("revert_halve", "none"):
         raise ValueError(f"unknown tuning {tuning!r}; expected 'revert_halve' or 'none'")
     b = manifold.b
@@ -355,23 +344,14 @@ def pmga(
     t0 = time.perf_counter()
     rho = np.asarray(rho0, dtype=float).copy()
     L, g = evaluate(rho)
-    m = np.zeros_like(rho)
-    v = np.zeros_like(rho)
+    state = rule.init(rho)
     history: list[dict[str, Any]] = []
     done = 0
     while done < iterations:
         g_norm = float(np.linalg.norm(g))
         if g_norm < tol or alpha < min_alpha or g_norm == 0.0:
             break
-        if step == "normalized":
-            delta = alpha * g / g_norm
-        else:  # Adam (Kingma & Ba 2015, Algorithm 1), ascent on L
-            beta1, beta2 = adam_betas
-            m_new = beta1 * m + (1.0 - beta1) * g
-            v_new = beta2 * v + (1.0 - beta2) * g * g
-            m_hat = m_new / (1.0 - beta1 ** (done + 1))
-            v_hat = v_new / (1.0 - beta2 ** (done + 1))
-            delta = alpha * m_hat / (np.sqrt(v_hat) + adam_eps)
+        delta, new_state = rule.update(g, state, alpha)
         rho_new = rho + delta
         L_new, g_new = evaluate(rho_new)
         if tuning == "revert_halve" and L_new < L:
@@ -381,9 +361,7 @@ def pmga(
         history.append(
             {"L": L, "grad_norm": g_norm, "alpha": alpha, "samples": samples, "rho": rho.tolist()}
         )
-        if step == "adam":
-            m, v = m_new, v_new
-        rho, L, g = rho_new, L_new, g_new
+        rho, L, g, state = rho_new, L_new, g_new, new_state
         done += 1
     history.append(
         {"L": L, "grad_norm": float(np.linalg.norm(g)), "alpha": alpha, "samples": samples,
@@ -410,254 +388,3 @@ def pmga(
             "rejected": rejected,
         },
     )
-
-
-# --------------------------------------------------------------------------------- descriptions
-def describe_manifold(manifold: Any) -> dict[str, Any]:
-    """JSON-able ``{"class": name, "args": constructor keywords}`` of a :class:`PolynomialManifold`."""
-    if not isinstance(manifold, PolynomialManifold):
-        return {"class": type(manifold).__name__, "args": None}
-    V = manifold.vertex_theta
-    return {
-        "class": "PolynomialManifold",
-        "args": {
-            "b": int(manifold.b),
-            "degree": int(manifold.degree),
-            "dim": int(manifold.dim),
-            "squash": str(manifold.squash),
-            "vertex_theta": None if V is None else [list(map(float, r)) for r in V],
-        },
-    }
-
-
-def manifold_from_description(desc: Mapping[str, Any]) -> PolynomialManifold:
-    """Rebuild the manifold described by :func:`describe_manifold`."""
-    if desc.get("class") != "PolynomialManifold" or desc.get("args") is None:
-        raise ValueError(f"cannot rebuild manifold {desc.get('class')!r}")
-    return PolynomialManifold(**desc["args"])
-
-
-_INDICATORS = {
-    "Utopia": ind.Utopia,
-    "Antiutopia": ind.Antiutopia,
-    "Mixed": ind.Mixed,
-    "AntiutopiaUtopia": ind.AntiutopiaUtopia,
-    "ParetoNorm": ind.ParetoNorm,
-}
-
-
-def describe_indicator(indicator: Any) -> dict[str, Any]:
-    """JSON-able ``{"class": name, "args": fields}`` of an indicator of :mod:`mopg.indicators`."""
-    name = type(indicator).__name__
-    try:
-        args = asdict(indicator)
-    except TypeError:
-        return {"class": name, "args": None}
-    args.pop("min_norm_weights", None)  # a function: rebuilt from mopg.directions
-    return {
-        "class": name,
-        "args": {k: (list(v) if isinstance(v, tuple) else v) for k, v in args.items()},
-    }
-
-
-def indicator_from_description(desc: Mapping[str, Any]) -> Any:
-    """Rebuild the indicator described by :func:`describe_indicator`."""
-    cls = _INDICATORS.get(str(desc.get("class")))
-    if cls is None or desc.get("args") is None:
-        raise ValueError(f"cannot rebuild indicator {desc.get('class')!r}")
-    args = dict(desc["args"])
-    if cls is ind.ParetoNorm and len(args["p_AU"]) != 2:
-        args["min_norm_weights"] = _min_norm_solver
-    return cls(**args)
-
-
-def _min_norm_solver(G: np.ndarray) -> np.ndarray:
-    from mopg.directions import min_norm_weights
-
-    return min_norm_weights(G)
-
-
-# --------------------------------------------------------------------------------- presets
-#: Release policies that pin the reservoir manifolds near the single-objective extremes: 5 mean
-#: weights on the paper's features ``[1, e^{−|s−c_i|/w_i}]`` (``c = (0, 50, 120, 160)``,
-#: ``w = (50, 20, 40, 50)``), fixed ``σ = 0.1``. How they were chosen (evaluation protocol returns,
-#: 4,000 episodes; the SDP extremes of :func:`mopg.algorithms.sdp.reference_front` beside them):
-#:
-#: * flooding (objective 1): release everything, i.e. any ``a ≥ s``; least-squares fit of
-#:   ``a(s) = s + 20`` on ``s ∈ [0, 160]`` (321 nodes) → ``J ≈ (−0.832, −10.79, −0.62)``
-#:   (SDP 2-obj extreme ``(−0.835, −10.79)``);
-#: * irrigation (objective 2): release exactly the demand, ``a = 50`` (water kept is never lost
-#:   below 100 and inflow 40 < demand 50, so releasing more only costs future supply)
-#:   → ``J ≈ (−2.35, −9.65, −0.55)`` (SDP ``(−2.37, −9.63)``);
-#: * hydropower (objective 3): keep the level near 70 so that head × release stays above the
-#:   1,600 that ``P ≥ 4.36`` needs: fit of ``a(s) = max(s − 30, 0)``, then refined by 400 Adam
-#:   steps (step 1) of G(PO)MDP ascent on ``J3/0.699 + 0.01 (J1/64.5 + J2/3)`` (200 episodes ×
-#:   100 steps, learning protocol, seed 0), rounded → ``J ≈ (−30.0, −10.48, −0.018)``.
-#:
-#: Row ``i`` pins vertex ``v_i`` (``t = 0``, ``t = e_1``, ``t = e_2``) to objective ``i + 1``.
-_DAM_FLOOD = [93.8, -83.8, -8.2, 18.2, 87.0]
-_DAM_IRRIGATION = [50.0, 0.0, 0.0, 0.0, 0.0]
-_DAM_HYDRO = [29.6, -53.3, -2.4, 13.5, 82.1]
-DAM_VERTICES: dict[int, list[list[float]]] = {
-    2: [_DAM_FLOOD, _DAM_IRRIGATION],
-    3: [_DAM_FLOOD, _DAM_IRRIGATION, _DAM_HYDRO],
-}
-
-
-def reservoir_vertices(q: int) -> list[list[float]]:
-    """Vertex policies of the reservoir manifold for ``q`` objectives (see ``DAM_VERTICES``)."""
-    if q not in DAM_VERTICES:
-        raise ValueError(f"no reservoir vertex policies for q = {q}; known: {sorted(DAM_VERTICES)}")
-    return [list(r) for r in DAM_VERTICES[q]]
-
-
-_INDICATOR_NAMES = ("mixed", "utopia", "antiutopia", "antiutopia_utopia", "pareto")
-
-
-def _make_indicator(cfg: Mapping[str, Any], q: int) -> Any:
-    name = str(cfg["indicator"])
-    p_U, p_AU = list(cfg["p_U"]), list(cfg["p_AU"])
-    if name == "mixed":
-        return ind.Mixed(p_U, p_AU, beta1=float(cfg["beta1"]), beta2=float(cfg["beta2"]))
-    if name == "utopia":
-        return ind.Utopia(p_U)
-    if name == "antiutopia":
-        return ind.Antiutopia(p_AU)
-    if name == "antiutopia_utopia":
-        return ind.AntiutopiaUtopia(p_U, p_AU, beta=float(cfg["beta"]))
-    if name == "pareto":
-        return ind.ParetoNorm(
-            p_AU, beta=float(cfg["beta"]), min_norm_weights=None if q == 2 else _min_norm_solver
-        )
-    raise ValueError(f"unknown indicator {name!r}; expected one of {', '.join(_INDICATOR_NAMES)}")
-
-
-def pmga_defaults(domain: Any, setting: str) -> dict[str, Any]:
-    """Defaults of PMGA (SPEC §9, §13) for ``lqgQ`` (exact, sampled) and ``damQ`` (sampled)."""
-    from mopg.domains.lqg import LQG
-    from mopg.domains.reservoir import Reservoir
-
-    q = domain.n_obj
-    common: dict[str, Any] = {
-        "indicator": "mixed",
-        "p_U": np.asarray(domain.utopia, dtype=float).tolist(),
-        "p_AU": np.asarray(domain.antiutopia, dtype=float).tolist(),
-        "beta1": 1.0,
-        "beta2": 1.0,
-        "beta": 1.0,
-    }
-    if isinstance(domain, LQG):
-        if q not in (2, 3):
-            raise ValueError(f"PMGA presets exist for lqg2 and lqg3, not lqg{q}")
-        cfg = {
-            **common,
-            # Fig. 7: ρ0 = [2, 2]ᵀ (2-obj, pinned form with one ρ per gain), ρ0 = 0 (3-obj)
-            "rho0": [2.0, 2.0] if q == 2 else [0.0] * 9,
-            "alpha": 1.0,
-            "iterations": 46 if q == 2 else 141,  # Table I, PMGA ex.
-            "integration": "quadrature",
-            "n_points": 512 if q == 2 else 1326,
-            "quadrature": "trapezoid" if q == 2 else "grid",
-            "step": "normalized",
-            "tuning": "revert_halve",
-            "tol": 0.0,
-            "min_alpha": 1e-10,
-        }
-        if setting == "sampled":
-            cfg.update(
-                iterations=141 if q == 2 else 151,  # Table I, PMGA apx.
-                integration="monte_carlo", n_points=5, quadrature="", tuning="none",
-                alpha=0.1, estimator="gpomdp", episodes=30, horizon=domain.horizon,
-            )  # fmt: skip
-        return cfg
-    if isinstance(domain, Reservoir):
-        if q not in (2, 3):
-            raise ValueError(f"PMGA presets exist for dam2 and dam3, not dam{q}")
-        return {
-            **common,
-            "vertex_theta": reservoir_vertices(q),
-            "rho0": [-20.0] * 5 if q == 2 else [0.0] * 15,  # paper VI-B
-            # σ = 0.1 makes the estimated ∇L very noisy (cos ≈ 0.1–0.2 between one estimate and
-            # the mean of 20 at ρ0); with α = 1 the estimated L drifts down on dam2, α = 0.1 rises
-            "alpha": 0.1,
-            "iterations": 401 if q == 2 else 81,  # Table II
-            "integration": "monte_carlo",
-            "n_points": 5,
-            "quadrature": "",
-            "step": "normalized",
-            "tuning": "none",
-            "tol": 0.0,
-            "min_alpha": 1e-10,
-            "estimator": "gpomdp",
-            "episodes": 100,  # SPEC §2: PMGA learns on 100 episodes x 100 steps
-            "horizon": 100,
-            "sigma": 0.1,
-            "eval_episodes": 10_000,
-        }
-    raise ValueError(
-        f"PMGA runs on the LQG and the reservoir, not on {getattr(domain, 'name', domain)!r}"
-    )
-
-
-def _build(domain: Any, cfg: Mapping[str, Any], setting: str) -> tuple[Oracle, PolynomialManifold]:
-    from mopg import manifolds
-    from mopg.domains.lqg import LQG
-    from mopg.domains.reservoir import Reservoir
-    from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
-
-    q = domain.n_obj
-    if isinstance(domain, LQG):
-        manifold = manifolds.lqg2_pinned() if q == 2 else manifolds.lqg3_pinned()
-        if setting == "exact":
-            return ExactLQGOracle(domain, "diagonal"), manifold
-        oracle = SampledOracle(
-            domain, lqg_policy(domain, "diagonal"), episodes=int(cfg["episodes"]),
-            horizon=int(cfg["horizon"]), estimator=str(cfg["estimator"]),
-        )  # fmt: skip
-        return oracle, manifold
-    if isinstance(domain, Reservoir):
-        if setting == "exact":
-            raise ValueError(f"{domain.name} has no exact oracle; use --setting sampled")
-        learn = domain.learning(penalty="none", normalise=False, horizon=int(cfg["horizon"]))
-        oracle = SampledOracle(
-            learn, domain.policy(sigma=float(cfg["sigma"])), episodes=int(cfg["episodes"]),
-            horizon=int(cfg["horizon"]), estimator=str(cfg["estimator"]),
-        )  # fmt: skip
-        return oracle, manifolds.reservoir(q, np.asarray(cfg["vertex_theta"], dtype=float))
-    raise ValueError(f"no PMGA oracle for domain {domain!r}")
-
-
-def run_pmga(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> Result:
-    """Build the oracle, manifold and indicator of ``cfg`` (see :func:`pmga_defaults`) and run."""
-    oracle, manifold = _build(domain, cfg, setting)
-    indicator = _make_indicator(cfg, domain.n_obj)
-    rho0 = np.asarray(cfg["rho0"], dtype=float)
-    if rho0.shape != (manifold.n_params,):
-        raise ValueError(f"rho0 must have {manifold.n_params} values, got {rho0.size}")
-    res = pmga(
-        oracle, manifold, rho0, indicator, alpha=float(cfg["alpha"]),
-        iterations=int(cfg["iterations"]), integration=cfg["integration"],
-        n_points=int(cfg["n_points"]), quadrature=str(cfg["quadrature"]) or None,
-        step=cfg["step"], tuning=cfg["tuning"], tol=float(cfg["tol"]),
-        min_alpha=float(cfg["min_alpha"]), rng=np.random.default_rng(seed),
-    )  # fmt: skip
-    res.extra["structure"] = "diagonal" if manifold.squash == "lqg_sigmoid" else "policy"
-    return res
-
-
-def evaluate_pmga(domain: Any, cfg: Mapping[str, Any], result: Result, seed: int) -> np.ndarray:
-    """Returns of the discretised front for the metrics: LQG exact closed form (diagonal ``K``);
-    reservoir the evaluation protocol of SPEC §2 with PMGA's fixed-σ policy (``eval_episodes`` ×
-    100 steps from the ten evaluation storages, raw units, no penalty), on its own random stream."""
-    from mopg.domains.lqg import LQG
-    from mopg.domains.reservoir import Reservoir
-
-    theta = result.theta
-    if isinstance(domain, LQG):
-        return domain.exact(theta, "diagonal", order=0)[0]
-    if isinstance(domain, Reservoir):
-        return domain.evaluate_policies(
-            domain.policy(sigma=float(cfg["sigma"])), theta,
-            episodes=int(cfg.get("eval_episodes", 10_000)), rng=np.random.default_rng([seed, 1]),
-        )  # fmt: skip
-    raise ValueError(f"no PMGA evaluation for domain {domain!r}")  # pragma: no cover

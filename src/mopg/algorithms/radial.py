@@ -1,4 +1,4 @@
-"""Radial algorithm — RA (paper IV-A, Algorithm 1; SPEC §6).
+"""Radial algorithm — RA (paper IV-A, Algorithm 1; docs/methods.md §6).
 
 From ``θ^(0)``, ``p`` preference vectors ``λ_i`` uniformly on the simplex; chain ``i`` follows
 
@@ -16,9 +16,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mopg.directions import pareto_direction, unit_gradients
+from mopg.directions import pareto_direction
+from mopg.directions import unit_gradients as to_unit
 from mopg.oracles import Oracle
 from mopg.results import Result
+from mopg.steps import Fixed
 
 
 def radial(
@@ -30,17 +32,18 @@ def radial(
     tol: float,
     step_tol: float = 0.0,
     max_iter: int = 1000,
-    normalize: bool = False,
+    unit_gradients: bool = False,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
     """Run RA from ``theta0[d]`` along the preferences ``lam[p, q]`` (rows on the simplex).
 
-    ``normalize`` scales each gradient to unit length before combining them (sampled setting,
-    SPEC §5); ``project`` optionally maps parameters back to a feasible set after each step.
-    ``iterations`` counts gradient evaluations at one θ, summed over the chains (SPEC §8).
+    ``unit_gradients`` scales each gradient to unit length before combining them (sampled
+    setting, docs/methods.md §5); ``project`` optionally maps parameters back to a feasible set after each step.
+    ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
     lam = np.asarray(lam, dtype=float)
+    rule = Fixed()  # θ ← θ + α S(λ, θ)
     theta = np.tile(np.asarray(theta0, dtype=float).reshape(1, -1), (len(lam), 1))
     active = np.ones(len(lam), dtype=bool)
     steps = np.zeros(len(lam), dtype=int)
@@ -55,11 +58,11 @@ def radial(
         iterations += idx.size
         samples += est.samples
         DJ = est.DJ
-        if normalize:
-            DJ = unit_gradients(DJ)
+        if unit_gradients:
+            DJ = to_unit(DJ)
         d_pareto, _ = pareto_direction(DJ)
         pareto_norm = np.linalg.norm(d_pareto, axis=-1)
-        step = alpha * np.einsum("pi,pid->pd", lam[idx], DJ)  # θ ← θ + α S(λ, θ)
+        step, _ = rule.update(np.einsum("pi,pid->pd", lam[idx], DJ), None, alpha)  # α S(λ, θ)
         done = (pareto_norm < tol) | (np.linalg.norm(step, axis=-1) < step_tol)
         move = idx[~done]
         theta[move] += step[~done]

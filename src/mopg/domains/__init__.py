@@ -1,64 +1,93 @@
-"""Domains: batched simulators with metadata and, where known, a reference front.
+"""Domains: batched simulators implementing :class:`mopg.domains.base.Domain`, found by name.
 
-Names: ``lqgQ`` (the Q-objective LQG of SPEC §1, ``Q >= 2``), ``damQ`` (the Q-objective water
-reservoir of SPEC §2, ``Q`` in 2, 3, 4) and ``gym:ENV_ID`` (a registered MO-Gymnasium environment
-with a continuous action space, :mod:`mopg.domains.gym`; needs ``pip install 'mopg[gym]'``).
+Built-in names: ``lqgQ`` (the Q-objective LQG, ``Q >= 2``, docs/methods.md §1), ``damQ`` (the
+Q-objective water reservoir, ``Q`` in 2, 3, 4, §2) and ``gym:ENV_ID`` (a registered MO-Gymnasium
+environment with a continuous action space, :mod:`mopg.domains.gym`; needs
+``pip install 'mopg[gym]'``). Any other domain is added with :func:`register_domain`.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
+from mopg.domains.base import Domain, DomainBase, SampledProtocol
 from mopg.domains.lqg import LQG, UnstableGainError
 from mopg.domains.reservoir import Reservoir
 
 __all__ = [
-    "DOMAIN_PATTERNS",
     "LQG",
+    "Domain",
+    "DomainBase",
     "Reservoir",
+    "SampledProtocol",
     "UnstableGainError",
-    "domain_family",
+    "domain_names",
     "make_domain",
+    "register_domain",
 ]
 
-#: Human-readable list of accepted domain names, used in error messages.
-DOMAIN_PATTERNS = (
-    "lqgQ (Q >= 2, e.g. lqg2, lqg3), dam2, dam3, dam4, "
-    "gym:ENV_ID (an MO-Gymnasium environment with a continuous action space)"
-)
 
-_LQG = re.compile(r"^lqg(\d+)$")
-_DAM = re.compile(r"^dam([234])$")
+@dataclass(frozen=True)
+class _Family:
+    pattern: re.Pattern[str]
+    build: Callable[..., Any]
+    describe: str
 
 
-def domain_family(name: str) -> tuple[str, int]:
-    """``(family, q)`` for a valid domain name; ``ValueError`` naming the valid choices otherwise.
+_FAMILIES: dict[str, _Family] = {}
 
-    ``gym:ENV_ID`` names are validated by building the domain (one probe environment).
+
+def register_domain(family: str, pattern: str, build: Callable[..., Domain], describe: str) -> None:
+    """Make the names that fully match the regular expression ``pattern`` buildable.
+
+    ``build(match, **options)`` returns the domain for a matched name (``match`` the
+    :class:`re.Match`, ``options`` the domain's constructor options) and raises ``ValueError`` for
+    a name it refuses; ``describe`` is shown in the list of valid domains. Registering a family
+    name again replaces it.
     """
-    if name.startswith("gym:"):
-        from mopg.domains.gym import make_gym_domain
-
-        return "gym", make_gym_domain(name).n_obj
-    m = _LQG.match(name)
-    if m and int(m.group(1)) >= 2:
-        return "lqg", int(m.group(1))
-    m = _DAM.match(name)
-    if m:
-        return "dam", int(m.group(1))
-    raise ValueError(f"unknown domain {name!r}; valid domains: {DOMAIN_PATTERNS}")
+    _FAMILIES[family] = _Family(re.compile(pattern), build, describe)
 
 
-def make_domain(name: str, **options: Any) -> Any:
-    """Build the domain called ``name`` with keyword ``options`` (its dataclass fields)."""
-    if name.startswith("gym:"):
-        from mopg.domains.gym import make_gym_domain
+def domain_names() -> str:
+    """Human-readable list of the accepted domain names, for error messages."""
+    return ", ".join(f.describe for f in _FAMILIES.values())
 
-        return make_gym_domain(name, **options)
-    family, q = domain_family(name)
-    if family == "lqg":
-        return LQG(q=q, name=name, **options)
-    if family == "dam":
-        return Reservoir(q=q, name=name, **options)
-    raise AssertionError(family)  # pragma: no cover
+
+def make_domain(name: str, **options: Any) -> Domain:
+    """Build the domain called ``name`` with keyword ``options``; an unknown name is an error."""
+    for family in _FAMILIES.values():
+        m = family.pattern.fullmatch(name)
+        if m:
+            try:
+                return family.build(m, **options)
+            except TypeError as exc:  # an option the constructor does not take
+                raise ValueError(f"invalid option for domain {name!r}: {exc}") from None
+    raise ValueError(f"unknown domain {name!r}; valid domains: {domain_names()}")
+
+
+def _lqg(m: re.Match[str], **options: Any) -> LQG:
+    q = int(m.group(1))
+    if q < 2:
+        raise ValueError(f"unknown domain {m.group(0)!r}; valid domains: {domain_names()}")
+    return LQG(q=q, name=m.group(0), **options)
+
+
+def _dam(m: re.Match[str], **options: Any) -> Reservoir:
+    return Reservoir(q=int(m.group(1)), name=m.group(0), **options)
+
+
+def _gym(m: re.Match[str], **options: Any) -> Domain:
+    from mopg.domains.gym import make_gym_domain
+
+    return make_gym_domain(m.group(0), **options)
+
+
+register_domain("lqg", r"lqg(\d+)", _lqg, "lqgQ (Q >= 2, e.g. lqg2, lqg3)")
+register_domain("dam", r"dam([234])", _dam, "dam2, dam3, dam4")
+register_domain(
+    "gym", r"gym:(.+)", _gym,
+    "gym:ENV_ID (an MO-Gymnasium environment with a continuous action space)",
+)  # fmt: skip

@@ -61,6 +61,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from mopg.domains.base import DomainBase
 from mopg.policies import LinearGaussianPolicy, VarianceKind
 
 __all__ = ["GYM_PREFIX", "GymDomain", "MissingExtraError", "gym_policy", "make_gym_domain"]
@@ -166,8 +167,22 @@ def _point(value: Any, q: int, key: str) -> tuple[float, ...]:
     return tuple(arr.tolist())
 
 
+def _presets(q: int, algorithm: str) -> dict[str, Any]:
+    """RA/PFA defaults on gym domains: θ0 = 0 on the domain's features (``theta0`` null)."""
+    if algorithm == "ra":
+        return {"directions": {2: 20, 3: 10}.get(q, 5), "alpha": 0.1, "tol": 0.05,
+                "step_tol": 0.0, "max_iter": 100, "unit_gradients": True}  # fmt: skip
+    if algorithm == "pfa":
+        return {
+            "alpha_opt": 0.1, "alpha": 0.1, "alpha_corr": 0.1, "tol_opt": 0.05, "tol_corr": 0.05,
+            "unit_step": True, "unit_gradients": True, "max_opt_iter": 200, "max_corr_iter": 10,
+            "max_points": 500, "require_improvement": False,
+        }  # fmt: skip
+    return {}
+
+
 @dataclass(frozen=True, eq=False)
-class GymDomain:
+class GymDomain(DomainBase):
     """A registered MO-Gymnasium environment with a 1-D continuous ``Box`` action space as a
     batched domain (see the module docstring). Build it with :func:`make_gym_domain`."""
 
@@ -366,6 +381,33 @@ class GymDomain:
             n_features=self.n_features, n_actions=self._action_dim, mean="full",
             variance=variance, sigma=sigma, tau=tau, features=self.phi,
         )  # fmt: skip
+
+    # ----------------------------------------------------------------------------- experiments
+    def settings(self, algorithm: str) -> tuple[str, ...]:
+        """RA and PFA, sampled (PMGA needs vertex policies found first)."""
+        return ("sampled",) if algorithm in ("ra", "pfa") else ()
+
+    def algorithm_defaults(self, algorithm: str, setting: str) -> dict[str, Any]:
+        return {**super().algorithm_defaults(algorithm, setting), **_presets(self.n_obj, algorithm)}
+
+    def policy_oracle(
+        self, n_params: int, *, exact: bool, episodes: int, horizon: int | None
+    ) -> tuple[Any, dict[str, Any]]:
+        if exact:
+            raise ValueError(f"{self.name} has no closed form; use --episodes N (Monte Carlo)")
+        policy = self.policy()
+        if n_params != policy.d:
+            raise ValueError(
+                f"--theta has {n_params} values; {self.name} with features {self.features!r} "
+                f"takes {policy.d} ({self.action_dim} action(s) x {self.n_features} features, "
+                f"column-major; sigma = {policy.sigma} is fixed)"
+            )
+        oracle, info = super().policy_oracle(
+            n_params, exact=False, episodes=episodes, horizon=horizon
+        )
+        returns = "per-step average" if self.averaged else f"discounted (gamma {self.gamma})"
+        return oracle, {"setting": "sampled", "returns": returns, "episodes": episodes,
+                        "horizon": info["horizon"]}  # fmt: skip
 
     # ----------------------------------------------------------------------------- simulator
     def _make_vector(self, n: int) -> Any:

@@ -22,11 +22,13 @@ direction); for diagonal ``K`` the per-dimension closed forms of SPEC §1 are us
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass, field, fields
+from typing import Any, Literal
 
 import numpy as np
 
+from mopg.config import Config, param
+from mopg.domains.base import DomainBase, Estimator
 from mopg.simplex import simplex_grid
 
 Structure = Literal["diagonal", "full"]
@@ -41,7 +43,71 @@ _PAPER_POINTS = {2: (-150.0, -310.0), 3: (-195.0, -360.0)}
 
 
 @dataclass(frozen=True)
-class LQG:
+class LQGSampling(Config):
+    """Sampled setting on the LQG: ``episodes`` rollouts of ``horizon`` steps per estimate."""
+
+    estimator: Estimator = param("gpomdp", "gradient estimator (docs/methods.md §4)")
+    episodes: int = param(200, "episodes per estimate", ge=2)
+    horizon: int = param(50, "steps per episode", ge=1)
+
+
+def _theta0(q: int) -> list[float]:
+    """``vec(−0.5 I)``: Fig. 6's start for RA and PFA (column-major full gain)."""
+    return (-0.5 * np.eye(q)).reshape(-1, order="F").tolist()
+
+
+def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, Any]:
+    """RA/PFA/PMGA defaults on ``lqgQ``. The paper gives θ0 (Fig. 6) and the numbers of
+    directions; step sizes and tolerances are not printed and were tuned on the exact LQG."""
+    sampled = setting == "sampled"
+    if algorithm == "ra":
+        cfg: dict[str, Any] = {
+            "theta0": _theta0(q), "directions": {2: 100, 3: 43}.get(q, 10),
+            "alpha": 0.002 if q == 2 else 0.0015, "tol": 1.0 if q == 2 else 0.5, "step_tol": 0.0,
+            "max_iter": 1000, "unit_gradients": False,
+        }  # fmt: skip
+        if sampled:
+            cfg.update(tol=3.0, max_iter=300, episodes=200, horizon=horizon)
+            if q >= 3:
+                # the sampled Pareto-direction norm at the front is ~16-25 (noise) with 100-200
+                # episodes, far above any useful tol: run a fixed budget of 25 steps per chain
+                cfg.update(tol=0.0, max_iter=25, episodes=100)
+        return cfg
+    if algorithm == "pfa":
+        cfg = {
+            "theta0": _theta0(q), "alpha_opt": 0.001, "alpha": 0.005 if q == 2 else 0.02,
+            "alpha_corr": 0.003 if q == 2 else 0.0015, "tol_opt": 1.0,
+            "tol_corr": 0.5 if q == 2 else 1.0, "unit_step": True, "unit_gradients": False,
+            "require_improvement": True, "max_opt_iter": 10_000, "max_corr_iter": 100,
+            "max_points": 20_000,
+        }  # fmt: skip
+        if sampled:
+            cfg.update(
+                tol_opt=3.0, tol_corr=5.0, max_corr_iter=5, max_points=400 if q == 2 else 1_000,
+                require_improvement=False, episodes=400 if q == 2 else 200, horizon=horizon,
+            )  # fmt: skip
+        return cfg
+    if algorithm == "pmga":
+        if q not in (2, 3):
+            raise ValueError(f"PMGA presets exist for lqg2 and lqg3, not lqg{q}")
+        cfg = {
+            # Fig. 7: ρ0 = [2, 2]ᵀ (2-obj, pinned form with one ρ per gain), ρ0 = 0 (3-obj)
+            "rho0": [2.0, 2.0] if q == 2 else [0.0] * 9, "alpha": 1.0,
+            "iterations": 46 if q == 2 else 141, "integration": "quadrature",
+            "n_points": 512 if q == 2 else 1326, "quadrature": "trapezoid" if q == 2 else "grid",
+            "step": "unit", "tuning": "revert_halve",
+        }  # fmt: skip
+        if sampled:
+            cfg.update(
+                iterations=141 if q == 2 else 151, integration="monte_carlo", n_points=5,
+                quadrature="", tuning="none", alpha=0.1, episodes=30, horizon=horizon,
+            )  # fmt: skip
+        return cfg
+    return {}
+
+
+@dataclass(frozen=True)
+class LQG(DomainBase):
     """The ``q``-objective LQG of SPEC §1 as a batched, stateless simulator plus closed forms.
 
     ``sigma`` is the exploration standard deviation of the policy used by the closed forms and the
@@ -405,3 +471,90 @@ class LQG:
         k = self.weighted_sum_gains(w)
         J = self.exact(k, "diagonal", order=0)[0]
         return w, k, J
+
+    # ----------------------------------------------------------------------------- experiments
+    #: RA and PFA learn full gains; PMGA's manifolds give diagonal ones
+    exact_structure = "full"
+
+    def options(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("name", "q")}
+
+    def exact_oracle(self, structure: str) -> Any:
+        from mopg.oracles import ExactLQGOracle
+
+        return ExactLQGOracle(self, structure)  # type: ignore[arg-type]
+
+    def settings(self, algorithm: str) -> tuple[str, ...]:
+        if algorithm == "ws":
+            return ("exact",)
+        return super().settings(algorithm)
+
+    def protocol_config(self, algorithm: str, setting: str) -> type[Config] | None:
+        return LQGSampling if setting == "sampled" and algorithm != "ws" else None
+
+    def algorithm_defaults(self, algorithm: str, setting: str) -> dict[str, Any]:
+        if algorithm == "ws":
+            return {"divisions": self.default_ws_divisions()}
+        return {
+            **super().algorithm_defaults(algorithm, setting),
+            **_presets(self.q, algorithm, setting, self.horizon),
+        }
+
+    def _sampling_policy(self, cfg: Any, structure: str = "full") -> Any:
+        from mopg.oracles import lqg_policy
+
+        return lqg_policy(self, structure)  # type: ignore[arg-type]
+
+    def oracle(self, cfg: Any, setting: str, structure: str | None = None) -> tuple[Any, str]:
+        from mopg.oracles import SampledOracle
+
+        structure = structure or self.exact_structure
+        if setting == "exact":
+            return self.exact_oracle(structure), structure
+        oracle = SampledOracle(
+            self, self._sampling_policy(cfg, structure), episodes=cfg.episodes,
+            horizon=cfg.horizon, estimator=cfg.estimator,
+        )  # fmt: skip
+        return oracle, structure
+
+    def evaluate(self, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:
+        """The exact infinite-horizon returns of the learned gains (docs/methods.md §1)."""
+        del cfg, seed
+        return self.exact(theta, structure, order=0)[0]  # type: ignore[arg-type]
+
+    def reference_front(self) -> tuple[np.ndarray, np.ndarray]:
+        """The exact weighted-sum front (docs/methods.md §10)."""
+        w, _, J = self.weighted_sum_front()
+        return w, J
+
+    def manifold(self, cfg: Any) -> tuple[Any, str]:
+        """PMGA's pinned sigmoid manifolds of diagonal gains (paper VI-A-1, Fig. 7)."""
+        from mopg import manifolds
+
+        if self.q not in (2, 3):
+            raise ValueError(f"PMGA manifolds exist for lqg2 and lqg3, not lqg{self.q}")
+        V = None if cfg.vertex_theta is None else np.asarray(cfg.vertex_theta, dtype=float)
+        make = manifolds.lqg2_pinned if self.q == 2 else manifolds.lqg3_pinned
+        return make(V), "diagonal"
+
+    def policy_oracle(
+        self, n_params: int, *, exact: bool, episodes: int, horizon: int | None
+    ) -> tuple[Any, dict[str, Any]]:
+        """A diagonal (``q`` values) or full (``q²``, column-major) gain."""
+        from mopg.oracles import SampledOracle, lqg_policy
+
+        if n_params == self.q:
+            structure = "diagonal"
+        elif n_params == self.q * self.q:
+            structure = "full"
+        else:
+            raise ValueError(
+                f"--theta has {n_params} values; {self.name} takes {self.q} (diagonal K) or "
+                f"{self.q * self.q} (full K, column-major)"
+            )
+        if exact:
+            return self.exact_oracle(structure), {"structure": structure, "setting": "exact"}
+        h = horizon or self.horizon
+        oracle = SampledOracle(self, lqg_policy(self, structure), episodes=episodes, horizon=h)
+        info = {"structure": structure, "setting": "sampled", "episodes": episodes, "horizon": h}
+        return oracle, info

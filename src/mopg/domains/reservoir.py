@@ -23,11 +23,13 @@ Returns are per-step averages (``γ = 1``). Two protocols are kept apart:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from typing import Literal
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Literal
 
 import numpy as np
 
+from mopg.config import Config, param
+from mopg.domains.base import DomainBase, Estimator
 from mopg.policies import LinearGaussianPolicy
 
 EVALUATION_S0 = np.array(
@@ -57,7 +59,117 @@ FeatureSet = Literal["paper", "alt"]
 
 
 @dataclass(frozen=True)
-class Reservoir:
+class ReservoirSampling(Config):
+    """Learning protocol shared by the gradient algorithms (docs/methods.md §2): ``s0 ~ U(0, 160)``
+    rollouts, then every learned policy evaluated under the evaluation protocol."""
+
+    estimator: Estimator = param("gpomdp", "gradient estimator (docs/methods.md §4)")
+    episodes: int = param(1000, "learning episodes per estimate", ge=2)
+    horizon: int = param(10, "steps per learning episode", ge=1)
+    eval_episodes: int = param(10_000, "evaluation episodes per learned policy", ge=1)
+
+
+@dataclass(frozen=True)
+class ReservoirLearning(ReservoirSampling):
+    """RA/PFA on the reservoir: logistic-variance policy, penalised and scaled learning rewards."""
+
+    penalty: Literal["none", "printed", "hinge"] = param(
+        "hinge", "penalty on infeasible releases during learning (docs/methods.md §2)"
+    )
+    reward_scale: bool = param(
+        True, "divide the learning rewards by the reference code's (20, 20, 2, 1)"
+    )
+    tau: float = param(50.0, "maximum policy variance of the logistic variance", gt=0)
+
+    def policy(self, domain: Reservoir) -> LinearGaussianPolicy:
+        return domain.policy(variance="logistic", tau=self.tau)
+
+    def learning_domain(self, domain: Reservoir) -> Reservoir:
+        return domain.learning(
+            penalty=self.penalty, normalise=self.reward_scale, horizon=self.horizon
+        )
+
+
+@dataclass(frozen=True)
+class ReservoirPMGALearning(ReservoirSampling):
+    """PMGA on the reservoir: fixed-σ policy, raw unpenalised learning rewards, 100 steps."""
+
+    sigma: float = param(0.1, "standard deviation of the release policy", gt=0)
+
+    def policy(self, domain: Reservoir) -> LinearGaussianPolicy:
+        return domain.policy(sigma=self.sigma)
+
+    def learning_domain(self, domain: Reservoir) -> Reservoir:
+        return domain.learning(penalty="none", normalise=False, horizon=self.horizon)
+
+
+#: Reservoir policy start of the reference code: bias 50, radial weights (−50, 0, 0, 50), and the
+#: logistic-variance parameter w = 1 with maximum variance τ = 50.
+THETA0 = [50.0, -50.0, 0.0, 0.0, 50.0, 1.0]
+
+#: Release policies that pin the PMGA manifolds near the single-objective extremes: 5 mean
+#: weights on the paper's features ``[1, e^{−|s−c_i|/w_i}]`` (``c = (0, 50, 120, 160)``,
+#: ``w = (50, 20, 40, 50)``), fixed ``σ = 0.1``. How they were chosen (evaluation protocol returns,
+#: 4,000 episodes; the SDP extremes of the reference front beside them):
+#:
+#: * flooding (objective 1): release everything, i.e. any ``a ≥ s``; least-squares fit of
+#:   ``a(s) = s + 20`` on ``s ∈ [0, 160]`` (321 nodes) → ``J ≈ (−0.832, −10.79, −0.62)``
+#:   (SDP 2-obj extreme ``(−0.835, −10.79)``);
+#: * irrigation (objective 2): release exactly the demand, ``a = 50`` (water kept is never lost
+#:   below 100 and inflow 40 < demand 50, so releasing more only costs future supply)
+#:   → ``J ≈ (−2.35, −9.65, −0.55)`` (SDP ``(−2.37, −9.63)``);
+#: * hydropower (objective 3): keep the level near 70 so that head × release stays above the
+#:   1,600 that ``P ≥ 4.36`` needs: fit of ``a(s) = max(s − 30, 0)``, then refined by 400 Adam
+#:   steps (step 1) of G(PO)MDP ascent on ``J3/0.699 + 0.01 (J1/64.5 + J2/3)`` (200 episodes ×
+#:   100 steps, learning protocol, seed 0), rounded → ``J ≈ (−30.0, −10.48, −0.018)``.
+#:
+#: Row ``i`` pins vertex ``v_i`` (``t = 0``, ``t = e_1``, ``t = e_2``) to objective ``i + 1``.
+_FLOOD = [93.8, -83.8, -8.2, 18.2, 87.0]
+_IRRIGATION = [50.0, 0.0, 0.0, 0.0, 0.0]
+_HYDRO = [29.6, -53.3, -2.4, 13.5, 82.1]
+VERTICES: dict[int, list[list[float]]] = {
+    2: [_FLOOD, _IRRIGATION],
+    3: [_FLOOD, _IRRIGATION, _HYDRO],
+}
+
+
+def _presets(q: int, algorithm: str) -> dict[str, Any]:
+    """RA/PFA/PMGA defaults on ``damQ`` (learning protocols of docs/methods.md §2)."""
+    if algorithm == "ra":
+        return {"theta0": list(THETA0), "directions": {2: 20, 3: 10}.get(q, 5), "alpha": 1.0,
+                "tol": 0.05, "step_tol": 0.0, "max_iter": 100, "unit_gradients": True}  # fmt: skip
+    if algorithm == "pfa":
+        return {
+            "theta0": list(THETA0), "alpha_opt": 1.0, "alpha": 2.0, "alpha_corr": 1.0,
+            "tol_opt": 0.01, "tol_corr": 0.05, "unit_step": True, "unit_gradients": True,
+            "require_improvement": False, "max_opt_iter": 200, "max_corr_iter": 10,
+            "max_points": 100 if q == 2 else 1_000,
+        }  # fmt: skip
+    if algorithm == "pmga":
+        if q not in VERTICES:
+            raise ValueError(f"PMGA presets exist for dam2 and dam3, not dam{q}")
+        return {
+            "vertex_theta": [list(r) for r in VERTICES[q]],
+            "rho0": [-20.0] * 5 if q == 2 else [0.0] * 15,  # paper VI-B
+            # σ = 0.1 makes the estimated ∇L very noisy (cos ≈ 0.1–0.2 between one estimate and
+            # the mean of 20 at ρ0); with α = 1 the estimated L drifts down on dam2, α = 0.1 rises
+            "alpha": 0.1, "iterations": 401 if q == 2 else 81,  # Table II
+            "integration": "monte_carlo", "n_points": 5, "quadrature": "", "step": "unit",
+            "tuning": "none", "episodes": 100, "horizon": 100,  # PMGA: 100 episodes x 100 steps
+        }  # fmt: skip
+    if algorithm == "sdp":
+        from mopg.algorithms import sdp
+
+        return {k: v for k, v in sdp.defaults(q).items() if k != "seed"}  # the run's seed
+    if algorithm in ("fqi", "mofqi"):
+        from mopg.algorithms import fqi
+
+        return fqi.defaults(q, algorithm)
+    return {}
+
+
+@dataclass(frozen=True)
+class Reservoir(DomainBase):
     """The ``q``-objective reservoir (``q`` = 2, 3, 4) as a batched, stateless simulator."""
 
     q: int = 2
@@ -111,9 +223,79 @@ class Reservoir:
         if not self.name:
             object.__setattr__(self, "name", f"dam{self.q}")
 
-    #: Fields that are not user settings of a run's domain: the run's domain is the evaluation
-    #: twin; learning protocols are chosen by each algorithm's own config (penalty, normalise).
-    config_hidden = ("protocol", "penalty", "normalise")
+    # ----------------------------------------------------------------------------- experiments
+    def options(self) -> dict[str, Any]:
+        """Physics and features; the protocol, penalty and scaling are chosen per algorithm."""
+        hidden = ("name", "q", "protocol", "penalty", "normalise")
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in hidden}
+
+    def settings(self, algorithm: str) -> tuple[str, ...]:
+        if algorithm == "sdp":
+            return ("exact",)
+        if algorithm in ("ra", "pfa", "pmga", "fqi", "mofqi"):
+            return ("sampled",)
+        return ()
+
+    def protocol_config(self, algorithm: str, setting: str) -> type[Config] | None:
+        return {"ra": ReservoirLearning, "pfa": ReservoirLearning,
+                "pmga": ReservoirPMGALearning}.get(algorithm)  # fmt: skip
+
+    def algorithm_defaults(self, algorithm: str, setting: str) -> dict[str, Any]:
+        return {
+            **super().algorithm_defaults(algorithm, setting),
+            **_presets(self.q, algorithm),
+        }
+
+    def reference_front(self) -> tuple[np.ndarray, np.ndarray]:
+        """The SDP front (docs/methods.md §10), cached on disk."""
+        from mopg.algorithms.sdp import reference_front
+
+        return reference_front(self)
+
+    def oracle(self, cfg: Any, setting: str, structure: str | None = None) -> tuple[Any, str]:
+        from mopg.oracles import SampledOracle
+
+        if setting == "exact":
+            raise ValueError(f"{self.name} has no exact oracle; use --setting sampled")
+        oracle = SampledOracle(
+            cfg.learning_domain(self), cfg.policy(self), episodes=cfg.episodes,
+            horizon=cfg.horizon, estimator=cfg.estimator,
+        )  # fmt: skip
+        return oracle, "policy"
+
+    def evaluate(self, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:
+        """The evaluation protocol (docs/methods.md §2), on its own random stream ``[seed, 1]``."""
+        del structure
+        return self.evaluate_policies(
+            cfg.policy(self), theta, episodes=cfg.eval_episodes,
+            rng=np.random.default_rng([seed, 1]),
+        )  # fmt: skip
+
+    def manifold(self, cfg: Any) -> tuple[Any, str]:
+        """Polynomial manifolds of the mean weights pinned at ``vertex_theta`` (paper VI-B)."""
+        from mopg import manifolds
+
+        V = None if cfg.vertex_theta is None else np.asarray(cfg.vertex_theta, dtype=float)
+        return manifolds.reservoir(self.q, V), "policy"
+
+    def policy_oracle(
+        self, n_params: int, *, exact: bool, episodes: int, horizon: int | None
+    ) -> tuple[Any, dict[str, Any]]:
+        """The fixed-σ release policy under this domain's (evaluation) protocol."""
+        from mopg.oracles import SampledOracle
+
+        if exact:
+            raise ValueError(f"{self.name} has no closed form; use --episodes N (Monte Carlo)")
+        if n_params != 5:
+            raise ValueError(
+                f"--theta has {n_params} values; {self.name} takes 5 (the mean weights of the "
+                "bias and the 4 radial features; sigma = 0.1 is fixed)"
+            )
+        h = horizon or self.horizon
+        oracle = SampledOracle(self, self.policy(), episodes=episodes, horizon=h)
+        info = {"setting": "sampled", "protocol": "evaluation", "returns": "per-step average",
+                "episodes": episodes, "horizon": h}  # fmt: skip
+        return oracle, info
 
     # ----------------------------------------------------------------------------- metadata
     @property

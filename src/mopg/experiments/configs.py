@@ -1,60 +1,176 @@
-"""Run configurations as data: defaults per (domain, algorithm), validated overrides.
+"""Run configurations: typed algorithm configs, domain defaults, validated overrides.
 
-A configuration is a nested mapping ``{"domain": {...}, "algorithm": {...}, "setting": ...,
-"seed": ...}``. Defaults come from the domain's dataclass fields and the algorithm's spec; every key
-a user may change is present in the defaults (``mopg run ... --show-config`` prints them), and an
-override of any other key is refused with the list of valid ones.
+A run's configuration is a nested mapping ``{"domain": {...}, "algorithm": {...}, "setting": ...,
+"seed": ...}`` (what ``mopg run ... --show-config`` prints and ``--config FILE`` reads). The
+``algorithm`` section holds the fields of a typed config (:mod:`mopg.config`): the algorithm's own
+dataclass below, plus, where the domain has one, the dataclass of its sampling protocol
+(:meth:`~mopg.domains.base.Domain.protocol_config`). Defaults come from the dataclasses and from
+the domain (:meth:`~mopg.domains.base.Domain.algorithm_defaults`); every change is validated by
+building the typed config again, so a run never sees an unchecked value.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import importlib
 import json
+import typing
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-from mopg.domains import domain_family, make_domain
+from mopg.config import Config, coerce, combine, param, parse_text
+from mopg.domains import make_domain
 from mopg.results import Result
 
 SETTINGS = ("exact", "sampled")
 
 
+# ------------------------------------------------------------------------------ algorithm configs
+@dataclass(frozen=True)
+class WSConfig(Config):
+    """Exact weighted-sum front of the LQG (docs/methods.md §10)."""
+
+    divisions: int = param(1000, "divisions of the simplex grid of weights", ge=1)
+
+
+@dataclass(frozen=True)
+class SDPConfig(Config):
+    """Stochastic dynamic programming front of the reservoir (docs/methods.md §10, docs/sdp.md)."""
+
+    divisions: int = param(10, "divisions of the simplex grid of weights", ge=1)
+    storage_nodes: int = param(81, "storage grid nodes on [0, storage_max]", ge=2)
+    release_nodes: int = param(41, "post-release storage candidates on [0, 100]", ge=2)
+    inflow_nodes: int = param(21, "inflow quadrature cells", ge=1)
+    storage_max: float = param(200.0, "upper end of the storage grid", gt=0)
+    quadrature: Literal["equiprobable", "gauss-hermite"] = param(
+        "equiprobable", "inflow quadrature rule"
+    )
+    criterion: Literal["discounted", "average"] = param("discounted", "SDP criterion")
+    discount: float = param(0.99, "discount of the discounted criterion", gt=0, lt=1)
+    normalisation: Literal["box", "reference", "none"] = param(
+        "box", "divisors of the objectives before weighting"
+    )
+    tie_break: float = param(1e-3, "pull of the weights towards the centroid", ge=0, lt=1)
+    tolerance: float = param(1e-9, "value-iteration stop: span seminorm of the update", gt=0)
+    max_iterations: int = param(20_000, "maximum value-iteration sweeps", ge=1)
+    eval_episodes: int = param(10_000, "evaluation episodes per policy", ge=1)
+    eval_horizon: int = param(100, "steps per evaluation episode", ge=1)
+
+
+@dataclass(frozen=True)
+class FQIConfig(Config):
+    """Fitted Q-iteration with Extra-Trees, one run per weight (docs/methods.md §11, docs/fqi.md)."""
+
+    n_samples: int = param(10_000, "one-step transitions collected", ge=1)
+    horizon: int = param(10, "steps per collection episode", ge=1)
+    n_iterations: int = param(20, "fitted-Q iterations", ge=1)
+    gamma: float = param(0.99, "discount of the fitted Q-functions", gt=0, lt=1)
+    release_step: float = param(10.0, "spacing of the candidate releases", gt=0)
+    release_max: float = param(160.0, "largest candidate release", gt=0)
+    n_estimators: int = param(50, "trees per Extra-Trees regressor", ge=1)
+    min_samples_leaf: int = param(50, "minimum samples per leaf", ge=1)
+    max_features: float = param(1.0, "fraction of features tried per split", gt=0, le=1)
+    normalisation: Literal["box", "reference", "none"] = param(
+        "box", "divisors of the objectives before weighting"
+    )
+    weight_divisions: int = param(10, "divisions of the simplex grid of weights", ge=1)
+    storage_step: float = param(0.5, "spacing of the greedy-policy storage grid", gt=0)
+    storage_max: float = param(200.0, "upper end of the greedy-policy storage grid", gt=0)
+    eval_episodes: int = param(10_000, "evaluation episodes per policy", ge=1)
+    n_jobs: int = param(2, "parallel jobs of the regressor", ge=1)
+
+
+@dataclass(frozen=True)
+class MOFQIConfig(FQIConfig):
+    """Multi-objective FQI: one regressor with the weight as an input (docs/methods.md §11)."""
+
+    n_tuples: int = param(50_000, "weight-augmented tuples per iteration", ge=1)
+    tuple_weights: Literal["random", "grid"] = param("random", "weights of the tuples")
+
+
+@dataclass(frozen=True)
+class RAConfig(Config):
+    """Radial algorithm, paper Algorithm 1 (docs/methods.md §6)."""
+
+    theta0: tuple[float, ...] | None = param(None, "initial policy parameters (null: zeros)")
+    directions: int = param(20, "divisions of the simplex grid of preferences", ge=1)
+    alpha: float = param(0.1, "step size", gt=0)
+    tol: float = param(0.05, "a chain stops when its Pareto direction is shorter", ge=0)
+    step_tol: float = param(0.0, "a chain stops when its step is shorter", ge=0)
+    max_iter: int = param(100, "maximum steps per chain", ge=1)
+    unit_gradients: bool = param(False, "scale every objective's gradient to unit length")
+
+
+@dataclass(frozen=True)
+class PFAConfig(Config):
+    """Pareto-following algorithm, paper Algorithm 2 (docs/methods.md §7)."""
+
+    theta0: tuple[float, ...] | None = param(None, "initial policy parameters (null: zeros)")
+    alpha_opt: float = param(0.1, "step size of the single-objective phase", gt=0)
+    alpha: float = param(0.1, "step size of the move along one objective, (1)", gt=0)
+    alpha_corr: float = param(0.1, "step size of the correction Γ", gt=0)
+    tol_opt: float = param(0.05, "an objective is optimal when its gradient is shorter", ge=0)
+    tol_corr: float = param(0.05, "the correction stops when its direction is shorter", ge=0)
+    unit_step: bool = param(True, "the move (1) has length alpha (unit gradient)")
+    unit_gradients: bool = param(False, "unit gradients in the phase 1 and the correction")
+    require_improvement: bool = param(True, "end a branch whose point does not improve")
+    max_opt_iter: int = param(10_000, "maximum steps of the single-objective phase", ge=0)
+    max_corr_iter: int = param(100, "maximum steps of one correction", ge=0)
+    max_points: int = param(20_000, "maximum points in all", ge=1)
+
+
+@dataclass(frozen=True)
+class PMGAConfig(Config):
+    """Policy-manifold gradient algorithm, paper V, equation (2) (docs/methods.md §9)."""
+
+    indicator: Literal["mixed", "utopia", "antiutopia", "antiutopia_utopia", "pareto"] = param(
+        "mixed", "Pareto-optimality indicator I maximised over the manifold"
+    )
+    p_U: tuple[float, ...] | None = param(None, "utopia point of the indicators")
+    p_AU: tuple[float, ...] | None = param(None, "antiutopia point of the indicators")
+    beta1: float = param(1.0, "mixed indicator: weight of the antiutopia term")
+    beta2: float = param(1.0, "mixed indicator: weight of the utopia term")
+    beta: float = param(1.0, "antiutopia_utopia and pareto indicators: penalty weight")
+    vertex_theta: tuple[tuple[float, ...], ...] | None = param(
+        None, "policies pinned at the manifold's vertices, one per objective (null: the domain's)"
+    )
+    rho0: tuple[float, ...] | None = param(None, "initial manifold parameters (null: zeros)")
+    alpha: float = param(1.0, "step size", gt=0)
+    iterations: int = param(100, "maximum accepted updates of rho", ge=0)
+    integration: Literal["quadrature", "monte_carlo"] = param(
+        "quadrature", "integration of L over the generative space"
+    )
+    n_points: int = param(512, "integration nodes (monte_carlo: fresh points per iteration)", ge=1)
+    quadrature: Literal["", "trapezoid", "grid", "gauss", "sobol"] = param(
+        "", "quadrature rule ('' = the default for the dimension)"
+    )
+    step: Literal["unit", "fixed", "adam"] = param("unit", "step rule of the rho update")
+    tuning: Literal["revert_halve", "none"] = param(
+        "revert_halve", "reject a step that lowers L and halve alpha"
+    )
+    tol: float = param(0.0, "stop when the norm of the gradient of L is smaller", ge=0)
+    min_alpha: float = param(1e-10, "stop when alpha falls below", ge=0)
+
+
+# ------------------------------------------------------------------------------ algorithms
 @dataclass(frozen=True)
 class AlgorithmSpec:
     """What the runner needs to know about one algorithm.
 
-    ``settings`` maps each domain family the algorithm runs on to the settings it supports there
-    (the first is the default); ``defaults(domain, setting)`` gives every tunable value;
-    ``run(domain, cfg, setting=, seed=)`` returns a :class:`Result`; ``evaluate(domain, cfg,
-    result, seed)``, when given, returns the returns ``J`` used for the metrics (exact for the LQG,
-    the evaluation protocol for the reservoir) instead of the learning-time estimates.
+    ``config`` is its typed config class; ``run(domain, cfg, setting=, seed=)`` returns a
+    :class:`Result`; ``evaluates`` says whether the learned policies are then measured with
+    :meth:`~mopg.domains.base.Domain.evaluate` (RA, PFA, PMGA) rather than by the algorithm.
+    Where an algorithm runs, and in which settings, is the domain's to say.
     """
 
     name: str
     description: str
-    settings: Mapping[str, tuple[str, ...]]
-    defaults: Callable[[Any, str], dict[str, Any]]
+    config: type[Config]
     run: Callable[..., Result]
-    evaluate: Callable[..., Any] | None = None
-
-    @property
-    def families(self) -> tuple[str, ...]:
-        return tuple(self.settings)
-
-
-def _ws_defaults(domain: Any, setting: str) -> dict[str, Any]:
-    del setting
-    return {"divisions": domain.default_ws_divisions()}
-
-
-def _ws_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> Result:
-    from mopg.algorithms.weighted_sum import weighted_sum
-
-    del setting, seed
-    return weighted_sum(domain, divisions=int(cfg["divisions"]))
+    evaluates: bool = False
 
 
 def _lazy(module: str, name: str) -> Callable[..., Any]:
@@ -66,90 +182,27 @@ def _lazy(module: str, name: str) -> Callable[..., Any]:
     return call
 
 
-def _sdp_defaults(domain: Any, setting: str) -> dict[str, Any]:
-    from mopg.algorithms import sdp
-
-    del setting
-    return {k: v for k, v in sdp.defaults(domain.q).items() if k != "seed"}  # the run's seed
-
-
-def _sdp_run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> Result:
-    from mopg.algorithms.sdp import sdp_front
-
-    del setting
-    return sdp_front(domain, **cfg, seed=seed)
-
-
-def _fitted_q(algorithm: str) -> tuple[Callable[..., Any], Callable[..., Result]]:
-    """Defaults and runner of ``fqi`` / ``mofqi`` (:mod:`mopg.algorithms.fqi`)."""
-
-    def defaults(domain: Any, setting: str) -> dict[str, Any]:
-        from mopg.algorithms import fqi
-
-        del setting
-        return fqi.defaults(domain.q, algorithm)
-
-    def run(domain: Any, cfg: Mapping[str, Any], *, setting: str, seed: int) -> Result:
-        from mopg.algorithms import fqi
-
-        del setting
-        return fqi.run(domain, cfg, algorithm=algorithm, seed=seed)
-
-    return defaults, run
-
+_PRESETS = "mopg.experiments.presets"
 
 ALGORITHMS: dict[str, AlgorithmSpec] = {
-    "ws": AlgorithmSpec(
-        name="ws",
-        description="exact weighted-sum reference front (Riccati gain per weight), SPEC §10",
-        settings={"lqg": ("exact",)},
-        defaults=_ws_defaults,
-        run=_ws_run,
-    ),
-    "sdp": AlgorithmSpec(
-        name="sdp",
-        description="stochastic dynamic programming reference front of the reservoir, SPEC §10",
-        settings={"dam": ("exact",)},
-        defaults=_sdp_defaults,
-        run=_sdp_run,
-    ),
-    "ra": AlgorithmSpec(
-        name="ra",
-        description="Radial algorithm (paper Algorithm 1), SPEC §6",
-        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",), "gym": ("sampled",)},
-        defaults=_lazy("mopg.experiments.presets", "ra_defaults"),
-        run=_lazy("mopg.experiments.presets", "run_ra"),
-        evaluate=_lazy("mopg.experiments.presets", "evaluate_policies"),
-    ),
-    "pfa": AlgorithmSpec(
-        name="pfa",
-        description="Pareto-following algorithm (paper Algorithm 2), SPEC §7",
-        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",), "gym": ("sampled",)},
-        defaults=_lazy("mopg.experiments.presets", "pfa_defaults"),
-        run=_lazy("mopg.experiments.presets", "run_pfa"),
-        evaluate=_lazy("mopg.experiments.presets", "evaluate_policies"),
-    ),
-    "fqi": AlgorithmSpec(
-        "fqi",
-        "fitted Q-iteration with Extra-Trees, one run per weight (Ernst et al. 2005), SPEC §11",
-        {"dam": ("sampled",)},
-        *_fitted_q("fqi"),
-    ),
-    "mofqi": AlgorithmSpec(
-        "mofqi",
-        "multi-objective FQI, one regressor with the weight as input (Castelletti et al. 2012)",
-        {"dam": ("sampled",)},
-        *_fitted_q("mofqi"),
-    ),
-    "pmga": AlgorithmSpec(
-        name="pmga",
-        description="Policy-manifold gradient algorithm (paper V, equation (2)), SPEC §9",
-        settings={"lqg": ("exact", "sampled"), "dam": ("sampled",)},
-        defaults=_lazy("mopg.algorithms.pmga", "pmga_defaults"),
-        run=_lazy("mopg.algorithms.pmga", "run_pmga"),
-        evaluate=_lazy("mopg.algorithms.pmga", "evaluate_pmga"),
-    ),
-}
+    spec.name: spec
+    for spec in (
+        AlgorithmSpec("ws", "exact weighted-sum reference front (Riccati gain per weight)",
+                      WSConfig, _lazy(_PRESETS, "run_ws")),
+        AlgorithmSpec("sdp", "stochastic dynamic programming reference front of the reservoir",
+                      SDPConfig, _lazy(_PRESETS, "run_sdp")),
+        AlgorithmSpec("ra", "Radial algorithm (paper Algorithm 1)", RAConfig,
+                      _lazy(_PRESETS, "run_ra"), evaluates=True),
+        AlgorithmSpec("pfa", "Pareto-following algorithm (paper Algorithm 2)", PFAConfig,
+                      _lazy(_PRESETS, "run_pfa"), evaluates=True),
+        AlgorithmSpec("fqi", "fitted Q-iteration with Extra-Trees, one run per weight",
+                      FQIConfig, _lazy(_PRESETS, "run_fqi")),
+        AlgorithmSpec("mofqi", "multi-objective FQI, one regressor with the weight as input",
+                      MOFQIConfig, _lazy(_PRESETS, "run_mofqi")),
+        AlgorithmSpec("pmga", "Policy-manifold gradient algorithm (paper V, equation (2))",
+                      PMGAConfig, _lazy(_PRESETS, "run_pmga"), evaluates=True),
+    )
+}  # fmt: skip
 
 
 def algorithm_spec(name: str) -> AlgorithmSpec:
@@ -158,91 +211,94 @@ def algorithm_spec(name: str) -> AlgorithmSpec:
     return ALGORITHMS[name]
 
 
-def domain_defaults(name: str) -> dict[str, Any]:
-    """The domain's constructor options with their default values (its dataclass fields)."""
-    dom = make_domain(name)
-    if hasattr(dom, "options"):  # gym:ENV_ID: the options as given, None = the environment's
-        return dom.options()
-    hidden = ("name", "q", *getattr(dom, "config_hidden", ()))
-    return {f.name: getattr(dom, f.name) for f in fields(dom) if f.name not in hidden}
+@functools.cache
+def _combined(algorithm: type[Config], protocol: type[Config] | None) -> type[Config]:
+    if protocol is None:
+        return algorithm
+    return combine(f"{algorithm.__name__.removesuffix('Config')}{protocol.__name__}", algorithm,
+                   protocol)  # fmt: skip
 
 
-def default_config(domain: str, algorithm: str, setting: str | None = None, seed: int = 0) -> dict:
-    """The full default configuration of a run; ``setting=None`` picks the algorithm's first."""
-    family, _ = domain_family(domain)
-    spec = algorithm_spec(algorithm)
-    if family not in spec.families:
-        raise ValueError(
-            f"algorithm {algorithm!r} does not run on {domain!r}; it supports domain families: "
-            f"{', '.join(spec.families)}"
-        )
-    allowed = spec.settings[family]
+def config_class(domain: Any, algorithm: str, setting: str) -> type[Config]:
+    """The typed config of ``algorithm`` on ``domain`` in ``setting`` (algorithm + protocol)."""
+    return _combined(algorithm_spec(algorithm).config, domain.protocol_config(algorithm, setting))
+
+
+def check_setting(domain: Any, algorithm: str, setting: str | None) -> str:
+    """The setting of a run (``None``: the algorithm's default on the domain), validated."""
+    allowed = domain.settings(algorithm_spec(algorithm).name)
+    if not allowed:
+        runs_on = "the domains that list it" if algorithm != "ws" else "lqgQ"
+        raise ValueError(f"algorithm {algorithm!r} does not run on {domain.name!r} ({runs_on})")
     if setting is None:
-        setting = allowed[0]
+        return allowed[0]
     if setting not in SETTINGS:
         raise ValueError(f"unknown setting {setting!r}; valid settings: {', '.join(SETTINGS)}")
     if setting not in allowed:
         raise ValueError(
-            f"algorithm {algorithm!r} supports --setting {' or '.join(allowed)} only on {domain!r}"
+            f"algorithm {algorithm!r} supports --setting {' or '.join(allowed)} only on "
+            f"{domain.name!r}"
         )
+    return setting
+
+
+def typed(config: Mapping[str, Any], domain: Any | None = None) -> tuple[Any, Config]:
+    """``(domain, algorithm config)`` of a configuration mapping, both validated."""
+    if domain is None:
+        domain = build_domain(config)
+    name = config["algorithm"]["name"]
+    setting = check_setting(domain, name, config["setting"])
+    params = {k: v for k, v in config["algorithm"].items() if k != "name"}
+    return domain, config_class(domain, name, setting).from_mapping(params, where="algorithm")
+
+
+def build_domain(config: Mapping[str, Any]) -> Any:
+    """The domain a configuration names, built with its options."""
+    options = {k: v for k, v in config["domain"].items() if k != "name"}
+    return make_domain(config["domain"]["name"], **options)
+
+
+def default_config(domain: str, algorithm: str, setting: str | None = None, seed: int = 0) -> dict:
+    """The full default configuration of a run; ``setting=None`` picks the algorithm's first."""
     dom = make_domain(domain)
+    spec = algorithm_spec(algorithm)
+    setting = check_setting(dom, algorithm, setting)
+    cls = config_class(dom, algorithm, setting)
+    params = cls.from_mapping(dom.algorithm_defaults(algorithm, setting), where="algorithm")
     return {
-        "domain": {"name": domain, **domain_defaults(domain)},
-        "algorithm": {"name": algorithm, **spec.defaults(dom, setting)},
+        "domain": {"name": domain, **dom.options()},
+        "algorithm": {"name": spec.name, **params.to_dict()},
         "setting": setting,
         "seed": int(seed),
     }
 
 
-def parse_value(text: str, default: Any, key: str) -> Any:
-    """Parse ``text`` into the type of ``default`` (bool, int, float, str, list, or JSON for None)."""
-    try:
-        if isinstance(default, bool):
-            low = text.strip().lower()
-            if low in ("true", "1", "yes", "on"):
-                return True
-            if low in ("false", "0", "no", "off"):
-                return False
-            raise ValueError
-        if isinstance(default, int):
-            return int(text)
-        if isinstance(default, float):
-            value = float(text)
-            if value != value:
-                raise ValueError
-            return value
-        if isinstance(default, str):
-            return text
-        if isinstance(default, (list, tuple)):
-            body = text.strip()
-            if not body.startswith("["):
-                body = f"[{body}]"  # accept v1,v2,... as well as a JSON list
-            value = json.loads(body)
-            if not isinstance(value, list):
-                raise ValueError
-            return value
-        return json.loads(text)
-    except ValueError:
-        kind = type(default).__name__ if default is not None else "JSON value"
-        raise ValueError(f"malformed value {text!r} for {key}: expected {kind}") from None
+def algorithm_config(
+    domain: Any, algorithm: str, setting: str | None = None, **overrides: Any
+) -> Any:
+    """The typed config of ``algorithm`` on ``domain``: its defaults there, then ``overrides``."""
+    setting = check_setting(domain, algorithm, setting)
+    cls = config_class(domain, algorithm, setting)
+    values = {**domain.algorithm_defaults(algorithm, setting), **overrides}
+    return cls.from_mapping(values, where="algorithm")
 
 
-def _check_type(value: Any, default: Any, key: str) -> Any:
-    """Validate a value from a config file against the default's type."""
-    if default is None or isinstance(default, (list, tuple, dict)):
-        return value
-    if isinstance(default, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(default, int):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(default, float):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        value = float(value) if ok else value
-    else:
-        ok = isinstance(value, type(default))
-    if not ok:
-        raise ValueError(f"malformed value {value!r} for {key}: expected {type(default).__name__}")
-    return value
+def validate(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` with every value checked (and normalised) by its typed config."""
+    _check_seed(config["seed"])
+    _, params = typed(config)
+    return {**config, "algorithm": {"name": config["algorithm"]["name"], **params.to_dict()}}
+
+
+def _field_type(config: Mapping[str, Any], section: str, key: str) -> Any:
+    if section == "algorithm":
+        domain = build_domain(config)
+        cls = config_class(domain, config["algorithm"]["name"], config["setting"])
+        return cls.field_types()[key]
+    from mopg.domains import make_domain as _make
+
+    hints = typing.get_type_hints(type(_make(config["domain"]["name"])))
+    return hints.get(key, Any)
 
 
 def _resolve_key(config: Mapping[str, Any], key: str) -> tuple[str | None, str]:
@@ -267,22 +323,27 @@ def _resolve_key(config: Mapping[str, Any], key: str) -> tuple[str | None, str]:
 
 
 def apply_sets(config: dict, assignments: list[str]) -> dict:
-    """Apply ``key=value`` overrides (``--set``) to a copy of ``config``."""
+    """Apply ``key=value`` overrides (``--set``) to a copy of ``config``; the result is validated.
+
+    Each value is parsed by the type of its field (:func:`mopg.config.parse_text`).
+    """
     out = copy.deepcopy(config)
     for item in assignments:
         if "=" not in item:
             raise ValueError(f"malformed --set {item!r}: expected key=value")
         key, text = item.split("=", 1)
-        section, sub = _resolve_key(out, key.strip())
-        target = out if section is None else out[section]
-        target[sub] = parse_value(text.strip(), target[sub], key.strip())
-    _check_seed(out["seed"])
-    return out
+        key = key.strip()
+        section, sub = _resolve_key(out, key)
+        if section is None:
+            out[sub] = parse_text(text, int, key)
+            continue
+        out[section][sub] = parse_text(text, _field_type(out, section, sub), key)
+    return validate(out) if assignments else out
 
 
-def _check_seed(seed: int) -> None:
-    if seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed}")
+def _check_seed(seed: Any) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
 
 
 def load_config_file(path: str | Path) -> dict[str, Any]:
@@ -328,10 +389,11 @@ def apply_file(config: dict, data: Mapping[str, Any]) -> dict:
                         )
                     continue
                 section, sub = _resolve_key(out, f"{key}.{sub}")
-                out[section][sub] = _check_type(v, out[section][sub], f"{key}.{sub}")
+                tp = _field_type(out, section, sub)
+                out[section][sub] = v if tp is Any else coerce(v, tp, f"{key}.{sub}")
         elif key == "seed":
-            out["seed"] = _check_type(value, 0, "seed")
-            _check_seed(out["seed"])
+            _check_seed(value)
+            out["seed"] = value
         elif key == "setting":
             if value not in SETTINGS:
                 raise ValueError(
@@ -339,4 +401,4 @@ def apply_file(config: dict, data: Mapping[str, Any]) -> dict:
                 )
         else:
             _resolve_key(out, key)  # raises with the valid keys
-    return out
+    return validate(out)

@@ -11,8 +11,7 @@ from typing import Any
 import numpy as np
 
 from mopg import __version__, metrics
-from mopg.domains import LQG, Reservoir, make_domain
-from mopg.experiments.configs import algorithm_spec
+from mopg.experiments.configs import algorithm_spec, build_domain, typed
 from mopg.io import front_csv, to_json, write_files_atomically
 from mopg.results import Result
 
@@ -24,29 +23,12 @@ class RunOutput:
     summary: dict[str, Any]
 
 
-def build_domain(config: dict[str, Any]) -> Any:
-    options = {k: v for k, v in config["domain"].items() if k != "name"}
-    return make_domain(config["domain"]["name"], **options)
-
-
-def reference_front(domain: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(weights, J)`` of the domain's reference front, or ``None`` when none is known."""
-    if isinstance(domain, LQG):
-        from mopg.algorithms.weighted_sum import reference_front as lqg_reference
-
-        return lqg_reference(domain)
-    if isinstance(domain, Reservoir):
-        from mopg.algorithms.sdp import reference_front as sdp_reference
-
-        return sdp_reference(domain)
-    return None
-
-
 def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
-    """Loss, hypervolume and IGD of a front ``J[n, q]`` (SPEC §12) plus its non-dominated size."""
+    """Loss, hypervolume and IGD of a front ``J[n, q]`` (docs/methods.md §12) against the
+    domain's reference front, plus its non-dominated size."""
     nd = metrics.nondominated(J) if len(J) else J
     out: dict[str, Any] = {"solutions": len(nd)}
-    ref = reference_front(domain)
+    ref = domain.reference_front()
     if ref is not None and len(nd):
         weights, Jref = ref
         out["loss"] = metrics.loss(nd, Jref, weights)
@@ -71,14 +53,15 @@ def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
 
 def run_config(config: dict[str, Any]) -> RunOutput:
     """Run the algorithm a (validated) configuration names and measure its front."""
-    domain = build_domain(config)
+    domain, cfg = typed(config, build_domain(config))
     spec = algorithm_spec(config["algorithm"]["name"])
-    algo_cfg = {k: v for k, v in config["algorithm"].items() if k != "name"}
+    seed = int(config["seed"])
     t0 = time.perf_counter()
-    result = spec.run(domain, algo_cfg, setting=config["setting"], seed=int(config["seed"]))
+    result = spec.run(domain, cfg, setting=config["setting"], seed=seed)
     wall = time.perf_counter() - t0
-    if spec.evaluate is not None:
-        J = np.asarray(spec.evaluate(domain, algo_cfg, result, int(config["seed"])))
+    if spec.evaluates:
+        structure = str(result.extra.get("structure", "policy"))
+        J = np.asarray(domain.evaluate(result.theta, cfg, seed=seed, structure=structure))
         result = replace(result, J=J, extra={**result.extra, "learning_J": result.J})
     measured = evaluate_front(domain, result.J)
     summary = {

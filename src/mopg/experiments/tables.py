@@ -132,11 +132,6 @@ TABLES: dict[str, list[Cell]] = {
 }  # fmt: skip
 
 
-def register_cells(table: str, cells: Sequence[Cell]) -> None:
-    """Add cells to a table (algorithms registered later, e.g. PMGA, FQI, add their rows)."""
-    TABLES.setdefault(table, []).extend(cells)
-
-
 def cell_configs(cell: Cell, seeds: int | None = None) -> list[dict[str, Any]]:
     n = cell.seeds if seeds is None or cell.setting == "exact" else seeds
     out = []

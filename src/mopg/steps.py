@@ -1,0 +1,98 @@
+"""Step rules shared by RA, PFA and PMGA: small objects with ``init`` / ``update`` (optax-style).
+
+A rule turns an ascent direction ``g`` into the parameter change ``Δ`` for a step size ``α``::
+
+    state = rule.init(params)
+    delta, new_state = rule.update(g, state, alpha)
+    params = params + delta          # the caller decides whether to keep new_state
+
+The step size is an argument, not part of the rule, so an algorithm can change it during learning
+(PMGA's revert-and-halve tuning) and a rejected trial simply drops ``new_state``. Rules act on the
+last axis, so a batch of chains (``g[P, d]``) takes one call. See docs/methods.md §6, §7, §9.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from mopg.directions import unit_gradients
+
+STEP_RULES = ("fixed", "unit", "adam")
+
+
+class StepRule(Protocol):
+    """``init(params) -> state``; ``update(g, state, alpha) -> (delta, state)``."""
+
+    def init(self, params: np.ndarray) -> Any: ...
+
+    def update(self, g: np.ndarray, state: Any, alpha: float) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """``Δ = α g``: the plain gradient step (paper IV-A, IV-B)."""
+
+    def init(self, params: np.ndarray) -> None:
+        del params
+
+    def update(self, g: np.ndarray, state: Any, alpha: float) -> tuple[np.ndarray, Any]:
+        return alpha * g, state
+
+
+@dataclass(frozen=True)
+class Unit:
+    """``Δ = α g/‖g‖``: a step of length ``α`` along each direction (a zero direction stays 0).
+
+    A single direction (``g[d]``, PMGA's ``ρ``) is scaled as ``(α g)/‖g‖``, a batch (``g[P, d]``)
+    as ``α (g/‖g‖)`` row by row: the two orders of the original code, kept so results repeat bit
+    for bit.
+    """
+
+    def init(self, params: np.ndarray) -> None:
+        del params
+
+    def update(self, g: np.ndarray, state: Any, alpha: float) -> tuple[np.ndarray, Any]:
+        if np.ndim(g) == 1:
+            n = float(np.linalg.norm(g))
+            return (alpha * g / n if n > 0 else np.zeros_like(g)), state
+        return alpha * unit_gradients(g), state
+
+
+@dataclass(frozen=True)
+class Adam:
+    """Adam (Kingma & Ba 2015, Algorithm 1) on the ascent direction, bias-corrected.
+
+    State ``(m, v, k)``: first and second moment estimates and the number of kept updates.
+    """
+
+    beta1: float = 0.9
+    beta2: float = 0.999
+    eps: float = 1e-8
+
+    def init(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        p = np.asarray(params, dtype=float)
+        return np.zeros_like(p), np.zeros_like(p), 0
+
+    def update(
+        self, g: np.ndarray, state: tuple[np.ndarray, np.ndarray, int], alpha: float
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, int]]:
+        m, v, k = state
+        m_new = self.beta1 * m + (1.0 - self.beta1) * g
+        v_new = self.beta2 * v + (1.0 - self.beta2) * g * g
+        m_hat = m_new / (1.0 - self.beta1 ** (k + 1))
+        v_hat = v_new / (1.0 - self.beta2 ** (k + 1))
+        return alpha * m_hat / (np.sqrt(v_hat) + self.eps), (m_new, v_new, k + 1)
+
+
+def step_rule(name: str, **options: Any) -> StepRule:
+    """The step rule called ``name`` (``fixed``, ``unit`` or ``adam``; ``options`` for Adam)."""
+    if name == "fixed":
+        return Fixed()
+    if name == "unit":
+        return Unit()
+    if name == "adam":
+        return Adam(**options)
+    raise ValueError(f"unknown step rule {name!r}; expected one of {', '.join(STEP_RULES)}")
