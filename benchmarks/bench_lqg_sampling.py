@@ -1,11 +1,11 @@
 """LQG sampling throughput: batched ``mopg.estimators.rollout`` vs a plain per-step Python loop.
 
 Both simulate the same ``P`` policies x ``N`` episodes x ``H = 50`` steps of the q-objective LQG
-(SPEC §1) and accumulate the same statistics the sampled oracle needs for a G(PO)MDP gradient:
-the discounted returns ``R_n``, the trajectory score ``G_n = Σ_t ∇log π(a_t|s_t)`` and the per-step
-weighted rewards and cumulative scores. The batched path is one call of ``rollout`` (numpy over
-all ``P·N`` episodes, a Python loop over ``H`` only); the plain path loops over policies, episodes
-and steps in Python with small numpy operations per step.
+(docs/methods.md §1) and accumulate the same statistics the sampled oracle needs for a G(PO)MDP
+gradient: the discounted returns ``R_n``, the trajectory score ``G_n = Σ_t ∇log π(a_t|s_t)`` and
+the per-step weighted rewards and cumulative scores. The batched path is one call of ``rollout``
+(numpy over all ``P·N`` episodes, a Python loop over ``H`` only); the plain path loops over
+policies, episodes and steps in Python with small numpy operations per step.
 
 Throughput is environment steps per second (``P·N·H`` divided by the best wall time of
 ``--repeats`` runs). The mean returns of both paths are compared with each other and with the

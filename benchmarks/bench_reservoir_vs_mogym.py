@@ -1,6 +1,6 @@
 """Reservoir (dam3) sampling throughput: mopg's batched ``rollout`` vs MO-Gymnasium one step at a time.
 
-Both paths simulate the 3-objective water reservoir (SPEC §2; MO-Gymnasium's
+Both paths simulate the 3-objective water reservoir (docs/methods.md §2; MO-Gymnasium's
 ``water-reservoir-v0`` with ``nO=3``, which has the same dynamics, see ``tests/test_gym.py``)
 under the same linear-Gaussian policy ``a = θᵀφ(s) + σ ξ`` with mopg's paper features
 ``φ(s) = [1, exp(−|s − c_i|/w_i)]`` and fixed ``σ = 0.1`` (``Reservoir(3).policy()``):

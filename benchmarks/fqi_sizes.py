@@ -3,9 +3,10 @@
 For every algorithm, data size and seed this runs ``mopg.algorithms.fqi.run`` with the defaults of
 ``fqi.defaults(q, algorithm)`` except ``n_samples`` (and, for MOFQI, ``n_tuples = ratio ·
 n_samples``, the paper's ratio 5 for 2 objectives and 25 for 3 by default), evaluates the greedy
-policies under SPEC §2's evaluation protocol and prints a markdown table of the Castelletti loss
-(SPEC §12; computed exactly as ``mopg run`` does: non-dominated points of the front against the
-reference ``(weights, J)``), mean ± std over the seeds, with the wall times.
+policies under the evaluation protocol of docs/methods.md §2 and prints a markdown table of the
+Castelletti loss (docs/methods.md §12; computed exactly as ``mopg run`` does: non-dominated points
+of the front against the reference ``(weights, J)``), mean ± std over the seeds, with the wall
+times.
 
 The reference front is ``mopg.algorithms.sdp.reference_front(domain)`` when that module can be
 imported. Otherwise a **temporary** reference is built and the table says so: the union of a
@@ -39,8 +40,10 @@ import numpy as np
 
 from mopg import metrics
 from mopg.algorithms import fqi as F
+from mopg.config import parse_text
 from mopg.domains.reservoir import Reservoir
-from mopg.experiments.configs import parse_value
+from mopg.experiments.configs import MOFQIConfig
+from mopg.io import write_bytes_atomically
 
 PAPER_RATIO = {2: 5, 3: 25}  # tuples per sample: 50,000 / 10,000 and 500,000 / 20,000
 SWEEP_SEED = 12345
@@ -149,7 +152,7 @@ def _parse_sets(items: list[str]) -> dict[str, Any]:
         key, _, text = item.partition("=")
         if key not in base:
             raise SystemExit(f"unknown --set key {key!r}; valid: {', '.join(sorted(base))}")
-        out[key] = parse_value(text, base[key], key)
+        out[key] = parse_text(text, MOFQIConfig.field_types()[key], key)
     return out
 
 
@@ -213,11 +216,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _save(path: str, q: int, runs: list[dict], sweep: np.ndarray) -> None:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(json.dumps({"q": q, "runs": runs, "sweep": sweep.tolist()}))
-    os.replace(tmp, p)
+    text = json.dumps({"q": q, "runs": runs, "sweep": sweep.tolist()})
+    write_bytes_atomically(path, text.encode("utf-8"))
 
 
 if __name__ == "__main__":

@@ -1,12 +1,13 @@
-"""Grid convergence of the SDP reference front of the reservoir (SPEC §10, docs/sdp.md).
+"""Grid convergence of the reservoir's SDP reference front (docs/methods.md §10, docs/sdp.md).
 
 For each rung of a refinement ladder of (storage, release, inflow) node counts, the SDP front of
 ``damQ`` is computed with :func:`mopg.algorithms.sdp.sdp_policies` and evaluated with
-:func:`mopg.algorithms.sdp.evaluate_tables` under the evaluation protocol of SPEC §2 (10,000
-episodes × 100 steps by default), every rung with the same evaluation seed (common random numbers,
-so the differences are those of the policies, not of the evaluation noise). Each row reports the
-wall seconds of the SDP and of the evaluation, the loss (``mopg.metrics.loss``) of the rung's front
-against the finest front with the finest front's loss weights, and the hypervolume of SPEC §12.
+:func:`mopg.algorithms.sdp.evaluate_tables` under the evaluation protocol of docs/methods.md §2
+(10,000 episodes × 100 steps by default), every rung with the same evaluation seed (common random
+numbers, so the differences are those of the policies, not of the evaluation noise). Each row
+reports the wall seconds of the SDP and of the evaluation, the loss (``mopg.metrics.loss``) of the
+rung's front against the finest front with the finest front's loss weights, and the hypervolume
+of docs/methods.md §12.
 With several ``--seeds`` the loss is also given as its maximum over the seeds (both fronts
 evaluated with the same seed each time). With several ``--quadrature`` rules, every rule's ladder is
 measured against the same reference: the finest grid with the default rule.

@@ -1,7 +1,8 @@
-"""FQI and MOFQI on the reservoir (SPEC §11): data collection, determinism, sanity of the policies.
+"""FQI and MOFQI on the reservoir (docs/methods.md §11).
 
-Sizes are tiny (a few hundred transitions, a handful of trees) so the module runs in seconds; the
-properties checked are ones that hold by wide margins at these sizes.
+Data collection, determinism and sanity of the policies. Sizes are tiny (a few hundred
+transitions, a handful of trees) so the module runs in seconds; the properties checked are ones
+that hold by wide margins at these sizes.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Tests of mopg.metrics (SPEC §12) against hand-computed values and slow reference twins."""
+"""Tests of mopg.metrics (docs/methods.md §12) against hand-computed values and slow twins."""
 
 from __future__ import annotations
 
@@ -190,7 +190,7 @@ def test_hypervolume_hand_values():
     # normalised (0.5, 0.8) and (0.8, 0.4): 0.5*0.8 + (0.8-0.5)*0.4 = 0.52
     two = [[-5.0, -2.0], [-2.0, -6.0]]
     assert hypervolume(two, utopia=u2, antiutopia=au2) == pytest.approx(0.52, rel=1e-12)
-    # LQG 2-obj box (SPEC §1): utopia −150, antiutopia −310; (−230, −190) -> (0.5, 0.75)
+    # LQG 2-obj box (docs/methods.md §1): utopia −150, antiutopia −310; (−230, −190) -> (0.5, 0.75)
     lqg = {"utopia": [-150.0, -150.0], "antiutopia": [-310.0, -310.0]}
     assert hypervolume([[-230.0, -190.0]], **lqg) == pytest.approx(0.375, rel=1e-12)
     # 3-D: single point at the box centre -> 1/8; utopia -> 1

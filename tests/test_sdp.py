@@ -1,4 +1,4 @@
-"""Tests of the SDP reference front of the reservoir (mopg.algorithms.sdp, SPEC §10).
+"""Tests of the SDP reference front of the reservoir (mopg.algorithms.sdp, docs/methods.md §10).
 
 Fast tests use small grids and few evaluation episodes; the default-grid checks and the grid
 convergence of the acceptance criterion are marked ``slow``.
@@ -335,7 +335,7 @@ def test_loss_weights_and_reference_front(tmp_path, monkeypatch):
         calls.append(1)
         return real(domain, weights, **{**kw, **SMALL})
 
-    monkeypatch.setattr(sdp, "sdp_policies", tiny)
+    monkeypatch.setattr(sdp.front, "sdp_policies", tiny)  # the name sdp_front calls
     monkeypatch.setenv("MOPG_CACHE_DIR", str(tmp_path))
     w_a, J_a = sdp.reference_front(Reservoir(q=2))
     _, J_b = sdp.reference_front(Reservoir(q=2, protocol="learning"))
@@ -380,7 +380,7 @@ def test_every_setting_changes_the_cache_key():
     keys.add(sdp.settings_key(sdp.front_settings(dom, divisions=5)))
     keys.add(sdp.settings_key(sdp.front_settings(dom, weights=sdp.default_weights(2)[::-1])))
     keys.add(sdp.settings_key(sdp.front_settings(Reservoir(q=3))))
-    physics = [f.name for f in fields(Reservoir) if f.name not in sdp._NON_PHYSICS_FIELDS]
+    physics = [f.name for f in fields(Reservoir) if f.name not in sdp.cache._NON_PHYSICS_FIELDS]
     assert {"S", "h_flo", "w_irr", "s_min_rel", "inflow_mean", "inflow_std", "w_hyd"} <= set(
         physics
     )

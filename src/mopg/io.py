@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -40,11 +40,68 @@ def front_csv(J: np.ndarray, theta: np.ndarray) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_files_atomically(directory: str | os.PathLike[str], files: Mapping[str, str]) -> Path:
-    """Write every ``name -> text`` into ``directory`` so that no file is ever half-written.
+#: What :func:`write_bytes_atomically` writes: the bytes, or a function writing them to a file.
+Payload = bytes | Callable[[BinaryIO], object]
 
-    All files are first written to temporary names in the same directory, then renamed into place
-    (``os.replace`` is atomic on POSIX); on any error the temporaries are removed.
+
+def _umask() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask
+
+
+def _remove(path: str) -> None:
+    if os.path.exists(path):
+        os.unlink(path)
+
+
+def _write_temporary(directory: Path, name: str, data: Payload) -> str:
+    """A new, complete temporary file beside ``directory / name`` holding ``data``; its path.
+
+    The file is flushed and fsynced and gets ordinary permissions (``0o666`` minus the umask;
+    ``mkstemp`` creates ``0o600``); on any error it is removed.
+    """
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            if isinstance(data, bytes):
+                fh.write(data)
+            else:
+                data(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+    except BaseException:
+        _remove(tmp)
+        raise
+    return tmp
+
+
+def write_bytes_atomically(path: str | os.PathLike[str], data: Payload) -> Path:
+    """Write ``data`` (bytes, or ``data(fh)`` on a binary file) to ``path``, never half-written.
+
+    The bytes go to a temporary file in the same directory (created, with its parents, if
+    absent), which is then renamed onto ``path`` (``os.replace`` is atomic on POSIX); on any error
+    the temporary file is removed and ``path`` is untouched. The one atomic-write primitive of the
+    package: :func:`write_files_atomically` writes several files the same way.
+    """
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _write_temporary(out.parent, out.name, data)
+    try:
+        os.replace(tmp, out)
+    except BaseException:
+        _remove(tmp)
+        raise
+    return out
+
+
+def write_files_atomically(directory: str | os.PathLike[str], files: Mapping[str, str]) -> Path:
+    """Write every ``name -> text`` (UTF-8) into ``directory`` so that no file is half-written.
+
+    All files are first written to temporary files as :func:`write_bytes_atomically` does, and
+    only then renamed into place, so a failure leaves no new file; on any error the temporaries
+    are removed (and ``directory`` too if this call created it and it is still empty).
     """
     out = Path(directory)
     created = not out.exists()
@@ -52,21 +109,12 @@ def write_files_atomically(directory: str | os.PathLike[str], files: Mapping[str
     temps: dict[str, str] = {}
     try:
         for name, text in files.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
-            temps[name] = tmp
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
+            temps[name] = _write_temporary(out, name, text.encode("utf-8"))
         for name, tmp in temps.items():
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give ordinary permissions
             os.replace(tmp, out / name)
     except BaseException:
         for tmp in temps.values():
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+            _remove(tmp)
         if created and not any(out.iterdir()):
             out.rmdir()
         raise

@@ -1,14 +1,15 @@
-"""Quality indicators for Pareto-front approximations (SPEC §12).
+"""Quality indicators for Pareto-front approximations (docs/methods.md §12).
 
-Conventions (SPEC, top): returns are **maximised** everywhere (rewards are ≤ 0), and a front is
+Conventions: returns are **maximised** everywhere (rewards are ≤ 0), and a front is
 an array ``J`` of shape ``(n, q)`` — one row per solution, one column per objective.
 
 Public functions
 ----------------
 - :func:`nondominated_mask`, :func:`nondominated` — Pareto filtering (maximisation).
-- :func:`loss` — the Castelletti et al. (2012) weighted loss of SPEC §12.
+- :func:`loss` — the Castelletti et al. (2012) weighted loss of docs/methods.md §12.
 - :func:`hypervolume` — exact hypervolume in the ``[p_AU, p_U]`` box normalised to ``[0, 1]^q``.
 - :func:`igd` — inverted generational distance to a reference front.
+- :func:`check_weights` — validation of a weight matrix (shared with the algorithms).
 
 Every function validates its inputs at entry and raises :class:`ValueError` with a one-line
 message naming the problem (wrong dimensionality, mismatched ``q``, non-finite values, bad
@@ -21,7 +22,7 @@ import moocore
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["hypervolume", "igd", "loss", "nondominated", "nondominated_mask"]
+__all__ = ["check_weights", "hypervolume", "igd", "loss", "nondominated", "nondominated_mask"]
 
 #: Absolute tolerance on ``|sum(w) - 1|`` for a row of the weight matrix of :func:`loss`.
 WEIGHT_SUM_ATOL = 1e-9
@@ -73,7 +74,7 @@ def _same_q(a: np.ndarray, a_name: str, b: np.ndarray, b_name: str) -> None:
 # Pareto filtering
 # --------------------------------------------------------------------------------------------
 def nondominated_mask(J: ArrayLike) -> np.ndarray:
-    """Boolean mask of the non-dominated rows of ``J`` under **maximisation** (SPEC §12).
+    """Boolean mask of the non-dominated rows of ``J`` under **maximisation** (docs/methods.md §12).
 
     Row ``i`` is dominated if some row ``j`` is ``>=`` in every objective and ``>`` in at least
     one. Exact duplicates are handled explicitly: of several identical non-dominated rows only
@@ -97,7 +98,7 @@ def nondominated_mask(J: ArrayLike) -> np.ndarray:
 def nondominated(J: ArrayLike) -> np.ndarray:
     """The non-dominated rows of ``J`` (maximisation, first copy of duplicates), in input order.
 
-    Equivalent to ``np.asarray(J, float)[nondominated_mask(J)]`` (SPEC §12).
+    Equivalent to ``np.asarray(J, float)[nondominated_mask(J)]`` (docs/methods.md §12).
     """
     arr = _as_front(J, "J", allow_empty=True)
     return arr[nondominated_mask(arr)]
@@ -106,22 +107,38 @@ def nondominated(J: ArrayLike) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # Castelletti loss
 # --------------------------------------------------------------------------------------------
-def _check_weights(weights: ArrayLike, q: int) -> np.ndarray:
+def check_weights(weights: ArrayLike, q: int, *, normalise: bool = False) -> np.ndarray:
+    """``weights`` as a float64 ``(n, q)`` array of non-negative rows, or a one-line ValueError.
+
+    The rows must be finite and non-negative, and sum to 1 (within :data:`WEIGHT_SUM_ATOL`);
+    with ``normalise=True`` they need only a positive sum and are returned divided by it
+    (``W / W.sum(axis=1, keepdims=True)``). The one weight check of :func:`loss`, the SDP front
+    and the fitted-Q baselines.
+    """
     W = _as_front(weights, "weights", allow_empty=False)
     if W.shape[1] != q:
-        raise ValueError(f"weights has q={W.shape[1]} columns but the fronts have q={q}")
+        raise ValueError(
+            f"weights must have q={q} columns (one per objective), got shape {W.shape}"
+        )
     if np.any(W < 0):
         raise ValueError("weights must be non-negative (some entries are < 0)")
     sums = W.sum(axis=1)
+    if normalise:
+        if np.any(sums <= 0):
+            i = int(np.flatnonzero(sums <= 0)[0])
+            raise ValueError(
+                f"weight rows must have a positive sum (row {i} sums to {float(sums[i])!r})"
+            )
+        return W / W.sum(axis=1, keepdims=True)
     bad = np.abs(sums - 1.0) > WEIGHT_SUM_ATOL
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"weight rows must sum to 1 (row {i} sums to {sums[i]!r})")
+        raise ValueError(f"weight rows must sum to 1 (row {i} sums to {float(sums[i])!r})")
     return W
 
 
 def loss(front: ArrayLike, reference: ArrayLike, weights: ArrayLike) -> float:
-    """Castelletti et al. (2012) loss of ``front`` with respect to ``reference`` (SPEC §12).
+    """Castelletti et al. (2012) loss of ``front`` against ``reference`` (docs/methods.md §12).
 
     ``L(F̂) = (1/|W|) Σ_w [max_{J∈F*} wᵀJ − max_{J∈F̂} wᵀJ] / wᵀ(max F* − min F*)``
 
@@ -139,7 +156,7 @@ def loss(front: ArrayLike, reference: ArrayLike, weights: ArrayLike) -> float:
     F_hat = _as_front(front, "front", allow_empty=False)
     F_star = _as_front(reference, "reference", allow_empty=False)
     _same_q(F_hat, "front", F_star, "reference")
-    W = _check_weights(weights, F_star.shape[1])
+    W = check_weights(weights, F_star.shape[1])
 
     span = F_star.max(axis=0) - F_star.min(axis=0)  # (q,)
     denom = W @ span  # (|W|,)
@@ -170,7 +187,7 @@ EXACT_HV_MAX_Q = 5
 def hypervolume(
     front: ArrayLike, *, utopia: ArrayLike, antiutopia: ArrayLike, exact: bool | None = None
 ) -> float:
-    """Hypervolume of ``front`` in the normalised ``[p_AU, p_U]`` box (SPEC §12).
+    """Hypervolume of ``front`` in the normalised ``[p_AU, p_U]`` box (docs/methods.md §12).
 
     ``exact=None`` computes it exactly for ``q <= EXACT_HV_MAX_Q`` and otherwise with moocore's
     deterministic approximation ``hv_approx(method="Rphi-FWE+")``; ``True`` / ``False`` force one.
@@ -208,7 +225,7 @@ def hypervolume(
 # IGD
 # --------------------------------------------------------------------------------------------
 def igd(front: ArrayLike, reference: ArrayLike) -> float:
-    """Inverted generational distance of ``front`` to ``reference`` (SPEC §12).
+    """Inverted generational distance of ``front`` to ``reference`` (docs/methods.md §12).
 
     ``IGD(F̂, F*) = (1/|F*|) Σ_{r∈F*} min_{a∈F̂} ‖r − a‖₂`` — the mean, over the **reference**
     points, of the Euclidean distance to the nearest front point (exponent 1, no

@@ -1,4 +1,4 @@
-"""Fitted-Q baselines on the water reservoir: FQI and MOFQI with Extra-Trees (SPEC §11).
+"""Fitted-Q baselines on the water reservoir: FQI and MOFQI with Extra-Trees (docs/methods.md §11).
 
 * :func:`fqi` — tree-based fitted Q-iteration (Ernst, Geurts & Wehenkel 2005), one run per weight
   ``w`` of the scalarised reward ``r_w = wᵀ(r ⊘ c)``;
@@ -9,19 +9,20 @@ Both learn from the same batch of transitions and are evaluated the same way; ev
 deterministic function of the ``np.random.Generator`` passed in.
 
 **Data** (:func:`collect`). ``n_samples`` transitions ``(s, a, r[q], s')`` of the reservoir's
-*learning* physics (SPEC §2: ``s0 ~ U(0, 160)``, raw rewards, **no penalty**), produced by
-``⌈n_samples / horizon⌉`` episodes of ``horizon`` steps advancing side by side. The penalty of
-SPEC §2 exists so that gradient methods with an unbounded Gaussian release can learn; here every
-release the behaviour policy or the greedy policy can choose is admissible, so the penalty would
-always be zero (hinge form) or a bonus unrelated to the objectives (printed form) — it is left out.
+*learning* physics (docs/methods.md §2: ``s0 ~ U(0, 160)``, raw rewards, **no penalty**),
+produced by ``⌈n_samples / horizon⌉`` episodes of ``horizon`` steps advancing side by side. The
+penalty of docs/methods.md §2 exists so that gradient methods with an unbounded Gaussian release
+can learn; here every release the behaviour policy or the greedy policy can choose is admissible,
+so the penalty would always be zero (hinge form) or a bonus unrelated to the objectives (printed
+form) — it is left out.
 *Behaviour policy*: at storage ``s`` the release is drawn uniformly from the candidate set
 ``A(s)`` = the release-grid points (default ``0, 10, …, 160``) inside the admissible interval
 ``[a_lo, a_hi] = [max(s − 100, 0), s]`` plus the two bounds themselves ("release the minimum",
 "release everything"). Every candidate is admissible, so the applied release equals the chosen one
 and no sample is wasted on a duplicate clipped action; the bounds make the empty-the-reservoir
 release exact instead of rounded down to the grid (it is the flood-only optimum). The same
-``A(s)`` is the action set of the greedy policies; knowing ``[a_lo, a_hi]`` is knowing SPEC §2's
-release constraint, which the SDP reference uses too.
+``A(s)`` is the action set of the greedy policies; knowing ``[a_lo, a_hi]`` is knowing the
+release constraint of docs/methods.md §2, which the SDP reference uses too.
 
 **Rewards** are stored raw and divided by a per-objective scale ``c`` before weighting,
 ``r_w = Σ_i w_i r_i / c_i``. ``normalisation="box"`` (default) is the width of the domain's
@@ -29,10 +30,10 @@ utopia/antiutopia box, ``c = p_U − p_AU`` (2 objectives ``(2, 2)``, 3 objectiv
 ``(64.5, 3, 0.699)``): the normalisation of the SDP reference (``mopg.algorithms.sdp``, whose
 ``objective_scale(domain, "box")`` it equals), so a weight means the same trade-off for FQI,
 MOFQI and SDP, and the loss weights the SDP reference returns are the matching raw-unit weights.
-``"reference"`` divides by the reference code's ``(20, 20, 2, 1)`` (SPEC §2), ``"none"`` uses
-raw units. (For 2 objectives all three only rescale ``r_w`` by a constant, to which the trees are
-equivariant; for 3 objectives ``"reference"`` lets the flooding term, 30 times wider than the
-hydropower one, dominate the MOFQI regression — measured in docs/fqi.md.)
+``"reference"`` divides by the reference code's ``(20, 20, 2, 1)`` (docs/methods.md §2),
+``"none"`` uses raw units. (For 2 objectives all three only rescale ``r_w`` by a constant, to
+which the trees are equivariant; for 3 objectives ``"reference"`` lets the flooding term, 30 times
+wider than the hydropower one, dominate the MOFQI regression — measured in docs/fqi.md.)
 
 **Q-iteration**: ``Q_0 = 0``, ``Q_k = regress((s, a) ↦ r_w + γ max_{a' ∈ A(s')} Q_{k−1}(s', a'))``
 for ``k = 1..n_iterations``, a discounted criterion with ``γ = 0.99`` by default (the evaluation
@@ -61,7 +62,7 @@ regressions uses the ``n_samples`` transitions once (the simulator budget of bot
 grid ``0, Δ, …, s_max`` (``storage_step = Δ``); ``Result.theta[w]`` is that table (the
 release at each grid storage), and the policy at storage ``s`` applies the release of the nearest
 grid storage (the physics clips it to the admissible interval at ``s``). All tables are then
-simulated together under the evaluation protocol of SPEC §2 (``domain.evaluation()``:
+simulated together under the evaluation protocol of docs/methods.md §2 (``domain.evaluation()``:
 ``eval_episodes`` = 10,000 episodes of 100 steps, ``s0`` from the ten storages of Castelletti et
 al., per-step average raw returns), with common random numbers: every weight's policy sees the
 same initial storages and the same inflow sequences. ``Result.J`` holds those returns, one row per
@@ -76,16 +77,27 @@ import warnings
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, TypedDict
 
 import numpy as np
 
-from mopg.algorithms.sdp import Normalisation, objective_scale
+from mopg.algorithms.sdp import (
+    WEIGHT_DIVISIONS,
+    Normalisation,
+    default_weights,
+    objective_scale,
+    simulate_returns,
+)
 from mopg.domains.reservoir import Reservoir
+from mopg.metrics import check_weights
 from mopg.results import Result
-from mopg.simplex import simplex_grid
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 __all__ = [
+    "OPTION_DEFAULTS",
+    "FittedQOptions",
     "Transitions",
     "collect",
     "collect_from_draws",
@@ -105,9 +117,6 @@ TupleWeights = Literal["random", "grid"]
 
 #: Rows per block when a forest predicts (bounds the scratch memory to a few tens of MB).
 _PREDICT_CHUNK = 1 << 19
-
-#: Default number of simplex divisions of the weight grid (SPEC §10/§11: the SDP weights).
-_WEIGHT_DIVISIONS = {2: 10, 3: 6, 4: 4}
 
 
 # --------------------------------------------------------------------------------------------
@@ -134,8 +143,12 @@ def make_storage_grid(step: float = 0.5, high: float = 200.0) -> np.ndarray:
 
 
 def weight_grid(q: int, divisions: int | None = None) -> np.ndarray:
-    """The weights of the SDP reference (SPEC §10): ``simplex_grid(2, 10)``, ``simplex_grid(3, 6)``."""
-    return simplex_grid(q, divisions if divisions is not None else _WEIGHT_DIVISIONS[q])
+    """The weights of the SDP reference (docs/methods.md §10): ``simplex_grid(2, 10)``, ``(3, 6)``.
+
+    The same grid as :func:`mopg.algorithms.sdp.default_weights` (default divisions
+    :data:`mopg.algorithms.sdp.WEIGHT_DIVISIONS`).
+    """
+    return default_weights(q, divisions)
 
 
 def _check_release_grid(grid: Any) -> np.ndarray:
@@ -145,15 +158,6 @@ def _check_release_grid(grid: Any) -> np.ndarray:
     if not np.all(np.isfinite(g)) or g[0] < 0.0 or np.any(np.diff(g) <= 0):
         raise ValueError("release_grid must be finite, non-negative and strictly increasing")
     return g
-
-
-def _check_weights(weights: Any, q: int) -> np.ndarray:
-    W = np.asarray(weights, dtype=float)
-    if W.ndim != 2 or W.shape[1] != q or W.shape[0] < 1:
-        raise ValueError(f"weights must have shape (n, {q}), got {W.shape}")
-    if not np.all(np.isfinite(W)) or np.any(W < 0) or np.any(np.abs(W.sum(1) - 1) > 1e-9):
-        raise ValueError("weights must be finite, non-negative and sum to 1 per row")
-    return W
 
 
 def _candidates(domain: Reservoir, s: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -347,30 +351,80 @@ def evaluate_tables(
 ) -> np.ndarray:
     """Per-step average raw returns ``J[P, q]`` of ``P`` tabulated policies ``releases[P, G]``.
 
-    The evaluation twin of ``domain`` (SPEC §2) runs ``episodes`` episodes of its 100 steps for
-    every policy at once, with common random numbers (the same ``s0[N]`` and inflows ``ε[N]``
-    per step for all ``P`` policies). The release at storage ``s`` is the table's value at the
-    nearest grid storage.
+    The evaluation twin of ``domain`` (docs/methods.md §2) runs ``episodes`` episodes of its 100
+    steps for every policy at once, with common random numbers (the same ``s0[N]`` and inflows
+    ``ε[N]`` per step for all ``P`` policies; the simulation is
+    :func:`mopg.algorithms.sdp.simulate_returns`, shared with the SDP evaluation). The release at
+    storage ``s`` is the table's value at the nearest grid storage.
     """
     ev = domain.evaluation()
     releases = np.asarray(releases, dtype=float)
     P, G = releases.shape
     step = float(storage_grid[1] - storage_grid[0])
-    s = np.broadcast_to(ev.reset(int(episodes), rng)[None, :, :], (P, int(episodes), 1))
-    R = np.zeros((P, int(episodes), ev.q))
     pidx = np.arange(P)[:, None]
-    for _ in range(ev.horizon):
-        g = np.clip(np.rint(s[..., 0] / step).astype(np.int64), 0, G - 1)
-        a = releases[pidx, g][..., None]
-        eps = rng.normal(ev.inflow_mean, ev.inflow_std, size=(int(episodes), 1))
-        s, r = ev.transition(s, a, eps)
-        R += r
+
+    def release(s: np.ndarray) -> np.ndarray:
+        return releases[pidx, np.clip(np.rint(s / step).astype(np.int64), 0, G - 1)]
+
+    R = simulate_returns(ev, release, P, episodes=int(episodes), horizon=ev.horizon, rng=rng)
     return R.mean(axis=1) / ev.horizon
 
 
 # --------------------------------------------------------------------------------------------
 # the algorithms
 # --------------------------------------------------------------------------------------------
+class FittedQOptions(TypedDict, total=False):
+    """The keyword options :func:`fqi` and :func:`mofqi` share (defaults: :data:`OPTION_DEFAULTS`).
+
+    ``n_estimators``, ``min_samples_leaf`` and ``max_features`` configure the Extra-Trees
+    regressor, ``gamma`` is the discount of the Q-iteration, ``horizon`` the length of the
+    data-collection episodes, ``normalisation`` the reward scale (module docstring),
+    ``storage_grid`` the storages the greedy releases are tabulated on (``None``:
+    :func:`make_storage_grid`), ``eval_episodes`` the number of evaluation episodes and
+    ``n_jobs`` the threads of every fit and prediction.
+    """
+
+    n_estimators: int
+    min_samples_leaf: int
+    max_features: float
+    gamma: float
+    horizon: int
+    normalisation: Normalisation
+    storage_grid: np.ndarray | None
+    eval_episodes: int
+    n_jobs: int
+
+
+#: Defaults of the :class:`FittedQOptions` of :func:`fqi` and :func:`mofqi`.
+OPTION_DEFAULTS: FittedQOptions = {
+    "n_estimators": 50,
+    "min_samples_leaf": 50,
+    "max_features": 1.0,
+    "gamma": 0.99,
+    "horizon": 10,
+    "normalisation": "box",
+    "storage_grid": None,
+    "eval_episodes": 10_000,
+    "n_jobs": 2,
+}
+
+
+@dataclass(frozen=True)
+class _Batch:
+    """What one FQI or MOFQI run starts from: checked inputs, transitions, random streams."""
+
+    weights: np.ndarray
+    release_grid: np.ndarray
+    storage_grid: np.ndarray
+    scale: np.ndarray
+    data: Transitions
+    trees: _TreeOptions
+    gamma: float
+    eval_episodes: int
+    fit_rng: np.random.Generator
+    eval_rng: np.random.Generator
+
+
 def _streams(rng: np.random.Generator) -> tuple[np.random.Generator, ...]:
     """Data, fitting and evaluation generators (independent, derived once from ``rng``).
 
@@ -379,13 +433,111 @@ def _streams(rng: np.random.Generator) -> tuple[np.random.Generator, ...]:
     return tuple(np.random.default_rng(int(x)) for x in rng.integers(2**63 - 1, size=3))
 
 
-def _common_checks(domain: Reservoir, weights: Any, **sizes: int) -> np.ndarray:
+def _prepare(
+    domain: Reservoir,
+    algorithm: str,
+    *,
+    weights: Any,
+    n_samples: int,
+    release_grid: np.ndarray,
+    rng: np.random.Generator,
+    options: Mapping[str, Any],
+    **sizes: int,
+) -> _Batch:
+    """Validate the inputs of :func:`fqi` / :func:`mofqi` and collect their transitions."""
+    unknown = sorted(set(options) - set(OPTION_DEFAULTS))
+    if unknown:
+        raise TypeError(f"{algorithm}() got unexpected keyword argument(s): {', '.join(unknown)}")
+    o: dict[str, Any] = {**OPTION_DEFAULTS, **options}
     if not isinstance(domain, Reservoir):
         raise ValueError(f"FQI/MOFQI run on the reservoir (damQ) only, got {type(domain).__name__}")
-    for k, v in sizes.items():
+    checked = {"n_samples": n_samples, **sizes}
+    for k in ("horizon", "n_estimators", "min_samples_leaf", "eval_episodes", "n_jobs"):
+        checked[k] = o[k]
+    for k, v in checked.items():
         if int(v) < 1:
             raise ValueError(f"{k} must be >= 1, got {v}")
-    return _check_weights(weights, domain.q)
+    W = check_weights(weights, domain.q)
+    grid = _check_release_grid(release_grid)
+    scale = objective_scale(domain, o["normalisation"])
+    sgrid = o["storage_grid"]
+    sgrid = make_storage_grid() if sgrid is None else np.asarray(sgrid, float)
+    data_rng, fit_rng, eval_rng = _streams(rng)
+    data = collect(
+        domain, n_samples=n_samples, horizon=o["horizon"], release_grid=grid, rng=data_rng
+    )
+    trees = _TreeOptions(
+        int(o["n_estimators"]),
+        int(o["min_samples_leaf"]),
+        float(o["max_features"]),
+        int(o["n_jobs"]),
+    )
+    return _Batch(
+        W, grid, sgrid, scale, data, trees, o["gamma"], int(o["eval_episodes"]), fit_rng, eval_rng
+    )
+
+
+def _q_function(forest: Any, n_jobs: int) -> Callable[[np.ndarray], np.ndarray]:
+    """The regressor ``forest`` as the ``q_fn`` of :func:`greedy`."""
+    return lambda X: _predict(forest, X, n_jobs)
+
+
+def _q_iteration(
+    domain: Reservoir,
+    batch: _Batch,
+    X: np.ndarray,
+    r_w: np.ndarray,
+    s_next: np.ndarray,
+    n_iterations: int,
+    extra: np.ndarray | None = None,
+) -> Any:
+    """The last of ``n_iterations`` forests ``Q_k`` fitted on ``r_w + γ max_a' Q_{k−1}(s', a')``.
+
+    ``X`` are the regressor inputs of the tuples, ``s_next`` their next storages and ``extra``
+    the columns appended to the next-state inputs (MOFQI's weights; see :func:`greedy`).
+    """
+    forest = None
+    for _ in range(int(n_iterations)):
+        y = r_w.copy()
+        if forest is not None:
+            q_fn = _q_function(forest, batch.trees.n_jobs)
+            q_next, _ = greedy(domain, q_fn, s_next, batch.release_grid, extra)
+            y += batch.gamma * q_next
+        forest = _fit(X, y, batch.trees, batch.fit_rng)
+    return forest
+
+
+def _result(
+    domain: Reservoir,
+    algorithm: str,
+    batch: _Batch,
+    tables: np.ndarray,
+    *,
+    iterations: int,
+    n_samples: int,
+    t0: float,
+    **extra: Any,
+) -> Result:
+    """Evaluate the release ``tables`` and wrap them in the :class:`Result` of a run."""
+    J = evaluate_tables(
+        domain, batch.storage_grid, tables, episodes=batch.eval_episodes, rng=batch.eval_rng
+    )
+    return Result(
+        algorithm=algorithm,
+        theta=tables,
+        J=J,
+        iterations=int(iterations),
+        samples=int(n_samples),
+        wall_seconds=time.perf_counter() - t0,
+        extra={
+            "weights": batch.weights,
+            "storage_grid": batch.storage_grid,
+            "release_grid": batch.release_grid,
+            "gamma": float(batch.gamma),
+            **extra,
+            "theta": "greedy release at each storage of extra['storage_grid']",
+        },
+    )
 
 
 def fqi(
@@ -395,67 +547,32 @@ def fqi(
     n_samples: int,
     n_iterations: int,
     release_grid: np.ndarray,
-    n_estimators: int = 50,
-    min_samples_leaf: int = 50,
-    max_features: float = 1.0,
-    gamma: float = 0.99,
-    horizon: int = 10,
-    normalisation: Normalisation = "box",
-    storage_grid: np.ndarray | None = None,
-    eval_episodes: int = 10_000,
-    n_jobs: int = 2,
     rng: np.random.Generator,
+    **options: Unpack[FittedQOptions],
 ) -> Result:
     """Tree-based FQI, one independent run per weight row of ``weights[P, q]`` (module docstring).
 
-    Returns a :class:`Result` with ``theta[P, G]`` the greedy release on ``storage_grid[G]``,
-    ``J[P, q]`` the evaluated returns, ``samples = n_samples`` and ``iterations`` the number of
-    Extra-Trees fits (``P · n_iterations``); ``extra`` holds the weights and the grids.
+    ``options`` are the :class:`FittedQOptions` (defaults :data:`OPTION_DEFAULTS`). Returns a
+    :class:`Result` with ``theta[P, G]`` the greedy release on ``storage_grid[G]``, ``J[P, q]``
+    the evaluated returns, ``samples = n_samples`` and ``iterations`` the number of Extra-Trees
+    fits (``P · n_iterations``); ``extra`` holds the weights and the grids.
     """
     t0 = time.perf_counter()
-    W = _common_checks(
-        domain, weights, n_samples=n_samples, n_iterations=n_iterations, horizon=horizon,
-        n_estimators=n_estimators, min_samples_leaf=min_samples_leaf, eval_episodes=eval_episodes,
-        n_jobs=n_jobs,
+    b = _prepare(
+        domain, "fqi", weights=weights, n_samples=n_samples, release_grid=release_grid, rng=rng,
+        options=options, n_iterations=n_iterations,
     )  # fmt: skip
-    grid = _check_release_grid(release_grid)
-    scale = objective_scale(domain, normalisation)
-    sgrid = make_storage_grid() if storage_grid is None else np.asarray(storage_grid, float)
-    data_rng, fit_rng, eval_rng = _streams(rng)
-    data = collect(domain, n_samples=n_samples, horizon=horizon, release_grid=grid, rng=data_rng)
-    opts = _TreeOptions(int(n_estimators), int(min_samples_leaf), float(max_features), int(n_jobs))
-    X = np.column_stack([data.s, data.a]).astype(np.float32)
-    r_norm = data.r / scale
-    tables = np.empty((W.shape[0], sgrid.size))
-    for p, w in enumerate(W):
-        r_w = r_norm @ w
-        forest = None
-        for _ in range(int(n_iterations)):
-            y = r_w.copy()
-            if forest is not None:
-                q_next, _ = greedy(
-                    domain, lambda Z, f=forest: _predict(f, Z, opts.n_jobs), data.s_next, grid
-                )
-                y += gamma * q_next
-            forest = _fit(X, y, opts, fit_rng)
-        _, a_best = greedy(domain, lambda Z, f=forest: _predict(f, Z, opts.n_jobs), sgrid, grid)
-        tables[p] = a_best
-    J = evaluate_tables(domain, sgrid, tables, episodes=eval_episodes, rng=eval_rng)
-    return Result(
-        algorithm="fqi",
-        theta=tables,
-        J=J,
-        iterations=int(W.shape[0] * n_iterations),
-        samples=int(n_samples),
-        wall_seconds=time.perf_counter() - t0,
-        extra={
-            "weights": W,
-            "storage_grid": sgrid,
-            "release_grid": grid,
-            "gamma": float(gamma),
-            "theta": "greedy release at each storage of extra['storage_grid']",
-        },
-    )
+    X = np.column_stack([b.data.s, b.data.a]).astype(np.float32)
+    r_norm = b.data.r / b.scale
+    tables = np.empty((b.weights.shape[0], b.storage_grid.size))
+    for p, w in enumerate(b.weights):
+        forest = _q_iteration(domain, b, X, r_norm @ w, b.data.s_next, n_iterations)
+        q_fn = _q_function(forest, b.trees.n_jobs)
+        _, tables[p] = greedy(domain, q_fn, b.storage_grid, b.release_grid)
+    return _result(
+        domain, "fqi", b, tables, iterations=b.weights.shape[0] * n_iterations,
+        n_samples=n_samples, t0=t0,
+    )  # fmt: skip
 
 
 def mofqi(
@@ -466,80 +583,44 @@ def mofqi(
     n_tuples: int,
     n_iterations: int,
     release_grid: np.ndarray,
-    n_estimators: int = 50,
-    min_samples_leaf: int = 50,
-    max_features: float = 1.0,
-    gamma: float = 0.99,
-    horizon: int = 10,
-    normalisation: Normalisation = "box",
     tuple_weights: TupleWeights = "random",
-    storage_grid: np.ndarray | None = None,
-    eval_episodes: int = 10_000,
-    n_jobs: int = 2,
     rng: np.random.Generator,
+    **options: Unpack[FittedQOptions],
 ) -> Result:
     """MOFQI: one Extra-Trees ``Q(s, a, w)`` fitted on ``n_tuples`` (sample, weight) pairs.
 
     The greedy policy of each evaluation weight ``weights[p]`` is read from the same regressor.
-    ``iterations`` = ``n_iterations`` (one fit each); other fields as :func:`fqi`.
+    ``iterations`` = ``n_iterations`` (one fit each); ``options`` and the other fields as
+    :func:`fqi`.
     """
     t0 = time.perf_counter()
-    W = _common_checks(
-        domain, weights, n_samples=n_samples, n_tuples=n_tuples, n_iterations=n_iterations,
-        horizon=horizon, n_estimators=n_estimators, min_samples_leaf=min_samples_leaf,
-        eval_episodes=eval_episodes, n_jobs=n_jobs,
-    )  # fmt: skip
     if tuple_weights not in ("random", "grid"):
         raise ValueError(f"unknown tuple_weights {tuple_weights!r}; expected 'random' or 'grid'")
-    grid = _check_release_grid(release_grid)
-    scale = objective_scale(domain, normalisation)
-    sgrid = make_storage_grid() if storage_grid is None else np.asarray(storage_grid, float)
-    data_rng, fit_rng, eval_rng = _streams(rng)
-    data = collect(domain, n_samples=n_samples, horizon=horizon, release_grid=grid, rng=data_rng)
-    opts = _TreeOptions(int(n_estimators), int(min_samples_leaf), float(max_features), int(n_jobs))
-    q = domain.q
-    i = np.arange(int(n_tuples)) % len(data)
+    b = _prepare(
+        domain, "mofqi", weights=weights, n_samples=n_samples, release_grid=release_grid, rng=rng,
+        options=options, n_tuples=n_tuples, n_iterations=n_iterations,
+    )  # fmt: skip
+    W, sgrid = b.weights, b.storage_grid
+    i = np.arange(int(n_tuples)) % len(b.data)
     if tuple_weights == "random":
-        Wt = fit_rng.dirichlet(np.ones(q), size=int(n_tuples))
+        Wt = b.fit_rng.dirichlet(np.ones(domain.q), size=int(n_tuples))
     else:
         Wt = W[np.arange(int(n_tuples)) % W.shape[0]]
-    X = np.column_stack([data.s[i], data.a[i], Wt]).astype(np.float32)
-    r_w = np.einsum("nq,nq->n", data.r[i] / scale, Wt)
-    s_next = data.s_next[i]
-    forest = None
-    for _ in range(int(n_iterations)):
-        y = r_w.copy()
-        if forest is not None:
-            q_next, _ = greedy(
-                domain, lambda Z, f=forest: _predict(f, Z, opts.n_jobs), s_next, grid, Wt
-            )
-            y += gamma * q_next
-        forest = _fit(X, y, opts, fit_rng)
+    X = np.column_stack([b.data.s[i], b.data.a[i], Wt]).astype(np.float32)
+    r_w = np.einsum("nq,nq->n", b.data.r[i] / b.scale, Wt)
+    forest = _q_iteration(domain, b, X, r_w, b.data.s_next[i], n_iterations, Wt)
     S = np.tile(sgrid, W.shape[0])
     Wrep = np.repeat(W, sgrid.size, axis=0)
-    _, a_best = greedy(domain, lambda Z: _predict(forest, Z, opts.n_jobs), S, grid, Wrep)
+    _, a_best = greedy(domain, _q_function(forest, b.trees.n_jobs), S, b.release_grid, Wrep)
     tables = a_best.reshape(W.shape[0], sgrid.size)
-    J = evaluate_tables(domain, sgrid, tables, episodes=eval_episodes, rng=eval_rng)
-    return Result(
-        algorithm="mofqi",
-        theta=tables,
-        J=J,
-        iterations=int(n_iterations),
-        samples=int(n_samples),
-        wall_seconds=time.perf_counter() - t0,
-        extra={
-            "weights": W,
-            "storage_grid": sgrid,
-            "release_grid": grid,
-            "gamma": float(gamma),
-            "n_tuples": int(n_tuples),
-            "theta": "greedy release at each storage of extra['storage_grid']",
-        },
-    )
+    return _result(
+        domain, "mofqi", b, tables, iterations=n_iterations, n_samples=n_samples, t0=t0,
+        n_tuples=int(n_tuples),
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
-# configuration (SPEC §11; every size is a key, so `--set` changes it)
+# configuration (docs/methods.md §11; every size is a key, so `--set` changes it)
 # --------------------------------------------------------------------------------------------
 def defaults(q: int, algorithm: str = "fqi") -> dict[str, Any]:
     """Every size and hyper-parameter of ``mopg run damQ fqi|mofqi`` (see docs/fqi.md)."""
@@ -556,7 +637,7 @@ def defaults(q: int, algorithm: str = "fqi") -> dict[str, Any]:
         "min_samples_leaf": 50,
         "max_features": 1.0,
         "normalisation": "box",
-        "weight_divisions": _WEIGHT_DIVISIONS.get(q, 4),
+        "weight_divisions": WEIGHT_DIVISIONS.get(q, 4),
         "storage_step": 0.5,
         "storage_max": 200.0,
         "eval_episodes": 10_000,
