@@ -1,4 +1,4 @@
-"""Slow, obviously-correct twins of :mod:`mopg.metrics` (SPEC §12), used only by the tests.
+"""Slow, obviously-correct twins of :mod:`mopg.metrics` (docs/methods.md §12), used only by the tests.
 
 Everything here is plain Python loops over the definitions; no cleverness, no moocore.
 Returns are maximised; a front is a sequence of ``n`` points of length ``q``.
@@ -39,7 +39,7 @@ def slow_nondominated_mask(J) -> np.ndarray:
 
 
 def slow_loss(front, reference, weights) -> float:
-    """Loop over weights of the Castelletti loss (SPEC §12)."""
+    """Loop over weights of the Castelletti loss (docs/methods.md §12)."""
     F_hat = _rows(front)
     F_star = _rows(reference)
     q = len(F_star[0])

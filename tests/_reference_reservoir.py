@@ -1,6 +1,6 @@
 """Slow, obvious twin of ``mopg.domains.reservoir.Reservoir``: one storage at a time, plain floats.
 
-Written from SPEC §2 line by line (no numpy in the arithmetic), to test the batched simulator
+Written from docs/methods.md §2 line by line (no numpy in the arithmetic), to test the batched simulator
 bit for bit on the same inflow draws.
 """
 

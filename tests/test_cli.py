@@ -22,7 +22,7 @@ import pytest
 from mopg.cli import main
 from mopg.domains.lqg import LQG
 
-J_HALF = -185.806  # SPEC §1: J(K = -0.5 I) for 2 objectives, both components
+J_HALF = -185.806  # docs/methods.md §1: J(K = -0.5 I) for 2 objectives, both components
 RESULT_KEYS = {
     "domain",
     "algorithm",
@@ -106,7 +106,7 @@ def test_evaluate_exact_check_value(capsys, theta_args):
 
 
 def test_evaluate_exact_single_objective_optimum(capsys):
-    # SPEC §1: optimum of objective 1, k = (-0.89908, -0.24025), J = (-152.369, -306.503)
+    # docs/methods.md §1: optimum of objective 1, k = (-0.89908, -0.24025), J = (-152.369, -306.503)
     obj = evaluate(capsys, "lqg2", "--theta", "-0.89908,-0.24025", "--exact")
     np.testing.assert_allclose(obj["J"], [-152.369, -306.503], atol=5e-3)
 
@@ -116,7 +116,7 @@ def test_evaluate_exact_lqg3_diagonal(capsys):
     assert obj["structure"] == "diagonal"
     expected = LQG(3).exact(np.full((1, 3), -0.5), "diagonal", order=0)[0][0]
     np.testing.assert_allclose(obj["J"], expected, rtol=1e-12)
-    # SPEC §1: optimum of objective 1 for 3 objectives
+    # docs/methods.md §1: optimum of objective 1 for 3 objectives
     obj = evaluate(capsys, "lqg3", "--theta", "-0.89908,-0.24025,-0.24025", "--exact")
     np.testing.assert_allclose(obj["J"], [-195.838, -349.972, -349.972], atol=5e-3)
 
@@ -369,7 +369,7 @@ def test_run_lqg2_ws_writes_result_and_front(capsys, tmp_path):
     np.testing.assert_allclose(rows[:, 2:], k, rtol=1e-15)
     J_theta = LQG(2).exact(rows[:, 2:], "diagonal", order=0)[0]
     np.testing.assert_allclose(rows[:, :2], J_theta, rtol=1e-12)
-    # the extreme points of SPEC §1 are on the front
+    # the extreme points of docs/methods.md §1 are on the front
     np.testing.assert_allclose(rows[:, :2].max(axis=0), [-152.369, -152.369], atol=1e-3)
 
 

@@ -1,4 +1,4 @@
-"""Min-norm Pareto direction (SPEC §5) against a general QP solver and a brute-force twin."""
+"""Min-norm Pareto direction (docs/methods.md §5) against a general QP solver and a brute-force twin."""
 
 from __future__ import annotations
 
@@ -98,7 +98,7 @@ def test_closed_form_equals_enumeration_q2() -> None:
 
 
 def test_constrained_not_unconstrained_q3() -> None:
-    """SPEC §14: the foot of the perpendicular outside the triangle must not be returned."""
+    """docs/methods.md §14: the foot of the perpendicular outside the triangle must not be returned."""
     g = np.array([[[1.0, 0.0], [0.0, 1.0], [2.0, 2.0]]])  # the hull's closest point is on an edge
     lam = min_norm_weights(g)
     np.testing.assert_allclose(lam, [[0.5, 0.5, 0.0]], atol=1e-12)

@@ -1,4 +1,4 @@
-"""Sampled oracle and estimators (SPEC §4) against the exact finite-horizon LQG at fixed seeds.
+"""Sampled oracle and estimators (docs/methods.md §4) against the exact finite-horizon LQG at fixed seeds.
 
 The reference is the exact ``H``-step return ``J_H`` (``LQG.finite_horizon``), which the
 estimators target without truncation bias; its derivatives are taken by central differences of that
@@ -136,7 +136,7 @@ def test_exact_fisher_matches_sample_fisher() -> None:
 
 
 def test_sampled_oracle_20000_episodes() -> None:
-    """SPEC acceptance: sampled J with 20,000 episodes within truncation bias + 4 SE."""
+    """Acceptance: sampled J with 20,000 episodes within truncation bias + 4 SE."""
     dom = LQG(2)
     th = np.array([[-0.5, -0.5], [-0.8, -0.3]])
     oracle = SampledOracle(dom, lqg_policy(dom, "diagonal"), episodes=20000, horizon=50)

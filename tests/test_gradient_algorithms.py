@@ -1,4 +1,4 @@
-"""RA and PFA on the exact LQG against Table I (SPEC §13), and their shared oracle code path."""
+"""RA and PFA on the exact LQG against Table I (docs/methods.md §13), and their shared oracle code path."""
 
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ objectives (the hydropower term uses ``h' = s'/S``, as mopg does) are the same, 
 No counterpart: mopg's ``penalty="printed"`` and ``normalise=True`` (MO-Gymnasium has neither),
 MO-Gymnasium's ``normalized_action=True`` (a release fraction mapped linearly onto the bounds
 without clipping). MO-Gymnasium keeps the state in float32 (mopg float64: differences ~1e-6,
-far below the tolerances). Its utopia / antiutopia differ from mopg's SPEC §2 values in the 3rd
+far below the tolerances). Its utopia / antiutopia differ from mopg's docs/methods.md §2 values in the 3rd
 utopia entry (−0.0001 vs −0.001) and the 4th objective's (−9 / −12 vs −0.5 / −40); these are
 metadata, not dynamics, and are not compared.
 """
@@ -220,7 +220,7 @@ def test_gym_domain_metadata(dam_gym):
     assert dam_gym.utopia == (-0.5, -9.0, -0.0001)  # the environment's own points
     assert dam_gym.antiutopia == (-65.0, -12.0, -0.7)
     s = np.linspace(0.0, 200.0, 9)[:, None]
-    assert np.array_equal(dam_gym.phi(s), Reservoir(3).phi(s))  # SPEC §3's features, exactly
+    assert np.array_equal(dam_gym.phi(s), Reservoir(3).phi(s))  # docs/methods.md §3's features, exactly
 
 
 def test_gym_rollout_shapes_and_reproducibility(dam_gym):

@@ -1,4 +1,4 @@
-"""PMGA indicators (SPEC §9): values, exact gradients, sign invariance, Pareto-norm on the LQG."""
+"""PMGA indicators (docs/methods.md §9): values, exact gradients, sign invariance, Pareto-norm on the LQG."""
 
 from __future__ import annotations
 

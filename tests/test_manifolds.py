@@ -1,4 +1,4 @@
-"""Policy manifolds and integration nodes (SPEC §9): exact derivatives, pinning, presets."""
+"""Policy manifolds and integration nodes (docs/methods.md §9): exact derivatives, pinning, presets."""
 
 from __future__ import annotations
 
@@ -147,7 +147,7 @@ def test_lqg2_pinned_reproduces_the_spec_form() -> None:
     c = man.coefficients(rho)
     np.testing.assert_allclose(c[:, 0], [x1, x2 - x1 + rho[0], -rho[0]], rtol=1e-14)
     np.testing.assert_allclose(c[:, 1], [x2, x1 - x2 + rho[1], -rho[1]], rtol=1e-14)
-    # the SPEC's printed constants (5 decimals)
+    # the printed constants (5 decimals)
     np.testing.assert_allclose([x1, x2, x2 - x1], [-2.18708, 1.15129, 3.33837], atol=5e-6)
     t = np.linspace(0, 1, 21)
     r1, r2 = rho

@@ -168,7 +168,7 @@ def _full_gain_setup():
 
 @pytest.mark.parametrize("case", ["lqg2", "lqg3", "lqg2_full"])
 def test_blockwise_stacking_gives_a_wrong_gradient(case: str) -> None:
-    """The reference toolbox's block-wise stacking (SPEC §14) against the interleaved one."""
+    """The reference toolbox's block-wise stacking (docs/methods.md §14) against the interleaved one."""
     if case == "lqg2_full":
         dom, oracle, m, t, w, rho = _full_gain_setup()
         h, min_err = 1e-6, 1e-2

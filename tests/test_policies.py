@@ -1,4 +1,4 @@
-"""Linear-Gaussian policies (SPEC §3): log-density, score and score Hessian are exact."""
+"""Linear-Gaussian policies (docs/methods.md §3): log-density, score and score Hessian are exact."""
 
 from __future__ import annotations
 

@@ -59,31 +59,27 @@ def _parse_theta(text: str) -> np.ndarray:
     return np.asarray(values)
 
 
-def _positive_int(name: str):
+def _int_at_least(name: str, low: int):
+    """An argparse type: an integer ``>= low`` (1: "a positive integer", 0: "non-negative")."""
+    kind = "a positive integer" if low == 1 else "a non-negative integer"
+
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} must be a positive integer, got {text!r}"
-            ) from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {text!r}")
+            value = None
+        if value is None or value < low or "_" in text:
+            raise argparse.ArgumentTypeError(f"{name} must be {kind}, got {text!r}")
         return value
 
     return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"seed must be a non-negative integer, got {text!r}"
-        ) from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}")
-    return value
+def _positive_int(name: str):
+    return _int_at_least(name, 1)
+
+
+_seed = _int_at_least("seed", 0)
 
 
 def _parse_domain_sets(sets: Sequence[str]) -> dict[str, Any]:
@@ -98,6 +94,13 @@ def _parse_domain_sets(sets: Sequence[str]) -> dict[str, Any]:
         except json.JSONDecodeError:
             options[key.strip()] = text
     return options
+
+
+def _add_sets(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument(
+        "--set", dest="sets", metavar="KEY=VALUE", nargs="+", action="extend", default=[],
+        help=help_text,
+    )  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -130,16 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--grad", action="store_true", help="also print the Jacobian DJ (and with --exact, HJ)"
     )
-    ev.add_argument(
-        "--set",
-        dest="sets",
-        metavar="KEY=VALUE",
-        nargs="+",
-        action="extend",
-        default=[],
-        help="a domain option of gym:ENV_ID (features, centres, widths, env_kwargs, ...; "
-        "VALUE is JSON, else a string); repeatable",
-    )
+    _add_sets(ev, "a domain option (e.g. gym:ENV_ID features, centres, widths, env_kwargs; "
+              "VALUE is JSON, else a string); repeatable")  # fmt: skip
 
     run = sub.add_parser(
         "run",
@@ -154,15 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--out", metavar="DIR", help="output directory (default runs/DOMAIN-ALGO-SETTING-sSEED)"
     )
-    run.add_argument(
-        "--set",
-        dest="sets",
-        metavar="KEY=VALUE",
-        nargs="+",
-        action="extend",
-        default=[],
-        help="override a config value (see --show-config); repeatable",
-    )
+    _add_sets(run, "override a config value (see --show-config); repeatable")
     run.add_argument("--config", metavar="FILE", help="JSON or TOML file with config overrides")
     run.add_argument(
         "--show-config", action="store_true", help="print the full configuration and exit"

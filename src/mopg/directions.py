@@ -1,4 +1,4 @@
-"""The min-norm Pareto ascent direction (SPEC §5, paper III; Désidéri's MGDA).
+"""The min-norm Pareto ascent direction (docs/methods.md §5, paper III; Désidéri's MGDA).
 
 For gradients ``g_1..g_q`` (rows of ``DJ[P, q, d]``) the direction is ``Σ λ*_i g_i`` with
 
@@ -11,7 +11,7 @@ Pareto-stationary points and otherwise improves every objective. Solvers, all ba
 * ``q = 3``: exact support enumeration over the 7 faces of the simplex (interior, 3 edges,
   3 vertices) — each face's equality-constrained optimum from its KKT system, the best feasible
   one kept. This is the constrained problem solved exactly (the reference toolbox's closed-form
-  3-objective norm ignored ``λ ≥ 0``, SPEC §14);
+  3-objective norm ignored ``λ ≥ 0``, docs/methods.md §14);
 * ``q ≥ 4``: the QP solved by a maintained solver (``qpsolvers`` with DAQP), one θ at a time.
 """
 
@@ -100,7 +100,7 @@ def min_norm_weights(
 ) -> np.ndarray:
     """``λ*[P, q]`` of the min-norm element of the convex hull of the gradients ``DJ[P, q, d]``.
 
-    ``normalize`` scales each gradient to unit length first (the sampled RA/PFA of SPEC §5).
+    ``normalize`` scales each gradient to unit length first (the sampled RA/PFA of docs/methods.md §5).
     ``solver``: ``"auto"`` (closed form q=2, enumeration q=3, QP beyond), ``"enumerate"`` or ``"qp"``.
     """
     DJ = np.asarray(DJ, dtype=float)

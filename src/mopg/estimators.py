@@ -1,4 +1,4 @@
-"""Batched rollouts and the policy-gradient / Hessian estimators of SPEC §4 (paper III, V-A).
+"""Batched rollouts and the policy-gradient / Hessian estimators of docs/methods.md §4 (paper III, V-A).
 
 Everything is vectorised over policies ``P`` × episodes ``N`` × objectives ``q``; the only Python
 loop is over the ``H`` time steps of the simulation. Notation: ``G_n = Σ_t ∇log π(a_t|s_t)`` (the
@@ -10,36 +10,15 @@ weight of step ``t`` (``γ^t`` for discounted domains, ``1/H`` for per-step-aver
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal
 
 import numpy as np
 
+from mopg.domains.base import Simulator as Domain
 from mopg.policies import LinearGaussianPolicy
 
 GradientEstimator = Literal["reinforce", "gpomdp", "enac"]
 GRADIENT_ESTIMATORS: tuple[str, ...] = ("reinforce", "gpomdp", "enac")
-
-
-class Domain(Protocol):
-    """The batched simulator protocol (see DESIGN.md): stateless, arrays in and out."""
-
-    name: str
-
-    @property
-    def n_obj(self) -> int: ...
-    @property
-    def discount(self) -> float: ...
-    @property
-    def averaged(self) -> bool: ...
-    @property
-    def horizon(self) -> int: ...
-
-    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray: ...
-    def step(
-        self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator
-    ) -> tuple[np.ndarray, ...]:
-        """``(s', r)``, or ``(s', r, done)`` for domains whose episodes can end early."""
-        ...
 
 
 @dataclass(frozen=True)
@@ -65,7 +44,7 @@ class Batch:
 
 
 def step_weights(domain: Domain, horizon: int) -> np.ndarray:
-    """Return weights ``ω_t``: ``γ^t`` (discounted) or ``1/H`` (per-step average, SPEC §2)."""
+    """Return weights ``ω_t``: ``γ^t`` (discounted) or ``1/H`` (per-step average, docs/methods.md §2)."""
     if domain.averaged:
         return np.full(horizon, 1.0 / horizon)
     return domain.discount ** np.arange(horizon)
@@ -86,7 +65,7 @@ def rollout(
 ) -> Batch:
     """Simulate ``episodes`` episodes of ``horizon`` steps for each row of ``theta[P, d]``.
 
-    All ``P·N`` episodes advance together; the score uses the raw sampled action (SPEC §2).
+    All ``P·N`` episodes advance together; the score uses the raw sampled action (docs/methods.md §2).
     A domain whose ``step`` also returns ``done[n]`` ends episodes early: after the step that ends
     an episode, its rewards and scores no longer count.
 
@@ -208,7 +187,7 @@ def enac(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
 
 
 def hessian(batch: Batch) -> np.ndarray:
-    """Hessian estimator of paper [5] with the element-wise optimal baseline (SPEC §4).
+    """Hessian estimator of paper [5] with the element-wise optimal baseline (docs/methods.md §4).
 
     ``X_n = G_n G_nᵀ + Σ_t ∇²log π(a_t|s_t)``, ``b_{i,kl} = Σ_n X_nkl² R_ni / Σ_n X_nkl²`` and
     ``Ĥ_i = (1/N) Σ_n (R_ni − b_i) ∘ X_n``. Returns ``HJ[P, q, d, d]``.

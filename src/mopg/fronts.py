@@ -4,7 +4,7 @@ A PMGA run directory holds ``manifold.json`` (the manifold's description, the le
 indicator and the run's full config) beside ``result.json`` and ``front.csv``. ``load_front(DIR)``
 rebuilds the manifold and the run's domain, so ``front.theta(t)`` gives ``φ_ρ(t)`` exactly and
 ``front.J(t)`` the returns of those policies — the exact closed form on the LQG (the same numbers
-the run wrote), the evaluation protocol of SPEC §2 by simulation on the reservoir.
+the run wrote), the evaluation protocol of docs/methods.md §2 by simulation on the reservoir.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Pareto-optimality indicators ``I(J)`` for PMGA (SPEC §9, paper V-B), all **maximised**.
+"""Pareto-optimality indicators ``I(J)`` for PMGA (docs/methods.md §9, paper V-B), all **maximised**.
 
 Every indicator has ``value_and_grad(J[N, q]) -> (I[N], dI/dJ[N, q])`` (except
 :class:`ParetoNorm`, which also needs ``DJ``), and all share
@@ -62,10 +62,11 @@ def _point(p: object, name: str) -> tuple[float, ...]:
 
 
 def _set_points(indicator: object) -> None:
-    """Validate and freeze the ``p_U`` / ``p_AU`` fields of a two-point indicator."""
-    object.__setattr__(indicator, "p_U", _point(indicator.p_U, "p_U"))  # type: ignore[attr-defined]
-    object.__setattr__(indicator, "p_AU", _point(indicator.p_AU, "p_AU"))  # type: ignore[attr-defined]
-    if len(indicator.p_U) != len(indicator.p_AU):  # type: ignore[attr-defined]
+    """Validate and freeze the reference-point fields (``p_U``, ``p_AU``) of an indicator."""
+    names = [n for n in ("p_U", "p_AU") if hasattr(indicator, n)]
+    for n in names:
+        object.__setattr__(indicator, n, _point(getattr(indicator, n), n))
+    if len({len(getattr(indicator, n)) for n in names}) > 1:
         raise ValueError("p_U and p_AU must have the same length")
 
 
@@ -88,6 +89,9 @@ class _OfJ:
 
     uses_jacobian: ClassVar[bool] = False
 
+    def __post_init__(self) -> None:
+        _set_points(self)
+
     def value_and_grad(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
@@ -106,9 +110,6 @@ class Utopia(_OfJ):
 
     p_U: tuple[float, ...]
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "p_U", _point(self.p_U, "p_U"))
-
     def value_and_grad(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         D, dD = distance(_check_J(J, len(self.p_U)), self.p_U)
         return -D, -dD
@@ -119,9 +120,6 @@ class Antiutopia(_OfJ):
     """``I_AU = ‖J ⊘ p_AU − 1‖²``: grows away from the antiutopia point."""
 
     p_AU: tuple[float, ...]
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "p_AU", _point(self.p_AU, "p_AU"))
 
     def value_and_grad(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return distance(_check_J(J, len(self.p_AU)), self.p_AU)
@@ -139,9 +137,6 @@ class Mixed(_OfJ):
     p_AU: tuple[float, ...]
     beta1: float = 1.0
     beta2: float = 1.0
-
-    def __post_init__(self) -> None:
-        _set_points(self)
 
     def value_and_grad(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         J = _check_J(J, len(self.p_U))
@@ -170,9 +165,6 @@ class AntiutopiaUtopia(_OfJ):
     p_AU: tuple[float, ...]
     beta: float = 1.0
 
-    def __post_init__(self) -> None:
-        _set_points(self)
-
     def value_and_grad(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         J = _check_J(J, len(self.p_U))
         A, dA = distance(J, self.p_AU)
@@ -182,7 +174,7 @@ class AntiutopiaUtopia(_OfJ):
 
 
 def _min_norm_weights_q2(G: np.ndarray) -> np.ndarray:
-    """Exact min-norm weights ``λ[N, 2]`` of the segment ``[g1, g2]`` (SPEC §5):
+    """Exact min-norm weights ``λ[N, 2]`` of the segment ``[g1, g2]`` (docs/methods.md §5):
     ``λ1 = clip((g2 − g1)ᵀ g2 / ‖g1 − g2‖², 0, 1)``; ``λ1 = ½`` when ``g1 = g2``."""
     g1, g2 = G[:, 0], G[:, 1]
     diff = g2 - g1

@@ -1,4 +1,4 @@
-"""Policy manifolds ``θ = φ_ρ(t)`` for PMGA (SPEC §9, paper V) and integration nodes on ``T``.
+"""Policy manifolds ``θ = φ_ρ(t)`` for PMGA (docs/methods.md §9, paper V) and integration nodes on ``T``.
 
 Shapes (batch axis first): ``t[N, b]`` points of the generative space, ``rho[k]`` manifold
 parameters, ``theta[N, d]`` policy parameters. Every manifold exposes
@@ -40,7 +40,7 @@ with ``u = 1/(1 + eˣ)``).
   The ``ψ_α`` span all polynomials of degree ≤ ``degree`` vanishing at the vertices, so this is
   the general pinned polynomial, with ``k = d · (C(degree + b, b) − b − 1)`` free parameters.
   For ``b = 1``, degree 2 it is ``p_j = x_{0j} + (x_{1j} − x_{0j} + ρ_j) t − ρ_j t²``, the
-  SPEC §9 pinned LQG form.
+  docs/methods.md §9 pinned LQG form.
 
 ``rho`` is coordinate-major: ``rho[j · F + f]`` is the ``f``-th free coefficient of
 coordinate ``j`` (``F = k / d``), in the monomial order above.
@@ -327,11 +327,11 @@ def lqg2_paper() -> PolynomialManifold:
 
 
 def lqg2_pinned(vertex_theta: np.ndarray | None = None) -> PolynomialManifold:
-    """2-objective LQG, pinned (SPEC §9): ``k1 = −1/(1 + exp(x_1 − ρ1 t² + (x_2 − x_1 + ρ1) t))``,
+    """2-objective LQG, pinned (docs/methods.md §9): ``k1 = −1/(1 + exp(x_1 − ρ1 t² + (x_2 − x_1 + ρ1) t))``,
     ``k2 = −1/(1 + exp(x_2 − ρ2 t² + (x_1 − x_2 + ρ2) t))`` with ``x_1 = logit(−0.89908) =
     −2.18708`` and ``x_2 = logit(−0.24025) = 1.15129`` (``x_2 − x_1 = 3.33837``); ``t = 0`` is the
     optimum of objective 1, ``t = 1`` that of objective 2. The vertex gains default to the exact
-    single-objective optima of ``LQG(2)`` (they agree with the SPEC's rounded constants to 5e-6).
+    single-objective optima of ``LQG(2)`` (they agree with the paper's rounded constants to 5e-6).
     """
     V = _lqg_optima(2) if vertex_theta is None else vertex_theta
     return PolynomialManifold(b=1, degree=2, dim=2, squash="lqg_sigmoid", vertex_theta=V)
@@ -474,7 +474,7 @@ def _triangle_grid(m: int) -> tuple[np.ndarray, np.ndarray]:
 
 def simplex_sample(b: int, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """``n`` points uniform on the ``b``-simplex and the Monte-Carlo weights ``vol(T)/n``
-    (the sampled setting draws a few random ``t`` per iteration, SPEC §9)."""
+    (the sampled setting draws a few random ``t`` per iteration, docs/methods.md §9)."""
     if int(b) != b or b < 1:
         raise ValueError(f"simplex dimension b must be an integer >= 1, got {b}")
     t = rng.dirichlet(np.ones(b + 1), size=n)[:, :b]

@@ -1,4 +1,4 @@
-"""Oracles: what every algorithm talks to (DESIGN.md, SPEC §4).
+"""Oracles: what every algorithm talks to (docs/methods.md §4).
 
 ``oracle(theta[P, d], *, order, rng) -> Estimate``. The exact LQG oracle and the sampled oracle
 have the same interface, so the exact and the approximate setting are a choice of oracle, never a
@@ -40,8 +40,25 @@ class Oracle(Protocol):
     ) -> Estimate: ...
 
 
+@dataclass
+class Tally:
+    """Counts what learning spends (docs/methods.md §8): one iteration per θ whose gradient is
+    estimated, and the oracle's environment steps."""
+
+    iterations: int = 0
+    samples: int = 0
+
+    def __call__(
+        self, oracle: Oracle, theta: np.ndarray, rng: np.random.Generator | None, order: int = 1
+    ) -> Estimate:
+        est = oracle(theta, order=order, rng=rng)
+        self.iterations += len(theta)
+        self.samples += est.samples
+        return est
+
+
 def lqg_policy(domain: LQG, structure: Structure) -> LinearGaussianPolicy:
-    """The LQG policy ``a ~ N(K s, σ² I)`` with ``K`` diagonal or full (SPEC §1)."""
+    """The LQG policy ``a ~ N(K s, σ² I)`` with ``K`` diagonal or full (docs/methods.md §1)."""
     return LinearGaussianPolicy(
         n_features=domain.q,
         n_actions=domain.q,
@@ -53,7 +70,7 @@ def lqg_policy(domain: LQG, structure: Structure) -> LinearGaussianPolicy:
 
 @dataclass(frozen=True)
 class ExactLQGOracle:
-    """Closed-form infinite-horizon ``J``, ``DJ``, ``HJ`` of the LQG (SPEC §1)."""
+    """Closed-form infinite-horizon ``J``, ``DJ``, ``HJ`` of the LQG (docs/methods.md §1)."""
 
     domain: LQG
     structure: Structure = "diagonal"
@@ -76,7 +93,7 @@ class ExactLQGOracle:
 
 @dataclass(frozen=True)
 class SampledOracle:
-    """Monte-Carlo ``J`` and the estimators of SPEC §4 from ``episodes × horizon`` rollouts per θ."""
+    """Monte-Carlo ``J`` and the estimators of docs/methods.md §4 from ``episodes × horizon`` rollouts per θ."""
 
     domain: Domain
     policy: LinearGaussianPolicy

@@ -1,4 +1,4 @@
-"""Linear-Gaussian policies ``π(a|s, θ) = N(M φ(s), diag(v))`` (SPEC §3).
+"""Linear-Gaussian policies ``π(a|s, θ) = N(M φ(s), diag(v))`` (docs/methods.md §3).
 
 ``θ = [θ_mean, θ_var]``. The mean is linear in ``θ_mean``: ``μ = Φ(s) θ_mean`` with a Jacobian
 ``Φ(s)`` of shape ``(m, d_mean)``:

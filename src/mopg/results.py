@@ -1,4 +1,4 @@
-"""The one result record every algorithm returns (DESIGN.md, SPEC §8)."""
+"""The one result record every algorithm returns (docs/methods.md §8)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Result:
-    """Solutions ``theta[n, d]`` with their returns ``J[n, q]`` plus the counters of SPEC §8.
+    """Solutions ``theta[n, d]`` with their returns ``J[n, q]`` plus the counters of docs/methods.md §8.
 
     ``iterations`` counts gradient evaluations at one θ, ``samples`` the environment steps used for
     learning (0 in the exact setting). ``history`` holds one small dict per iteration;

@@ -1,6 +1,6 @@
 """Regular grids on the probability simplex (weights, preference vectors, generative points).
 
-Weights are generated, never parsed from text (SPEC §14: the reference toolbox lost leading
+Weights are generated, never parsed from text (docs/methods.md §14: the reference toolbox lost leading
 zeros in a weight file and read its 3-objective weights as zeros).
 """
 
@@ -14,7 +14,7 @@ def simplex_grid(q: int, divisions: int) -> np.ndarray:
 
     Returns an array ``(C(divisions + q - 1, q - 1), q)`` of non-negative rows summing to 1, in
     lexicographic order of the integer compositions (first coordinate increasing).
-    ``simplex_grid(2, 1000)`` is the 2-objective weight grid ``0:0.001:1`` of SPEC §10 and
+    ``simplex_grid(2, 1000)`` is the 2-objective weight grid ``0:0.001:1`` of docs/methods.md §10 and
     ``simplex_grid(3, 100)`` the 3-objective grid of step 0.01 (5151 points).
     """
     if q < 1:

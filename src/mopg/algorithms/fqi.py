@@ -449,7 +449,7 @@ def _prepare(
     if unknown:
         raise TypeError(f"{algorithm}() got unexpected keyword argument(s): {', '.join(unknown)}")
     o: dict[str, Any] = {**OPTION_DEFAULTS, **options}
-    if not isinstance(domain, Reservoir):
+    if not getattr(domain, "settings", lambda _: ())("fqi"):
         raise ValueError(f"FQI/MOFQI run on the reservoir (damQ) only, got {type(domain).__name__}")
     checked = {"n_samples": n_samples, **sizes}
     for k in ("horizon", "n_estimators", "min_samples_leaf", "eval_episodes", "n_jobs"):

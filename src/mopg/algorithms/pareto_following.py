@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from mopg.directions import pareto_direction
-from mopg.oracles import Oracle
+from mopg.oracles import Oracle, Tally
 from mopg.results import Result
 from mopg.steps import Fixed, Unit
 
@@ -49,14 +49,12 @@ def correct(
     J = np.empty((n, oracle.n_obj))
     DJ = np.empty((n, oracle.n_obj, theta.shape[1]))
     active = np.ones(n, dtype=bool)
-    iterations = samples = 0
+    tally = Tally()
     for it in range(max_corr_iter + 1):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        est = oracle(theta[idx], order=1, rng=rng)
-        iterations += idx.size
-        samples += est.samples
+        est = tally(oracle, theta[idx], rng)
         J[idx], DJ[idx] = est.J, est.DJ
         d, _ = pareto_direction(est.DJ, normalize=unit_gradients)
         done = np.linalg.norm(d, axis=-1) < tol_corr
@@ -64,7 +62,7 @@ def correct(
             done[:] = True
         theta[idx[~done]] += Fixed().update(d[~done], None, alpha_corr)[0]
         active[idx[done]] = False
-    return theta, J, DJ, iterations, samples
+    return theta, J, DJ, tally.iterations, tally.samples
 
 
 def pareto_following(

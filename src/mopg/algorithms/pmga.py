@@ -1,4 +1,4 @@
-"""Policy-manifold gradient algorithm — PMGA (paper V, equation (2); SPEC §9).
+"""Policy-manifold gradient algorithm — PMGA (paper V, equation (2); docs/methods.md §9).
 
 A manifold ``θ = φ_ρ(t)``, ``t ∈ T`` (the ``b``-simplex, ``b = q − 1``), is mapped by the returns
 onto the approximate front ``J(φ_ρ(T))``. PMGA maximises (paper V-A)
@@ -256,7 +256,7 @@ def pmga(
     front_t: np.ndarray | None = None,
     rng: np.random.Generator | None = None,
 ) -> Result:
-    """Run PMGA from ``rho0`` for ``iterations`` updates of ``ρ`` (SPEC §9).
+    """Run PMGA from ``rho0`` for ``iterations`` updates of ``ρ`` (docs/methods.md §9).
 
     Integration of ``L`` and ``∇L`` over ``T``:
 
@@ -285,7 +285,7 @@ def pmga(
     The run stops after ``iterations`` accepted updates, or earlier when ``‖∇L‖ < tol`` or
     ``α < min_alpha`` (which also bounds the number of consecutive rejections).
 
-    Counters (SPEC §8): ``iterations`` = accepted ``ρ`` updates; ``samples`` = environment steps
+    Counters (docs/methods.md §8): ``iterations`` = accepted ``ρ`` updates; ``samples`` = environment steps
     spent by the oracle during learning (every evaluation, rejected trials included; the final
     front's evaluation is not learning and is not counted); ``extra["evaluations"]`` = oracle
     calls during learning. ``history[j]`` (one per accepted update, then the final point) has

@@ -18,7 +18,7 @@ import numpy as np
 
 from mopg.directions import pareto_direction
 from mopg.directions import unit_gradients as to_unit
-from mopg.oracles import Oracle
+from mopg.oracles import Oracle, Tally
 from mopg.results import Result
 from mopg.steps import Fixed
 
@@ -47,16 +47,14 @@ def radial(
     theta = np.tile(np.asarray(theta0, dtype=float).reshape(1, -1), (len(lam), 1))
     active = np.ones(len(lam), dtype=bool)
     steps = np.zeros(len(lam), dtype=int)
-    iterations = samples = 0
+    tally = Tally()
     history: list[dict] = []
     t0 = time.perf_counter()
     for _ in range(max_iter):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        est = oracle(theta[idx], order=1, rng=rng)
-        iterations += idx.size
-        samples += est.samples
+        est = tally(oracle, theta[idx], rng)
         DJ = est.DJ
         if unit_gradients:
             DJ = to_unit(DJ)
@@ -81,8 +79,8 @@ def radial(
         algorithm="ra",
         theta=theta,
         J=oracle(theta, order=0, rng=rng).J,
-        iterations=iterations,
-        samples=samples,
+        iterations=tally.iterations,
+        samples=tally.samples,
         wall_seconds=time.perf_counter() - t0,
         history=tuple(history),
         extra={"lam": lam, "steps": steps, "converged": ~active},

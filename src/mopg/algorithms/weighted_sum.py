@@ -1,4 +1,4 @@
-"""Exact weighted-sum reference front of the LQG (SPEC §10)."""
+"""Exact weighted-sum reference front of the LQG (docs/methods.md §10)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def weighted_sum(domain: LQG, *, divisions: int | None = None) -> Result:
     """One Riccati-optimal diagonal gain per weight of the simplex grid, evaluated exactly.
 
     The solutions are *all* weighted-sum optima (no filtering: on the LQG's strictly convex front
-    each is Pareto-optimal); ``extra['weights']`` holds the grid, which the loss of SPEC §12 uses.
+    each is Pareto-optimal); ``extra['weights']`` holds the grid, which the loss of docs/methods.md §12 uses.
     """
     t0 = time.perf_counter()
     w, k, J = domain.weighted_sum_front(divisions)

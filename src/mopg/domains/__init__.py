@@ -27,6 +27,7 @@ __all__ = [
     "domain_names",
     "make_domain",
     "register_domain",
+    "unregister_domain",
 ]
 
 
@@ -49,6 +50,11 @@ def register_domain(family: str, pattern: str, build: Callable[..., Domain], des
     name again replaces it.
     """
     _FAMILIES[family] = _Family(re.compile(pattern), build, describe)
+
+
+def unregister_domain(family: str) -> None:
+    """Remove a family added with :func:`register_domain` (a no-op for an unknown name)."""
+    _FAMILIES.pop(family, None)
 
 
 def domain_names() -> str:

@@ -29,9 +29,8 @@ GRADIENT_ALGORITHMS = ("ra", "pfa", "pmga")
 Estimator = Literal["reinforce", "gpomdp", "enac"]
 
 
-@runtime_checkable
-class Domain(Protocol):
-    """What every domain provides (see the module docstring)."""
+class Simulator(Protocol):
+    """The batched, stateless simulator (docs/methods.md §4): arrays in and out, batch axis first."""
 
     name: str
 
@@ -43,15 +42,23 @@ class Domain(Protocol):
     def averaged(self) -> bool: ...
     @property
     def horizon(self) -> int: ...
-    @property
-    def utopia(self) -> np.ndarray | None: ...
-    @property
-    def antiutopia(self) -> np.ndarray | None: ...
 
     def reset(self, n: int, rng: np.random.Generator) -> np.ndarray: ...
     def step(
         self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator
-    ) -> tuple[np.ndarray, ...]: ...
+    ) -> tuple[np.ndarray, ...]:
+        """``(s', r)``, or ``(s', r, done)`` for domains whose episodes can end early."""
+        ...
+
+
+@runtime_checkable
+class Domain(Simulator, Protocol):
+    """What every domain provides (see the module docstring)."""
+
+    @property
+    def utopia(self) -> np.ndarray | None: ...
+    @property
+    def antiutopia(self) -> np.ndarray | None: ...
 
     def options(self) -> dict[str, Any]:
         """The constructor options (the ``domain`` section of a run's config)."""

@@ -18,7 +18,7 @@ Unlike the built-in domains the adapter is **stateful** underneath (Gymnasium en
 for its batch size, and the environments draw their own noise from the generators seeded at reset
 (``step``'s ``rng`` is unused). One domain object runs one rollout at a time.
 
-Actions. The policy's raw Gaussian action is what the score uses (SPEC §2). With
+Actions. The policy's raw Gaussian action is what the score uses (docs/methods.md §2). With
 ``clip_actions=True`` (default) the adapter clips it to the action space's bounds before passing it
 on, as Gymnasium's ``ClipAction`` wrapper would: the space is the set of valid actions and several
 environments do not check it (``water-reservoir-v0``: ``Box(0, inf)`` with its own clipping to the
@@ -27,7 +27,7 @@ feasible release ``[max(s − 100, 0), s]`` inside, so the outer clip changes no
 clips to ``[−1, 1]`` itself). ``clip_actions=False`` passes the raw action through.
 
 Returns. ``averaged=True`` (default): per-step averages ``(1/H) Σ_t r_t`` (the reservoir's
-convention, SPEC §2); ``averaged=False``: ``Σ_t γ^t r_t`` with ``gamma`` (default 1).
+convention, docs/methods.md §2); ``averaged=False``: ``Σ_t γ^t r_t`` with ``gamma`` (default 1).
 
 Utopia / antiutopia (for the indicators and the hypervolume), in the units of the returns. In order:
 the ``utopia`` / ``antiutopia`` options; else the environment's own ``utopia`` / ``antiutopia``
@@ -44,7 +44,7 @@ Features ``φ(s)`` of the linear-Gaussian policy (:meth:`GymDomain.policy`, :fun
 * ``"identity"`` (default): ``φ(s) = s``;
 * ``"affine"``: ``φ(s) = [1, s]``;
 * ``"rbf"``: ``φ(s) = [1, exp(−‖s − c_i‖/w_i)]``, bias first, then one radial function of the
-  Euclidean distance (not squared) per centre — SPEC §3's reservoir features for a 1-D state
+  Euclidean distance (not squared) per centre — docs/methods.md §3's reservoir features for a 1-D state
   (``centres=[[0], [50], [120], [160]], widths=[50, 20, 40, 50]`` reproduces
   ``Reservoir.phi``). ``centres`` is ``(k, state_dim)`` (a flat list when ``state_dim = 1``),
   ``widths`` one number or ``k``.

@@ -1,4 +1,4 @@
-"""Multi-objective linear-quadratic Gaussian regulator (SPEC §1, paper VI-A-1).
+"""Multi-objective linear-quadratic Gaussian regulator (docs/methods.md §1, paper VI-A-1).
 
 Dynamics ``s' = s + a`` (``A = B = I``, no transition noise), ``s0 = 10·1``, ``γ = 0.9`` and
 ``r_i = −(sᵀQ_i s + aᵀR_i a)``; the policy is ``a ~ N(K s, Σ)``.
@@ -16,7 +16,7 @@ with ``X = W + γ A_K X A_Kᵀ`` and ``W = s0 s0ᵀ + γΣ/(1−γ)``,
     ``J_i = −tr(P_i W) − tr(Σ R_i)/(1−γ)``,   ``∂J_i/∂K = −2 (R_i K + γ P_i A_K) X``.
 
 The Hessian for full ``K`` differentiates that expression once more (two more Lyapunov solves per
-direction); for diagonal ``K`` the per-dimension closed forms of SPEC §1 are used.
+direction); for diagonal ``K`` the per-dimension closed forms of docs/methods.md §1 are used.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ class UnstableGainError(ValueError):
     """Raised when ``√γ (I + K)`` has spectral radius ≥ 1: the infinite-horizon return diverges."""
 
 
-#: Paper values (reward form) of the utopia and antiutopia points, SPEC §1.
+#: Paper values (reward form) of the utopia and antiutopia points, docs/methods.md §1.
 _PAPER_POINTS = {2: (-150.0, -310.0), 3: (-195.0, -360.0)}
 
 
@@ -108,7 +108,7 @@ def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, An
 
 @dataclass(frozen=True)
 class LQG(DomainBase):
-    """The ``q``-objective LQG of SPEC §1 as a batched, stateless simulator plus closed forms.
+    """The ``q``-objective LQG of docs/methods.md §1 as a batched, stateless simulator plus closed forms.
 
     ``sigma`` is the exploration standard deviation of the policy used by the closed forms and the
     reference fronts (``Σ = sigma² I``); ``horizon`` is the episode length of the sampled setting.
@@ -283,7 +283,7 @@ class LQG(DomainBase):
     def _exact_diagonal(
         self, k: np.ndarray, order: int, sig: float
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """Per-dimension closed forms of SPEC §1 (diagonal ``K``, ``Σ = σ² I``)."""
+        """Per-dimension closed forms of docs/methods.md §1 (diagonal ``K``, ``Σ = σ² I``)."""
         K = self.gain(k, "diagonal")
         self.check_stable(K)
         g = self.gamma
@@ -429,7 +429,7 @@ class LQG(DomainBase):
 
     # ----------------------------------------------------------------------------- reference front
     def weighted_sum_gains(self, weights: np.ndarray) -> np.ndarray:
-        """Optimal diagonal gains ``k[W, q]`` of the scalarised problems ``Σ_i w_i r_i`` (SPEC §10).
+        """Optimal diagonal gains ``k[W, q]`` of the scalarised problems ``Σ_i w_i r_i`` (docs/methods.md §10).
 
         ``Q_w = Σ w_i Q_i`` and ``R_w = Σ w_i R_i`` are diagonal, so the discounted Riccati equation
         separates into scalar ones per state dimension: ``γp² + (r − γq − γr)p − qr = 0`` (positive
@@ -460,7 +460,7 @@ class LQG(DomainBase):
     def weighted_sum_front(
         self, divisions: int | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact weighted-sum reference front of SPEC §10: ``(weights[W,q], k[W,q], J[W,q])``.
+        """Exact weighted-sum reference front of docs/methods.md §10: ``(weights[W,q], k[W,q], J[W,q])``.
 
         Default grids (:meth:`default_ws_divisions`): ``0:0.001:1`` for q = 2 (1001 points), step
         0.01 for q = 3 (5151), and beyond the finest grid with at most 5151 points.

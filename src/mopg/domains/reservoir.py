@@ -1,4 +1,4 @@
-"""Water reservoir (SPEC §2, paper VI-A-2; Castelletti, Pianosi & Restelli 2012).
+"""Water reservoir (docs/methods.md §2, paper VI-A-2; Castelletti, Pianosi & Restelli 2012).
 
 State ``s`` = storage, action ``a`` = release. Each step: ``a_lo = max(s − 100, 0)``, ``a_hi = s``,
 ``ã = clip(a, a_lo, a_hi)``, ``s' = max(s + ε − ã, 0)`` with inflow ``ε ~ N(40, 10²)`` and
@@ -211,7 +211,7 @@ class Reservoir(DomainBase):
             )
         if self.protocol == "evaluation" and (self.penalty != "none" or self.normalise):
             raise ValueError(
-                "the evaluation protocol has no penalty and no normalisation (SPEC §2)"
+                "the evaluation protocol has no penalty and no normalisation (docs/methods.md §2)"
             )
         if self.horizon < 1:
             raise ValueError(f"reservoir horizon must be >= 1, got {self.horizon}")
@@ -316,12 +316,12 @@ class Reservoir(DomainBase):
 
     @property
     def averaged(self) -> bool:
-        """Returns are per-step averages ``(1/H) Σ_t r_t`` (SPEC §2)."""
+        """Returns are per-step averages ``(1/H) Σ_t r_t`` (docs/methods.md §2)."""
         return True
 
     @property
     def utopia(self) -> np.ndarray:
-        """Utopia point (raw units); SPEC §2 (the 4th objective's value is mopg's choice)."""
+        """Utopia point (raw units); docs/methods.md §2 (the 4th objective's value is mopg's choice)."""
         return np.array(_POINTS[self.q][0])
 
     @property
@@ -348,7 +348,7 @@ class Reservoir(DomainBase):
 
     # ----------------------------------------------------------------------------- features
     def phi(self, s: np.ndarray) -> np.ndarray:
-        """Radial features ``[1, exp(−|s − c_i|/w_i)]`` of SPEC §3, ``s[..., 1] -> φ[..., 5]``."""
+        """Radial features ``[1, exp(−|s − c_i|/w_i)]`` of docs/methods.md §3, ``s[..., 1] -> φ[..., 5]``."""
         c, neg_w = _RBF[self.features]
         # feature-major buffer: every operation runs over the contiguous batch axis (a trailing
         # axis of length 4 makes numpy's inner loops short and slow); returned as a (..., 5) view
@@ -387,7 +387,7 @@ class Reservoir(DomainBase):
         max_steps: int = 2_000_000,
     ) -> np.ndarray:
         """Returns ``J[n, q]`` of the policies ``theta[n, d]`` under the evaluation protocol of
-        SPEC §2 (``episodes`` × 100 steps from the ten storages, raw per-step averages, no penalty),
+        docs/methods.md §2 (``episodes`` × 100 steps from the ten storages, raw per-step averages, no penalty),
         in chunks of at most ``max_steps`` simulated steps per batch."""
         from mopg.estimators import rollout
 

@@ -92,10 +92,16 @@ class MOFQIConfig(FQIConfig):
 
 
 @dataclass(frozen=True)
-class RAConfig(Config):
-    """Radial algorithm, paper Algorithm 1 (docs/methods.md §6)."""
+class _FromTheta0(Config):
+    """Algorithms that start from one policy."""
 
     theta0: tuple[float, ...] | None = param(None, "initial policy parameters (null: zeros)")
+
+
+@dataclass(frozen=True)
+class RAConfig(_FromTheta0):
+    """Radial algorithm, paper Algorithm 1 (docs/methods.md §6)."""
+
     directions: int = param(20, "divisions of the simplex grid of preferences", ge=1)
     alpha: float = param(0.1, "step size", gt=0)
     tol: float = param(0.05, "a chain stops when its Pareto direction is shorter", ge=0)
@@ -105,10 +111,12 @@ class RAConfig(Config):
 
 
 @dataclass(frozen=True)
-class PFAConfig(Config):
-    """Pareto-following algorithm, paper Algorithm 2 (docs/methods.md §7)."""
+class PFAConfig(_FromTheta0):
+    """Pareto-following algorithm, paper Algorithm 2 (docs/methods.md §7).
 
-    theta0: tuple[float, ...] | None = param(None, "initial policy parameters (null: zeros)")
+    Single-objective ascent on J_1, then moves along each objective corrected back to the front.
+    """
+
     alpha_opt: float = param(0.1, "step size of the single-objective phase", gt=0)
     alpha: float = param(0.1, "step size of the move along one objective, (1)", gt=0)
     alpha_corr: float = param(0.1, "step size of the correction Γ", gt=0)

@@ -1,4 +1,4 @@
-"""The paper's tables as data: lists of run configurations plus a formatter (SPEC §13).
+"""The paper's tables as data: lists of run configurations plus a formatter (docs/methods.md §13).
 
 ``reproduce("table1")`` runs every cell (each seed a separate run), in parallel local processes
 or on Ray, caches each finished run on disk (keyed by a hash of its full configuration) so an
@@ -43,6 +43,11 @@ def _t1(alg: str, setting: str, q: int, paper: dict[str, str]) -> Cell:
     return Cell(f"{alg.upper()} {short} {q}-obj", f"lqg{q}", alg, setting, seeds, paper)
 
 
+def _t2(alg: str, q: int, loss: str, iterations: str = "-", solutions: str = "-") -> Cell:
+    paper = {"loss": loss, "iterations": iterations, "solutions": solutions}
+    return Cell(f"{alg.upper()} {q}-obj", f"dam{q}", alg, "sampled", 10, paper)
+
+
 TABLES: dict[str, list[Cell]] = {
     "table1": [
         _t1("ra", "exact", 2, {"loss": "1.9888e-4", "iterations": "2,081", "solutions": "101"}),
@@ -80,54 +85,16 @@ TABLES: dict[str, list[Cell]] = {
                                    "solutions": "∞"}),
     ],
     "table2": [
-        Cell(
-            "RA 2-obj",
-            "dam2",
-            "ra",
-            "sampled",
-            10,
-            {"loss": "0.1315 ± 0.0047", "iterations": "974.5 ± 42.7", "solutions": "12.1 ± 0.6"},
-        ),
-        Cell(
-            "PFA 2-obj",
-            "dam2",
-            "pfa",
-            "sampled",
-            10,
-            {"loss": "0.1013 ± 0.0069", "iterations": "347.5 ± 46.2", "solutions": "55.1 ± 2.8"},
-        ),
-        Cell(
-            "RA 3-obj",
-            "dam3",
-            "ra",
-            "sampled",
-            10,
-            {"loss": "0.0218 ± 0.0010", "iterations": "2,441 ± 125.9", "solutions": "64.3 ± 0.4"},
-        ),
-        Cell(
-            "PFA 3-obj",
-            "dam3",
-            "pfa",
-            "sampled",
-            10,
-            {
-                "loss": "0.0224 ± 0.0018",
-                "iterations": "2,096 ± 330.2",
-                "solutions": "1126.7 ± 101.2",
-            },
-        ),
-        Cell("MOFQI 2-obj", "dam2", "mofqi", "sampled", 10,
-             {"loss": "0.1870 ± 0.0090", "iterations": "-", "solutions": "-"}),
-        Cell("FQI 2-obj", "dam2", "fqi", "sampled", 10,
-             {"loss": "0.1910 ± 0.0100", "iterations": "-", "solutions": "-"}),
-        Cell("MOFQI 3-obj", "dam3", "mofqi", "sampled", 10,
-             {"loss": "0.0540 ± 0.0061", "iterations": "-", "solutions": "-"}),
-        Cell("FQI 3-obj", "dam3", "fqi", "sampled", 10,
-             {"loss": "0.0292 ± 0.0010", "iterations": "-", "solutions": "-"}),
-        Cell("PMGA 2-obj", "dam2", "pmga", "sampled", 10,
-             {"loss": "0.0826 ± 0.0010", "iterations": "401", "solutions": "∞"}),
-        Cell("PMGA 3-obj", "dam3", "pmga", "sampled", 10,
-             {"loss": "0.0216 ± 0.0005", "iterations": "81", "solutions": "∞"}),
+        _t2("ra", 2, "0.1315 ± 0.0047", "974.5 ± 42.7", "12.1 ± 0.6"),
+        _t2("pfa", 2, "0.1013 ± 0.0069", "347.5 ± 46.2", "55.1 ± 2.8"),
+        _t2("ra", 3, "0.0218 ± 0.0010", "2,441 ± 125.9", "64.3 ± 0.4"),
+        _t2("pfa", 3, "0.0224 ± 0.0018", "2,096 ± 330.2", "1126.7 ± 101.2"),
+        _t2("mofqi", 2, "0.1870 ± 0.0090"),
+        _t2("fqi", 2, "0.1910 ± 0.0100"),
+        _t2("mofqi", 3, "0.0540 ± 0.0061"),
+        _t2("fqi", 3, "0.0292 ± 0.0010"),
+        _t2("pmga", 2, "0.0826 ± 0.0010", "401", "∞"),
+        _t2("pmga", 3, "0.0216 ± 0.0005", "81", "∞"),
     ],
 }  # fmt: skip
 

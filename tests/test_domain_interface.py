@@ -1,0 +1,138 @@
+"""A new domain, defined only here and registered through the public interface, runs RA, PFA and
+PMGA in both settings with no change to the library (the domain interface of mopg.domains.base).
+
+The domain: two objectives ``r_i = −‖a − c_i‖²`` of a one-step episode with a Gaussian action
+``a ~ N(θ, σ² I)`` (two actions, a constant bias feature), ``c_1 = (0, 0)``, ``c_2 = (1, 1)``.
+Closed forms: ``J_i = −‖θ − c_i‖² − 2σ²``, ``∇J_i = −2 (θ − c_i)``, ``∇²J_i = −2 I``; its Pareto
+set is the segment ``θ = t c_2``, and the weighted-sum optimum for ``w`` is ``θ = w_2 c_2``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mopg import metrics
+from mopg.domains import DomainBase, make_domain, register_domain, unregister_domain
+from mopg.experiments.configs import apply_sets, default_config
+from mopg.experiments.runner import run_config
+from mopg.oracles import Estimate
+from mopg.policies import LinearGaussianPolicy
+from mopg.simplex import simplex_grid
+
+C = np.array([[0.0, 0.0], [1.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class _Exact:
+    sigma: float
+    n_obj: int = 2
+    dim: int = 2
+
+    def __call__(self, theta: np.ndarray, *, order: int = 1, rng: Any = None) -> Estimate:
+        theta = np.atleast_2d(theta)
+        diff = theta[:, None, :] - C[None]  # (P, q, d)
+        J = -(diff**2).sum(-1) - 2 * self.sigma**2
+        DJ = -2.0 * diff if order >= 1 else None
+        HJ = np.broadcast_to(-2.0 * np.eye(2), (len(theta), 2, 2, 2)).copy() if order >= 2 else None
+        return Estimate(J=J, DJ=DJ, HJ=HJ, samples=0)
+
+
+@dataclass(frozen=True)
+class TwoTargets(DomainBase):
+    sigma: float = 0.5
+    name: str = field(default="targets", compare=False)
+
+    exact_structure = "mean"
+    n_obj = 2
+    discount = 1.0
+    averaged = False
+    horizon = 1
+    utopia = np.array([-0.4, -0.4])
+    antiutopia = np.array([-3.0, -3.0])
+
+    def options(self) -> dict[str, Any]:
+        return {"sigma": self.sigma}
+
+    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return np.ones((n, 1))
+
+    def step(self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator):
+        r = -((a[:, None, :] - C[None]) ** 2).sum(-1)
+        return s, r
+
+    def policy(self, sigma: float | None = None) -> LinearGaussianPolicy:
+        return LinearGaussianPolicy(1, 2, sigma=self.sigma if sigma is None else sigma)
+
+    def exact_oracle(self, structure: str) -> _Exact:
+        return _Exact(self.sigma)
+
+    def algorithm_defaults(self, algorithm: str, setting: str) -> dict[str, Any]:
+        out = super().algorithm_defaults(algorithm, setting)
+        if setting == "sampled":
+            out.update(sigma=self.sigma, episodes=400, eval_episodes=100)
+        if algorithm in ("ra", "pfa"):
+            out.update(theta0=[1.0, 0.0])  # off the Pareto set (θ = 0 optimises J_1 already)
+        if algorithm == "ra":
+            out.update(directions=10, alpha=0.2, tol=0.05 if setting == "exact" else 0.3)
+        if algorithm == "pfa":
+            out.update(alpha=0.1, alpha_opt=0.2, alpha_corr=0.1, tol_opt=0.02, tol_corr=0.02)
+            if setting == "sampled":
+                out.update(require_improvement=False, max_points=30, max_corr_iter=5,
+                           tol_opt=0.2, tol_corr=0.3)  # fmt: skip
+        if algorithm == "pmga":
+            out.update(vertex_theta=[[0.0, 0.0], [1.0, 1.0]], iterations=20, alpha=0.5)
+            if setting == "sampled":
+                out.update(integration="monte_carlo", n_points=5, tuning="none", alpha=0.05)
+        return out
+
+    def reference_front(self) -> tuple[np.ndarray, np.ndarray]:
+        w = simplex_grid(2, 100)
+        return w, _Exact(self.sigma)(w[:, 1:2] * C[1]).J
+
+
+@pytest.fixture
+def targets():
+    register_domain(
+        "targets", r"targets", lambda m, **o: TwoTargets(**o), "targets (a test domain)"
+    )
+    yield
+    unregister_domain("targets")
+
+
+@pytest.mark.parametrize("setting", ["exact", "sampled"])
+@pytest.mark.parametrize("algorithm", ["ra", "pfa", "pmga"])
+def test_new_domain_runs_every_gradient_algorithm(targets, algorithm: str, setting: str) -> None:
+    config = default_config("targets", algorithm, setting, seed=3)
+    assert config["domain"] == {"name": "targets", "sigma": 0.5}
+    out = run_config(config)
+    s = out.summary
+    # the learned front is measured with the domain's exact oracle against its reference front
+    assert s["loss"] is not None and s["hypervolume"] is not None
+    w, ref = TwoTargets().reference_front()
+    J = _Exact(0.5)(out.result.theta).J
+    assert np.allclose(out.result.J, J)
+    assert s["loss"] == pytest.approx(metrics.loss(metrics.nondominated(J), ref, w))
+    bound = 0.02 if setting == "exact" else 0.1
+    assert s["loss"] < bound, s
+    # the policies found lie near the Pareto set θ = t (1, 1), t in [0, 1]
+    theta = out.result.theta
+    assert np.all(np.abs(theta[:, 0] - theta[:, 1]) < (0.05 if setting == "exact" else 0.3))
+    assert (s["samples"] == 0) == (setting == "exact")
+
+
+def test_new_domain_config_is_validated_and_unknown_names_refused(targets) -> None:
+    config = default_config("targets", "ra", "exact")
+    with pytest.raises(ValueError, match="alpha must be > 0"):
+        apply_sets(config, ["alpha=-1"])
+    with pytest.raises(ValueError, match="unknown config key"):
+        apply_sets(config, ["episodes=10"])  # no sampling protocol in the exact setting
+    with pytest.raises(ValueError, match="does not run on"):
+        default_config("targets", "sdp")
+    unregister_domain("targets")
+    with pytest.raises(ValueError, match=re.escape("unknown domain 'targets'")):
+        make_domain("targets")
