@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from mopg.experiments.configs import apply_sets, default_config
+from mopg.experiments.runner import run_config
 from mopg.experiments.tables import TABLES, config_key, format_table, reproduce, run_many
 
 KEYS = ("loss", "iterations", "solutions", "samples", "hypervolume")
@@ -37,9 +38,13 @@ def test_config_key_changes_with_any_setting() -> None:
 
 def test_reproduce_exact_rows_beside_the_paper(tmp_path: Path) -> None:
     text = reproduce("table1", out_dir=tmp_path, only=["RA ex. 2-obj"], workers=1)
-    assert "RA ex. 2-obj" in text and "1.9888e-4" in text
+    (cell,) = [c for c in TABLES["table1"] if c.label == "RA ex. 2-obj"]
+    row = [line for line in text.splitlines() if line.startswith("| RA ex. 2-obj |")]
+    assert len(row) == 1 and cell.paper["loss"] in row[0]
+    # the row's numbers are those of the same run made on its own
+    summary = run_config(default_config("lqg2", "ra", "exact")).summary
+    assert f"{summary['loss']:.4e}" in row[0] and f"{summary['iterations']:,.1f}" in row[0]
     assert (tmp_path / "table1.md").read_text().strip() == text.strip()
-    assert {c.label for c in TABLES["table1"]} >= {"RA ex. 2-obj", "PFA apx. 3-obj"}
 
 
 def test_format_table_mean_and_std() -> None:

@@ -41,6 +41,7 @@ Shapes (batch axis first): ``t[N, b]``, ``rho[k]``, ``theta[N, d]``, ``J[N, q]``
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -238,6 +239,26 @@ def front_nodes(b: int) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------- algorithm
+def integration_nodes(
+    b: int,
+    integration: Integration,
+    n_points: int | None,
+    quadrature: str | None,
+    rng: np.random.Generator,
+) -> Callable[[], tuple[np.ndarray, np.ndarray]]:
+    """The nodes and weights ``(t[N, b], w[N])`` of each evaluation of ``L`` (see :func:`pmga`):
+    the same quadrature every time, or ``n_points`` fresh uniform points drawn from ``rng``."""
+    if integration == "quadrature":
+        n = n_points if n_points is not None else {1: 512, 2: 1326}.get(b, 1024)
+        kind = quadrature if quadrature is not None else {1: "trapezoid", 2: "grid"}.get(b, "sobol")
+        t_fixed, w_fixed = simplex_points(b, n, kind)
+        return lambda: (t_fixed, w_fixed)
+    if integration == "monte_carlo":
+        n = n_points if n_points is not None else 5
+        return lambda: simplex_sample(b, n, rng)
+    raise ValueError(f"unknown integration {integration!r}; expected 'quadrature' or 'monte_carlo'")
+
+
 def pmga(
     oracle: Oracle,
     manifold: Any,
@@ -308,24 +329,7 @@ def pmga(
     if tuning not in ("revert_halve", "none"):
         raise ValueError(f"unknown tuning {tuning!r}; expected 'revert_halve' or 'none'")
     b = manifold.b
-    if integration == "quadrature":
-        n = n_points if n_points is not None else {1: 512, 2: 1326}.get(b, 1024)
-        kind = quadrature if quadrature is not None else {1: "trapezoid", 2: "grid"}.get(b, "sobol")
-        t_fixed, w_fixed = simplex_points(b, n, kind)
-
-        def nodes() -> tuple[np.ndarray, np.ndarray]:
-            return t_fixed, w_fixed
-
-    elif integration == "monte_carlo":
-        n = n_points if n_points is not None else 5
-
-        def nodes() -> tuple[np.ndarray, np.ndarray]:
-            return simplex_sample(b, n, rng)
-
-    else:
-        raise ValueError(
-            f"unknown integration {integration!r}; expected 'quadrature' or 'monte_carlo'"
-        )
+    nodes = integration_nodes(b, integration, n_points, quadrature, rng)
 
     # independent streams: learning draws (oracle, random t) and the final front's evaluation
     learn_rng, front_rng = rng, np.random.default_rng(rng.integers(2**63 - 1))
