@@ -220,7 +220,9 @@ def test_gym_domain_metadata(dam_gym):
     assert dam_gym.utopia == (-0.5, -9.0, -0.0001)  # the environment's own points
     assert dam_gym.antiutopia == (-65.0, -12.0, -0.7)
     s = np.linspace(0.0, 200.0, 9)[:, None]
-    assert np.array_equal(dam_gym.phi(s), Reservoir(3).phi(s))  # docs/methods.md §3's features, exactly
+    assert np.array_equal(
+        dam_gym.phi(s), Reservoir(3).phi(s)
+    )  # docs/methods.md §3's features, exactly
 
 
 def test_gym_rollout_shapes_and_reproducibility(dam_gym):

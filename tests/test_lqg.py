@@ -104,7 +104,9 @@ def test_weighted_sum_front_sizes() -> None:
     assert J2.shape == (1001, 2) and J3.shape == (5151, 3)
     np.testing.assert_allclose(w2.sum(1), 1.0)
     np.testing.assert_allclose(w3.sum(1), 1.0)
-    assert (w3 >= 0).all() and np.isclose(w3[:, 0], 0.0).sum() == 101  # zeros kept (docs/methods.md §14)
+    assert (w3 >= 0).all() and np.isclose(
+        w3[:, 0], 0.0
+    ).sum() == 101  # zeros kept (docs/methods.md §14)
 
 
 @pytest.mark.parametrize("structure", ["diagonal", "full"])
