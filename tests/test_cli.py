@@ -223,7 +223,19 @@ BAD_INPUT = [
     (["run", "dam2", "sdp", "--set", "s0_low=-5"], ["0 <= s0_low <= s0_high", "-5.0"]),
     ([], ["COMMAND"]),
     (["frobnicate"], ["evaluate", "run"]),
-]
+    # issue 14: budgets, divergence and values that used to slip through
+    (["evaluate", "lqg2", "--theta", "-0.5,-0.5", "--episodes", "1000000000000"],
+     ["--episodes 1000000000000", "needs at least", "TiB", "memory"]),
+    (["evaluate", "lqg2", "--theta", "1e308,-0.5", "--episodes", "10"], ["unstable LQG gain"]),
+    (["run", "lqg2", "ra", "--setting", "sampled", "--set", "episodes=1000000000000"],
+     ["episodes=1000000000000", "needs at least", "memory"]),
+    (["run", "lqg2", "ra", "--setting", "sampled", "--set", "theta0=5,0,0,5"],
+     ["unstable LQG gain", "spectral radius"]),
+    (["run", "lqg2", "pmga", "--set", 'p_U={"a":1}'], ["p_U", "a list of numbers"]),
+    (["run", "lqg2", "ra", "--set", "max_iter=-1"], ["max_iter", ">= 1"]),
+    (["run", "lqg2", "ra", "--set", "alpha=-0_5"], ["malformed", "-0_5", "alpha"]),
+    (["reproduce", "table1", "--address", "auto"], ["--address", "--backend ray"]),
+]  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -282,6 +294,92 @@ def test_bad_config_files(capsys, tmp_path):
 
     assert not out_dir.exists()
     assert not (tmp_path / "runs").exists()
+
+
+def test_config_file_non_finite_and_dict_values(capsys, tmp_path):
+    cases = [
+        ("inf.json", '{"algorithm": {"alpha": Infinity}}', ["alpha", "finite"]),
+        ("nan.json", '{"algorithm": {"alpha": NaN}}', ["alpha", "finite"]),
+        ("inf.toml", "[algorithm]\nalpha = inf\n", ["alpha", "finite"]),
+        ("dict.json", '{"algorithm": {"theta0": {"a": 1}}}', ["theta0", "a list of numbers"]),
+    ]
+    for name, text, needles in cases:
+        path = tmp_path / name
+        path.write_text(text, encoding="utf-8")
+        rc, out, err = cli(capsys, "run", "lqg2", "ra", "--config", str(path), "--out", "o")
+        err = assert_one_line_error(rc, out, err)
+        assert all(n in err for n in needles), (name, err)
+    assert not (tmp_path / "o").exists()
+
+
+def test_out_must_not_be_empty(capsys, tmp_path):
+    for argv in (["run", "lqg2", "ws"], ["reproduce", "table1", "--only", "RA ex. 2"]):
+        rc, out, err = cli(capsys, *argv, "--out", "")
+        assert "--out must name a directory" in assert_one_line_error(rc, out, err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_out_is_written_whole_and_never_mixes_two_runs(capsys, tmp_path):
+    # issue 14 defect 3: a ws run into a PMGA run's directory left its manifold.json behind
+    d = tmp_path / "D"
+    assert cli(capsys, "run", "lqg2", "pmga", "--out", str(d))[0] == 0
+    assert (d / "manifold.json").is_file()
+    assert cli(capsys, "run", "lqg3", "ws", "--out", str(d))[0] == 0
+    assert sorted(p.name for p in d.iterdir()) == ["MANIFEST.json", "front.csv", "result.json"]
+    rc, out, err = cli(capsys, "query", str(d), "--t", "0.5")
+    assert "holds no manifold.json" in assert_one_line_error(rc, out, err)
+    # a directory holding anything else is never replaced
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine\n")
+    rc, out, err = cli(capsys, "run", "lqg2", "ws", "--out", str(other))
+    assert "not a mopg run directory" in assert_one_line_error(rc, out, err)
+    assert [p.name for p in other.iterdir()] == ["notes.txt"]
+    assert [p for p in tmp_path.rglob("*.tmp")] == []
+
+
+def test_query_on_a_bad_manifold(capsys, tmp_path):
+    d = tmp_path / "E"
+    d.mkdir()
+    for text, needle in [("{}", "has no 'manifold'"), ("[]", "not a PMGA manifold record"),
+                         ('{"manifold": {}, "rho": [], "config": {}}', "not a valid PMGA"),
+                         ("{", "cannot read")]:  # fmt: skip
+        (d / "manifold.json").write_text(text)
+        rc, out, err = cli(capsys, "query", str(d), "--t", "0.5")
+        assert needle in assert_one_line_error(rc, out, err), (text, err)
+
+
+def test_query_refuses_a_manifold_json_that_is_not_the_runs(capsys, tmp_path):
+    pmga, ws = tmp_path / "pmga", tmp_path / "ws"
+    assert cli(capsys, "run", "lqg2", "pmga", "--out", str(pmga))[0] == 0
+    assert cli(capsys, "run", "lqg2", "ws", "--out", str(ws))[0] == 0
+    shutil.copy(pmga / "manifold.json", ws / "manifold.json")  # by hand, after the run
+    rc, out, err = cli(capsys, "query", str(ws), "--t", "0.5")
+    assert "does not belong to the run" in assert_one_line_error(rc, out, err)
+
+
+def test_ctrl_c_prints_one_line_and_exits_130(capsys, tmp_path, monkeypatch):
+    import mopg.experiments.runner as runner
+
+    def interrupted(config):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "run_config", interrupted)
+    rc, out, err = cli(capsys, "run", "lqg2", "ws", "--out", "o")
+    assert rc == 130 and out == "" and err == "mopg: interrupted\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_reproduce_progress_lines_and_quiet(capsys, tmp_path):
+    argv = ["reproduce", "table1", "--only", "RA ex. 2", "PFA ex. 2", "--workers", "1"]
+    rc, out, err = cli(capsys, *argv, "--out", "r")
+    assert rc == 0 and "| RA ex. 2-obj |" in out
+    assert [line.split(":")[0] for line in err.splitlines()] == [
+        "  done lqg2 ra exact seed 0", "  done lqg2 pfa exact seed 0"]  # fmt: skip
+    rc, out, err = cli(capsys, *argv, "--out", "r")  # now cached
+    assert rc == 0 and err == "  2 of 2 runs already in the cache\n"
+    rc, out, err = cli(capsys, *argv, "--out", "r", "--quiet")
+    assert rc == 0 and err == "" and "| PFA ex. 2-obj |" in out
 
 
 def test_error_during_run_writes_nothing(capsys, tmp_path):
@@ -345,7 +443,11 @@ def test_run_lqg2_ws_writes_result_and_front(capsys, tmp_path):
     rc, out, err = cli(capsys, "run", "lqg2", "ws", "--out", str(out_dir))
     assert rc == 0 and err == ""
     assert len(out.splitlines()) == 1 and str(out_dir) in out
-    assert sorted(p.name for p in out_dir.iterdir()) == ["front.csv", "result.json"]
+    assert sorted(p.name for p in out_dir.iterdir()) == [
+        "MANIFEST.json",
+        "front.csv",
+        "result.json",
+    ]
 
     res = read_result(out_dir / "result.json")
     assert RESULT_KEYS <= set(res)

@@ -11,32 +11,37 @@ from mopg.algorithms.radial import radial
 from mopg.domains.lqg import LQG
 from mopg.experiments.configs import default_config
 from mopg.experiments.runner import run_config
-from mopg.oracles import SampledOracle, lqg_policy
+from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
 from mopg.simplex import simplex_grid
 
-# Table I, exact setting: (loss bound, paper iterations, paper solutions)
-TABLE_I = {("ra", 2): (1.9888e-4, 2081, 101), ("pfa", 2): (5.6975e-5, 288, 161),
-           ("ra", 3): (1.6921e-4, 3840, 989), ("pfa", 3): (4.0863e-4, 2317, 943)}  # fmt: skip
+# Table I, exact setting, natural steps: (loss bound, iteration bound or None, paper solutions).
+# The bounds are the reference toolbox's natural RA on this machine (1.11e-5 in 245 iterations on
+# lqg2, 2.45e-5 on lqg3) and the vanilla PFA figures they improve on; all beat the paper's.
+TABLE_I = {("ra", 2): (1.11e-5, 500, 101), ("pfa", 2): (1.99e-5, None, 161),
+           ("ra", 3): (2.45e-5, None, 989), ("pfa", 3): (2.39e-4, None, 943)}  # fmt: skip
 
 
 @pytest.mark.parametrize(("algorithm", "q"), list(TABLE_I))
 def test_exact_table_one(algorithm: str, q: int) -> None:
     out = run_config(default_config(f"lqg{q}", algorithm, "exact"))
-    bound, _, paper_solutions = TABLE_I[(algorithm, q)]
+    bound, max_iterations, paper_solutions = TABLE_I[(algorithm, q)]
     s = out.summary
-    assert s["loss"] <= bound, f"{algorithm} lqg{q}: loss {s['loss']:.4e} > paper {bound:.4e}"
+    assert s["loss"] <= bound, f"{algorithm} lqg{q}: loss {s['loss']:.4e} > {bound:.4e}"
+    if max_iterations is not None:
+        assert s["iterations"] <= max_iterations
     if algorithm == "ra":
         assert s["solutions"] >= 0.95 * paper_solutions
     else:
         assert s["solutions"] >= 100
     assert s["samples"] == 0 and s["iterations"] > 0
-    # every returned point is (numerically) Pareto-stationary: the exact oracle says so
-    dom = LQG(q)
-    DJ = dom.exact(out.result.theta, "full", order=1)[1]
-    from mopg.directions import pareto_direction
+    # every returned point is (numerically) Pareto-stationary in the metric of its steps
+    from mopg.directions import gradient_frame, pareto_direction
 
-    norms = np.linalg.norm(pareto_direction(DJ)[0], axis=-1)
     cfg = out.config["algorithm"]
+    est = ExactLQGOracle(LQG(q), "full", fisher=True)(out.result.theta)
+    natural = cfg["gradient"] == "natural"
+    H = gradient_frame(est.DJ, est.F, natural=natural, reg=cfg["fisher_reg"], unit=False)[1]
+    norms = np.linalg.norm(pareto_direction(H)[0], axis=-1)
     tol = cfg["tol"] if algorithm == "ra" else cfg["tol_corr"]
     assert np.quantile(norms, 0.95) < tol * 1.01
 

@@ -4,9 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from mopg.experiments.configs import apply_sets, default_config
 from mopg.experiments.runner import run_config
-from mopg.experiments.tables import TABLES, config_key, format_table, reproduce, run_many
+from mopg.experiments.tables import (
+    TABLES,
+    Progress,
+    config_key,
+    format_table,
+    reproduce,
+    run_many,
+)
 
 KEYS = ("loss", "iterations", "solutions", "samples", "hypervolume")
 
@@ -53,3 +62,95 @@ def test_format_table_mean_and_std() -> None:
             for x in (1.0, 3.0)]  # fmt: skip
     line = format_table([cell], [runs]).splitlines()[-1]
     assert "2.0000e+00 ± 1.41e+00" in line and "20.0 ± 14.1" in line
+
+
+def test_duplicate_configs_run_once_and_progress_counts(tmp_path: Path) -> None:
+    configs = small_configs()
+    seen: list[int] = []
+
+    class Seen:
+        cached = -1
+
+        def start(self, total: int, cached: int) -> None:
+            assert total == 3
+            self.cached = cached
+
+        def __call__(self, summary: dict) -> None:
+            seen.append(summary["seed"])
+
+    progress = Seen()
+    out = run_many([*configs, configs[0]], cache_dir=tmp_path, workers=1, progress=progress)
+    assert progress.cached == 0 and seen == [0, 1, 2]
+    assert out[3] == out[0]
+    again = Seen()
+    run_many(configs, cache_dir=tmp_path, workers=1, progress=again)
+    assert again.cached == 3 and seen == [0, 1, 2]
+
+
+def test_progress_bar_and_plain_lines() -> None:
+    import io
+
+    summary = {"domain": "lqg2", "algorithm": "ra", "setting": "sampled", "seed": 1,
+               "loss": 1e-4, "wall_seconds": 2.0}  # fmt: skip
+    stream = io.StringIO()
+    bar = Progress(bar=True, stream=stream, desc="table1")
+    bar.start(4, 1)
+    bar(summary)
+    bar.close()
+    text = stream.getvalue()
+    assert "table1" in text and "2/4" in text and "run" in text  # done / total, with a rate
+    stream = io.StringIO()
+    plain = Progress(stream=stream)  # not a terminal: one plain line per run
+    plain.start(4, 1)
+    plain(summary)
+    assert stream.getvalue().splitlines() == [
+        "  1 of 4 runs already in the cache",
+        "  done lqg2 ra sampled seed 1: loss 1.0000e-04, 2.0 s",
+    ]
+    stream = io.StringIO()
+    quiet = Progress(quiet=True, stream=stream)
+    quiet.start(4, 1)
+    quiet(summary)
+    assert stream.getvalue() == ""
+
+
+@pytest.mark.ray
+def test_ray_two_node_cluster_gives_the_local_numbers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A two-node Ray cluster on 127.0.0.1 (``ray.cluster_utils.Cluster``, one CPU per node),
+    joined by address; the driver writes the cache from the files the tasks return."""
+    ray = pytest.importorskip("ray")
+    from ray._private import ray_constants
+    from ray.cluster_utils import Cluster
+
+    # keep every node on the loopback address: Ray otherwise replaces 127.0.0.1 by the host's
+    # outward address, which the nodes started on 127.0.0.1 do not listen on
+    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", False)
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    configs = small_configs()
+    local = run_many(configs, cache_dir=tmp_path / "local", workers=1)
+    cluster = Cluster(
+        initialize_head=True,
+        head_node_args={"num_cpus": 1, "node_ip_address": "127.0.0.1", "include_dashboard": False},
+    )
+    try:
+        cluster.add_node(num_cpus=1, node_ip_address="127.0.0.1")
+        cluster.wait_for_nodes()
+        finished: list[int] = []
+        remote = run_many(configs, cache_dir=tmp_path / "ray", backend="ray",
+                          address=cluster.address, progress=lambda s: finished.append(s["seed"]))  # fmt: skip
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    assert sorted(finished) == [0, 1, 2]
+    for a, b in zip(local, remote, strict=True):
+        assert {k: v for k, v in a.items() if k != "wall_seconds"} == {
+            k: v for k, v in b.items() if k != "wall_seconds"
+        }
+    for c in configs:  # the fronts, bit for bit
+        key = config_key(c)
+        assert (tmp_path / "ray" / key / "front.csv").read_bytes() == (
+            tmp_path / "local" / key / "front.csv"
+        ).read_bytes()

@@ -10,7 +10,9 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
@@ -82,6 +84,13 @@ def _positive_int(name: str):
 _seed = _int_at_least("seed", 0)
 
 
+def _directory(text: str) -> str:
+    """An argparse type: a non-empty output directory (``--out ""`` is an error, not the default)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("--out must name a directory, got ''")
+    return text
+
+
 def _parse_domain_sets(sets: Sequence[str]) -> dict[str, Any]:
     """``KEY=VALUE`` domain options; VALUE is read as JSON, else kept as a string."""
     options: dict[str, Any] = {}
@@ -147,8 +156,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--setting", help="exact or sampled (default: the algorithm's first)")
     run.add_argument("--seed", type=_seed, default=None, help="random seed (default 0)")
     run.add_argument(
-        "--out", metavar="DIR", help="output directory (default runs/DOMAIN-ALGO-SETTING-sSEED)"
-    )
+        "--out", metavar="DIR", type=_directory,
+        help="output directory, written whole: a previous run there is replaced "
+        "(default runs/DOMAIN-ALGO-SETTING-sSEED)",
+    )  # fmt: skip
     _add_sets(run, "override a config value (see --show-config); repeatable")
     run.add_argument("--config", metavar="FILE", help="JSON or TOML file with config overrides")
     run.add_argument(
@@ -167,43 +178,68 @@ def build_parser() -> argparse.ArgumentParser:
                      "repeatable")  # fmt: skip
     qry.add_argument("--episodes", type=_positive_int("--episodes"), default=10_000,
                      help="evaluation episodes on sampled domains (default 10000)")  # fmt: skip
+    from mopg.plotting import add_plot_parser
+
+    add_plot_parser(sub)
     rep = sub.add_parser(
         "reproduce",
-        help="reproduce a table of the paper (mean ± std over seeds beside the paper's values)",
+        help="reproduce a table of the paper (mean ± std over seeds beside the paper's values) "
+        "or its figures",
         description="Run every cell of a paper table (each seed a separate, cached run under "
         "DIR/cache, so an interrupted reproduction resumes) and print it as markdown; also "
-        "written to DIR/TABLE.md and DIR/TABLE.json.",
+        "written to DIR/TABLE.md and DIR/TABLE.json. 'figures' draws Figures 6-8 of the paper "
+        "into DIR/figures/ (fig6a.png ... fig8.png), reusing the tables' cached runs.",
     )
-    rep.add_argument("table", metavar="TABLE", help="table1 (LQG) or table2 (reservoir)")
-    rep.add_argument("--workers", type=_positive_int("--workers"), default=os.cpu_count() or 1,
-                     help="parallel runs (default: the number of CPUs)")  # fmt: skip
+    rep.add_argument("table", metavar="TABLE",
+                     help="table1 (LQG), table2 (reservoir) or figures (Figs. 6-8)")  # fmt: skip
+    rep.add_argument("--workers", type=_positive_int("--workers"), default=None,
+                     help="parallel runs (default: the number of CPUs; with Ray, the cluster's)")  # fmt: skip
     rep.add_argument("--seeds", type=_positive_int("--seeds"),
                      help="seeds per sampled cell (default: the paper's 10)")  # fmt: skip
-    rep.add_argument("--out", metavar="DIR", default="runs", help="output directory (default runs)")
+    rep.add_argument("--out", metavar="DIR", type=_directory, default="runs",
+                     help="output directory (default runs)")  # fmt: skip
     rep.add_argument("--only", nargs="+", default=[], metavar="TEXT",
                      help="only the cells whose label contains TEXT (e.g. 'RA ex.')")  # fmt: skip
     rep.add_argument("--backend", choices=("local", "ray"), default="local",
                      help="local processes (default) or Ray; the numbers do not depend on it")  # fmt: skip
+    rep.add_argument("--address", metavar="ADDR",
+                     help="with --backend ray: join the running Ray cluster at ADDR (host:port, "
+                     "or auto; default $RAY_ADDRESS, else a private local Ray)")  # fmt: skip
+    rep.add_argument("--quiet", action="store_true",
+                     help="no progress (default: a bar on a terminal, else a line per run)")  # fmt: skip
     return parser
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from mopg.experiments.tables import reproduce
+    if args.table == "figures":  # same call as a table: one seed per run, images, cached runs
+        from mopg.experiments.figures import reproduce_figures as reproduce
+    else:
+        from mopg.experiments.tables import reproduce
 
-    def progress(summary: dict[str, Any]) -> None:
-        loss = "n/a" if summary["loss"] is None else f"{summary['loss']:.4e}"
-        print(
-            f"  done {summary['domain']} {summary['algorithm']} {summary['setting']} "
-            f"seed {summary['seed']}: loss {loss}, {summary['wall_seconds']:.1f} s",
-            file=sys.stderr,
-        )
+    from mopg.experiments.tables import Progress
 
-    print(
-        reproduce(
+    if args.address and args.backend != "ray":
+        raise CLIError("--address applies to --backend ray only")
+    extra: dict[str, Any] = {}
+    if args.address and args.table != "figures":
+        extra["address"] = args.address
+    progress = Progress(quiet=args.quiet, desc=args.table)
+    saved = os.environ.get("RAY_ADDRESS")
+    try:
+        if args.address and args.table == "figures":  # run_many reads it
+            os.environ["RAY_ADDRESS"] = args.address
+        text = reproduce(
             args.table, out_dir=args.out, workers=args.workers, seeds=args.seeds,
-            only=args.only, backend=args.backend, progress=progress,
-        )
-    )  # fmt: skip
+            only=args.only, backend=args.backend, progress=progress, **extra,
+        )  # fmt: skip
+    finally:
+        progress.close()
+        if args.address and args.table == "figures":
+            if saved is None:
+                os.environ.pop("RAY_ADDRESS", None)
+            else:
+                os.environ["RAY_ADDRESS"] = saved
+    print(text)
     return 0
 
 
@@ -228,6 +264,7 @@ def _cmd_query(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from mopg.domains import make_domain
+    from mopg.experiments.runner import check_estimate, check_memory, rollout_bytes
 
     theta = _parse_theta(args.theta)
     if args.exact and args.horizon is not None:
@@ -248,7 +285,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         est = oracle(theta[None], order=2 if args.grad else 0)
     else:
         out["seed"] = args.seed
-        est = oracle(theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed))
+        nbytes = rollout_bytes(1, args.episodes, n_obj=oracle.n_obj, dim=oracle.dim)
+        check_memory(nbytes, f"--episodes {args.episodes}")
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below
+            est = oracle(
+                theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed)
+            )
+        check_estimate(domain, theta, str(out.get("structure", "policy")), est)
     domain.close()
     out["J"] = est.J[0].tolist()
     if est.J_se is not None:
@@ -264,8 +307,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from mopg.experiments.configs import apply_file, apply_sets, default_config, load_config_file
-    from mopg.experiments.runner import run_config, write_run
-    from mopg.io import to_json
+    from mopg.experiments.runner import replaceable_run_directory, run_config, write_run
+    from mopg.io import check_output_directory, to_json
 
     data = load_config_file(args.config) if args.config else {}
     setting = args.setting or data.get("setting")
@@ -281,6 +324,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out_dir = args.out or os.path.join(
         "runs", f"{args.domain}-{args.algorithm}-{config['setting']}-s{config['seed']}"
     )
+    check_output_directory(out_dir, replaceable_run_directory)  # before any work
     output = run_config(config)
     path = write_run(out_dir, output)
     s = output.summary
@@ -294,10 +338,50 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: workers are stopped, finished runs stay cached."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``mopg`` console script."""
+    """Entry point of the ``mopg`` console script.
+
+    Exit status 0, 2 for bad input (one line ``mopg: error: ...``), 1 for a failure that is not
+    the input's (a worker killed, out of memory, an I/O error), 130 on Ctrl-C and 143 on SIGTERM
+    (one line; a reproduction's finished runs stay cached, so rerunning it resumes).
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _dispatch(parser, argv)
+    except KeyboardInterrupt as exc:
+        if os.environ.get("MOPG_DEBUG"):
+            raise
+        text = " ".join(str(exc).split())
+        print(f"mopg: {text or 'interrupted'}", file=sys.stderr)
+        return 143 if isinstance(exc, _Terminated) or _terminated(exc) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _terminated(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised while handling a SIGTERM (:class:`_Terminated`)."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, _Terminated):
+            return True
+        seen = seen.__context__
+    return False
+
+
+def _dispatch(parser: argparse.ArgumentParser, argv: list[str]) -> int:
     try:
         args = parser.parse_args(_join_value_options(argv))
         if args.command == "evaluate":
@@ -306,6 +390,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_reproduce(args)
         if args.command == "query":
             return _cmd_query(args)
+        if args.command == "plot":
+            from mopg.plotting import cmd_plot
+
+            return cmd_plot(args)
         return _cmd_run(args)
     except BrokenPipeError:  # e.g. `mopg run ... --show-config | head`
         sys.stdout = open(os.devnull, "w")
@@ -316,6 +404,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = " ".join(str(exc).split())
         print(f"mopg: error: {msg}", file=sys.stderr)
         return 2
+    except (MemoryError, RuntimeError, OSError) as exc:  # not the input's fault: exit 1
+        if os.environ.get("MOPG_DEBUG"):
+            raise
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        kind = "out of memory: " if isinstance(exc, MemoryError) else ""
+        print(f"mopg: error: {kind}{msg}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

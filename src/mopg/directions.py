@@ -18,6 +18,7 @@ Pareto-stationary points and otherwise improves every objective. Solvers, all ba
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -137,3 +138,84 @@ def pareto_direction(
     lam = min_norm_weights(DJ, normalize=normalize, solver=solver)
     g = unit_gradients(DJ) if normalize else DJ
     return np.einsum("pi,pid->pd", lam, g), lam
+
+
+@dataclass(frozen=True)
+class Metric:
+    """The geometry of a step (docs/methods.md §5): Euclidean (``chol is None``, vanilla
+    gradients) or the Fisher metric ``F = L Lᵀ`` (natural gradients).
+
+    :meth:`whiten` maps gradients to coordinates ``h = L⁻¹ g`` in which the metric is Euclidean:
+    ``h_iᵀ h_j = g_iᵀ F⁻¹ g_j``, so the min-norm Pareto direction, norms and unit gradients are
+    computed there; :meth:`ascent` maps a whitened direction back to the parameter step
+    direction ``L⁻ᵀ h`` (``F⁻¹ g`` for ``h = L⁻¹ g``).
+    """
+
+    chol: np.ndarray | None = None
+
+    def whiten(self, DJ: np.ndarray) -> np.ndarray:
+        """``h[P, ..., d] = L⁻¹ g`` for gradients ``DJ[P, ..., d]`` (identity when Euclidean)."""
+        if self.chol is None:
+            return DJ
+        shape = DJ.shape
+        flat = DJ.reshape(shape[0], -1, shape[-1]).transpose(0, 2, 1)  # (P, d, m)
+        h = np.linalg.solve(self.chol, flat)  # L is lower triangular; solve is exact here
+        return h.transpose(0, 2, 1).reshape(shape)
+
+    def ascent(self, h: np.ndarray) -> np.ndarray:
+        """The parameter direction ``L⁻ᵀ h[P, d]`` of a whitened direction."""
+        if self.chol is None:
+            return h
+        return np.linalg.solve(self.chol.transpose(0, 2, 1), h[..., None])[..., 0]
+
+
+def fisher_metric(F: np.ndarray | None, reg: float) -> Metric:
+    """The Fisher metric of ``F[P, d, d]`` regularised as ``F + reg · (tr F / d) · I`` (a
+    Tikhonov term relative to the mean eigenvalue, so it is scale-free); ``None`` is an error."""
+    if F is None:
+        raise ValueError(
+            "natural gradients need the Fisher information, which this oracle does not give"
+        )
+    d = F.shape[-1]
+    scale = np.trace(F, axis1=-2, axis2=-1)[:, None, None] / d
+    Fr = 0.5 * (F + F.transpose(0, 2, 1)) + reg * scale * np.eye(d)
+    try:
+        return Metric(np.linalg.cholesky(Fr))
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            "the Fisher information is singular; raise fisher_reg (e.g. 1e-6 or more)"
+        ) from None
+
+
+def gradient_frame(
+    DJ: np.ndarray, F: np.ndarray | None, *, natural: bool, reg: float, unit: bool
+) -> tuple[Metric, np.ndarray, np.ndarray]:
+    """The gradients ``DJ[P, q, d]`` in the metric of the step: ``(metric, H, norms)`` with
+    ``H = L⁻¹ g`` (natural; ``g`` itself when vanilla), scaled to unit length when ``unit``
+    (``norms[P, q, 1]`` the divisors, ones otherwise). RA and PFA take the min-norm Pareto
+    direction, its norm and their steps on ``H`` (docs/methods.md §5)."""
+    metric = fisher_metric(F, reg) if natural else Metric()
+    H = metric.whiten(DJ)
+    if not unit:
+        return metric, H, np.ones((*H.shape[:-1], 1))
+    norms = np.linalg.norm(H, axis=-1, keepdims=True)
+    return metric, unit_gradients(H), np.where(norms > 0, norms, 1.0)
+
+
+def direction_se(
+    episodes: np.ndarray, metric: Metric, lam: np.ndarray, norms: np.ndarray
+) -> np.ndarray:
+    """Standard error ``se[P]`` of the direction ``Σ_i λ_i h_i`` from the per-episode gradient
+    terms ``episodes[P, N, q, d]`` (``λ`` held fixed, each ``h_i`` linear in the episodes):
+    ``se² = Σ_k Var_n(d_nk) / N``, the expected squared norm of the estimate's noise."""
+    N = episodes.shape[1]
+    xh = metric.whiten(episodes) / norms[:, None]
+    d_n = np.einsum("pi,pnid->pnd", lam, xh)
+    return np.sqrt(d_n.var(axis=1, ddof=1).sum(-1) / N)
+
+
+def gradient_se(episodes: np.ndarray, metric: Metric) -> np.ndarray:
+    """Standard errors ``se[P, q]`` of each objective's gradient, in the metric (as
+    :func:`direction_se` with ``λ = e_i``)."""
+    N = episodes.shape[1]
+    return np.sqrt(metric.whiten(episodes).var(axis=1, ddof=1).sum(-1) / N)

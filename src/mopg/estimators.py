@@ -28,7 +28,8 @@ class Batch:
     ``returns[P,N,q]``, ``score_sum[P,N,d]`` (``G_n``); optional ``step_rewards[P,N,H,q]``
     (``ω_t r_t``) and ``cum_score[P,N,H,d]`` (``C_{n,t}``) for G(PO)MDP; optional
     ``hess_sum[P,N,d,d]`` (``Σ_t ∇²log π``) for the Hessian estimator; optional
-    ``gpomdp_grad[P,q,d]``, the G(PO)MDP estimate accumulated during the rollout.
+    ``gpomdp_grad[P,q,d]``, the G(PO)MDP estimate accumulated during the rollout, and optional
+    ``gpomdp_episodes[P,N,q,d]``, its per-episode terms (their mean over ``N`` is the estimate).
     """
 
     returns: np.ndarray
@@ -37,6 +38,7 @@ class Batch:
     cum_score: np.ndarray | None = None
     hess_sum: np.ndarray | None = None
     gpomdp_grad: np.ndarray | None = None
+    gpomdp_episodes: np.ndarray | None = None
 
     @property
     def episodes(self) -> int:
@@ -62,6 +64,7 @@ def rollout(
     hessian: bool = False,
     scores: bool = True,
     gpomdp: bool = False,
+    contributions: bool = False,
 ) -> Batch:
     """Simulate ``episodes`` episodes of ``horizon`` steps for each row of ``theta[P, d]``.
 
@@ -72,7 +75,8 @@ def rollout(
     ``per_step`` stores ``ω_t r_t`` and ``C_t`` for every step (memory ``P·N·H·(q + d)``);
     ``gpomdp`` instead accumulates the G(PO)MDP estimate online, step by step, from the four sums
     over episodes it needs (``Σ_n C r``, ``Σ_n C² r``, ``Σ_n C²``, ``Σ_n C``) — the same number as
-    :func:`gpomdp` on a ``per_step`` batch, in memory ``P·N·(q + d)``.
+    :func:`gpomdp` on a ``per_step`` batch, in memory ``P·N·(q + d)``; with ``contributions``
+    it also keeps each episode's term ``Σ_t C_nt (ω_t r_nt − b_t)`` (memory ``P·N·q·d``).
     """
     theta = policy.check_theta(theta)
     P, N, H = theta.shape[0], int(episodes), int(horizon)
@@ -91,6 +95,7 @@ def rollout(
     C = np.empty((P, N, H, d)) if per_step else None
     Hs = np.zeros((P, N, d, d)) if hessian else None
     g_online = np.zeros((P, q, d)) if gpomdp else None
+    g_episodes = np.zeros((P, N, q, d)) if gpomdp and contributions else None
     alive: np.ndarray | None = None  # (P, N, 1) mask, only for domains that end episodes early
     vt = policy.variance_terms(theta)  # constant over the rollout
     for t in range(H):
@@ -124,13 +129,16 @@ def rollout(
             G2 = Gc * Gc
             b = _safe_ratio(np.einsum("pnk,pni->pik", G2, r), G2.sum(1)[:, None, :])
             g_online += np.einsum("pnk,pni->pik", Gc, r) - Gc.sum(1)[:, None, :] * b
+            if g_episodes is not None:
+                g_episodes += Gc[:, :, None, :] * (r[:, :, :, None] - b[:, None, :, :])
         s = s_next.reshape(s.shape)
     if gpomdp:
         g_online /= N
     G = np.ascontiguousarray(G)
     return Batch(
-        returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs, gpomdp_grad=g_online
-    )
+        returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs, gpomdp_grad=g_online,
+        gpomdp_episodes=g_episodes,
+    )  # fmt: skip
 
 
 def _safe_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
@@ -167,6 +175,37 @@ def gpomdp(batch: Batch) -> np.ndarray:
     b = _safe_ratio(np.einsum("pnhk,pnhi->phik", C2, rw), C2.sum(1)[:, :, None, :])
     N = batch.episodes
     return (np.einsum("pnhk,pnhi->pik", C, rw) - np.einsum("phk,phik->pik", C.sum(1), b)) / N
+
+
+def fisher(batch: Batch) -> np.ndarray:
+    """Estimated Fisher information ``F̂[P, d, d] = Cov(G)`` of the trajectory score (the matrix
+    eNAC inverts; ``E[G] = 0`` so it estimates ``E[G Gᵀ]``)."""
+    G = batch.score_sum
+    Gc = G - G.mean(1, keepdims=True)
+    return np.einsum("pnk,pnl->pkl", Gc, Gc) / batch.episodes
+
+
+def episode_terms(batch: Batch, estimator: str) -> np.ndarray:
+    """Per-episode terms ``x[P, N, q, d]`` of the gradient estimate (their mean over ``N`` is it):
+    G(PO)MDP from the rollout, REINFORCE ``G_n (R_n − b)``, and for eNAC the terms
+    ``(G_n − Ḡ)(R_n − R̄)`` of the matching vanilla gradient ``F̂ w``. Standard errors of any
+    linear function of the gradients follow from their covariance over ``N``."""
+    G, R = batch.score_sum, batch.returns
+    if estimator == "gpomdp":
+        if batch.gpomdp_episodes is None:
+            raise ValueError("per-episode G(PO)MDP terms need a rollout with contributions=True")
+        return batch.gpomdp_episodes
+    if estimator == "reinforce":
+        G2 = G * G
+        b = _safe_ratio(np.einsum("pnk,pni->pik", G2, R), G2.sum(1)[:, None, :])
+        return G[:, :, None, :] * (R[:, :, :, None] - b[:, None])
+    if estimator == "enac":
+        Gc = G - G.mean(1, keepdims=True)
+        Rc = R - R.mean(1, keepdims=True)
+        return Gc[:, :, None, :] * Rc[:, :, :, None]
+    raise ValueError(
+        f"unknown gradient estimator {estimator!r}; expected one of {', '.join(GRADIENT_ESTIMATORS)}"
+    )
 
 
 def enac(batch: Batch) -> tuple[np.ndarray, np.ndarray]:

@@ -5,11 +5,16 @@ indicator and the run's full config) beside ``result.json`` and ``front.csv``. `
 rebuilds the manifold and the run's domain, so ``front.theta(t)`` gives ``φ_ρ(t)`` exactly and
 ``front.J(t)`` the returns of those policies — the exact closed form on the LQG (the same numbers
 the run wrote), the evaluation protocol of docs/methods.md §2 by simulation on the reservoir.
+
+``manifold.json`` also keeps ``rho_history``, the ``ρ`` after each accepted update (entry ``j``
+after ``j`` updates, ``ρ0`` first, the final ``ρ`` last), so the front of any iteration can be
+redrawn without rerunning: ``load_front(DIR, iteration=j)``, or :func:`load_rho_history`.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from mopg.experiments.configs import build_domain, typed
+from mopg.io import MANIFEST_FILE, check_manifest
 
 MANIFOLD_FILE = "manifold.json"
 
@@ -64,21 +70,37 @@ class ContinuousFront:
         return self.domain.evaluate(self.theta(t), cfg, seed=seed, structure=self.structure)
 
 
-def manifold_record(result_extra: dict[str, Any], config: dict[str, Any]) -> dict[str, Any]:
-    """The JSON record written as ``manifold.json`` for a run whose result has a manifold."""
-    return {
+def rho_history(history: Sequence[Mapping[str, Any]]) -> list[list[float]]:
+    """The ``ρ`` of every entry of a PMGA ``Result.history`` that has one: ``ρ`` after ``j``
+    accepted updates at index ``j`` (``ρ0`` first), the final ``ρ`` last."""
+    return [np.asarray(h["rho"], dtype=float).tolist() for h in history if "rho" in h]
+
+
+def manifold_record(
+    result_extra: dict[str, Any],
+    config: dict[str, Any],
+    history: Sequence[Mapping[str, Any]] = (),
+) -> dict[str, Any]:
+    """The JSON record written as ``manifold.json`` for a run whose result has a manifold.
+
+    ``rho_history`` comes from ``result_extra["rho_history"]`` when present, else from the
+    result's ``history`` (see :func:`rho_history`); it is left out when neither has one.
+    """
+    record = {
         "manifold": result_extra["manifold"],
         "rho": np.asarray(result_extra["rho"], dtype=float).tolist(),
         "indicator": result_extra.get("indicator"),
         "structure": result_extra.get("structure"),
         "config": config,
     }
+    rhos = result_extra.get("rho_history")
+    rhos = rho_history(history) if rhos is None else np.asarray(rhos, dtype=float).tolist()
+    if rhos:
+        record["rho_history"] = rhos
+    return record
 
 
-def load_front(run_dir: str | Path) -> ContinuousFront:
-    """Reload the continuous front of a PMGA run directory written by ``mopg run ... pmga``."""
-    from mopg.manifolds import manifold_from_description
-
+def _read_record(run_dir: str | Path) -> dict[str, Any]:
     path = Path(run_dir) / MANIFOLD_FILE
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
@@ -88,10 +110,65 @@ def load_front(run_dir: str | Path) -> ContinuousFront:
         ) from None
     except (OSError, json.JSONDecodeError) as exc:
         raise ValueError(f"cannot read {str(path)!r}: {exc}") from None
+    missing = [
+        k for k in ("manifold", "rho", "config") if not isinstance(record, dict) or k not in record
+    ]
+    if (
+        missing
+        or not isinstance(record["config"], dict)
+        or not isinstance(record["manifold"], dict)
+    ):
+        what = f"has no {missing[0]!r}" if missing else "has a malformed 'config' or 'manifold'"
+        raise ValueError(
+            f"{str(path)!r} is not a PMGA manifold record (it {what}); it is written by "
+            "'mopg run DOMAIN pmga --out DIR'"
+        )
+    if (Path(run_dir) / MANIFEST_FILE).exists():  # written whole: manifold.json must be its own
+        why = check_manifest(run_dir, required=[MANIFOLD_FILE])
+        if why:
+            raise ValueError(
+                f"{str(path)!r} does not belong to the run in {str(run_dir)!r} ({why})"
+            )
+    return record
+
+
+def load_rho_history(run_dir: str | Path) -> np.ndarray:
+    """``ρ`` after each accepted update of a saved PMGA run, shape ``(updates + 1, k)``: row
+    ``j`` after ``j`` updates, row 0 ``ρ0``, the last row the final ``ρ``."""
+    record = _read_record(run_dir)
+    rhos = record.get("rho_history")
+    if not rhos:
+        raise ValueError(
+            f"{str(Path(run_dir) / MANIFOLD_FILE)!r} keeps no rho_history (written by an older "
+            "mopg); rerun the PMGA run to redraw its iterations"
+        )
+    return np.asarray(rhos, dtype=float).reshape(len(rhos), -1)
+
+
+def load_front(run_dir: str | Path, iteration: int | None = None) -> ContinuousFront:
+    """Reload the continuous front of a PMGA run directory written by ``mopg run ... pmga``.
+
+    ``iteration=j`` gives the front after ``j`` accepted updates (``0``: ``ρ0``; negative
+    counts from the end, ``-1`` the final front) from the saved ``rho_history``.
+    """
+    from mopg.manifolds import manifold_from_description
+
+    record = _read_record(run_dir)
+    rho = np.asarray(record["rho"], dtype=float)
+    if iteration is not None:
+        rhos = load_rho_history(run_dir)
+        if not -len(rhos) <= iteration < len(rhos):
+            raise ValueError(
+                f"iteration {iteration} is out of range: {str(run_dir)!r} has iterations 0 to "
+                f"{len(rhos) - 1}"
+            )
+        rho = rhos[iteration]
     config = record["config"]
-    domain = build_domain(config)
-    manifold = manifold_from_description(record["manifold"])
-    structure = str(record.get("structure") or domain.manifold(typed(config, domain)[1])[1])
-    return ContinuousFront(
-        manifold, np.asarray(record["rho"], dtype=float), domain, config, structure
-    )
+    try:
+        domain = build_domain(config)
+        manifold = manifold_from_description(record["manifold"])
+        structure = str(record.get("structure") or domain.manifold(typed(config, domain)[1])[1])
+    except (KeyError, TypeError, IndexError, AttributeError) as exc:
+        path = Path(run_dir) / MANIFOLD_FILE
+        raise ValueError(f"{str(path)!r} is not a valid PMGA manifold record ({exc!r})") from None
+    return ContinuousFront(manifold, rho, domain, config, structure)

@@ -7,26 +7,43 @@ second copy of an algorithm.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 
 from mopg.domains.lqg import LQG, Structure
-from mopg.estimators import GRADIENT_ESTIMATORS, Domain, gradient, hessian, rollout
+from mopg.estimators import (
+    GRADIENT_ESTIMATORS,
+    Domain,
+    episode_terms,
+    fisher,
+    gradient,
+    hessian,
+    rollout,
+)
 from mopg.policies import LinearGaussianPolicy
 
 
 @dataclass(frozen=True)
 class Estimate:
     """Returns ``J[P,q]``, Jacobian ``DJ[P,q,d]`` (order ≥ 1), Hessians ``HJ[P,q,d,d]`` (order 2),
-    the environment steps used (``samples``, 0 for exact) and standard errors of ``J`` (sampled)."""
+    the environment steps used (``samples``, 0 for exact) and standard errors of ``J`` (sampled).
+
+    Optional, when the oracle was built to give them: ``F[P,d,d]`` the Fisher information of the
+    policy (exact or estimated; natural gradients ``F⁻¹ DJ``, docs/methods.md §4) and
+    ``DJ_episodes[P,N,q,d]`` the per-episode contributions whose mean over ``N`` is ``DJ`` (for
+    standard errors of any linear function of the gradients).
+    """
 
     J: np.ndarray
     DJ: np.ndarray | None = None
     HJ: np.ndarray | None = None
     samples: int = 0
     J_se: np.ndarray | None = None
+    F: np.ndarray | None = None
+    DJ_episodes: np.ndarray | None = None
 
 
 class Oracle(Protocol):
@@ -74,6 +91,12 @@ class ExactLQGOracle:
 
     domain: LQG
     structure: Structure = "diagonal"
+    #: return the Fisher information with the gradients (``Estimate.F``) ...
+    fisher: bool = False
+    #: ... of the policy under the discounted state distribution (``LQG.discounted_fisher``, the
+    #: natural gradient of the infinite-horizon J) or of an ``H``-step trajectory (``LQG.fisher``,
+    #: what eNAC estimates)
+    fisher_kind: Literal["discounted", "trajectory"] = "discounted"
 
     @property
     def n_obj(self) -> int:
@@ -83,12 +106,23 @@ class ExactLQGOracle:
     def dim(self) -> int:
         return self.domain.q if self.structure == "diagonal" else self.domain.q**2
 
+    def replace(self, **changes: object) -> ExactLQGOracle:
+        """A copy with some options changed (e.g. ``fisher=True``)."""
+        return dataclasses.replace(self, **changes)
+
     def __call__(
         self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
     ) -> Estimate:
         del rng
-        J, DJ, HJ = self.domain.exact(np.atleast_2d(theta), self.structure, order=order)
-        return Estimate(J=J, DJ=DJ, HJ=HJ, samples=0)
+        theta = np.atleast_2d(theta)
+        J, DJ, HJ = self.domain.exact(theta, self.structure, order=order)
+        F = None
+        if order >= 1 and self.fisher:
+            if self.fisher_kind == "discounted":
+                F = self.domain.discounted_fisher(theta, self.structure)
+            else:
+                F = self.domain.fisher(theta, self.structure)
+        return Estimate(J=J, DJ=DJ, HJ=HJ, samples=0, F=F)
 
 
 @dataclass(frozen=True)
@@ -100,6 +134,11 @@ class SampledOracle:
     episodes: int
     horizon: int
     estimator: str = "gpomdp"
+    #: also estimate the Fisher ``F̂ = Cov(G)`` (``Estimate.F``); ``DJ`` is then the vanilla
+    #: gradient for every estimator (eNAC: ``F̂ w``, so that ``F̂⁻¹ DJ`` is eNAC's ``w``)
+    fisher: bool = False
+    #: also keep the per-episode gradient terms (``Estimate.DJ_episodes``)
+    contributions: bool = False
 
     def __post_init__(self) -> None:
         if self.estimator not in GRADIENT_ESTIMATORS:
@@ -120,6 +159,10 @@ class SampledOracle:
     def dim(self) -> int:
         return self.policy.d
 
+    def replace(self, **changes: object) -> SampledOracle:
+        """A copy with some options changed (e.g. ``fisher=True``, ``contributions=True``)."""
+        return dataclasses.replace(self, **changes)
+
     def __call__(
         self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
     ) -> Estimate:
@@ -136,11 +179,19 @@ class SampledOracle:
             gpomdp=order >= 1 and self.estimator == "gpomdp",
             hessian=order >= 2,
             scores=order >= 1,
+            contributions=order >= 1 and self.contributions,
         )
         R = batch.returns
         J = R.mean(1)
         J_se = R.std(1, ddof=1) / np.sqrt(R.shape[1])
         DJ = gradient(batch, self.estimator) if order >= 1 else None
         HJ = hessian(batch) if order >= 2 else None
+        F = episodes = None
+        if order >= 1 and self.fisher:
+            F = fisher(batch)
+            if self.estimator == "enac":  # the vanilla gradient that matches eNAC's w
+                DJ = np.einsum("pkl,pil->pik", F, DJ)
+        if order >= 1 and self.contributions:
+            episodes = episode_terms(batch, self.estimator)
         samples = theta.shape[0] * self.episodes * self.horizon
-        return Estimate(J=J, DJ=DJ, HJ=HJ, samples=samples, J_se=J_se)
+        return Estimate(J=J, DJ=DJ, HJ=HJ, samples=samples, J_se=J_se, F=F, DJ_episodes=episodes)

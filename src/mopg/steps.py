@@ -20,7 +20,7 @@ import numpy as np
 
 from mopg.directions import unit_gradients
 
-STEP_RULES = ("fixed", "unit", "adam")
+STEP_RULES = ("fixed", "unit", "kl", "adam")
 
 
 class StepRule(Protocol):
@@ -28,7 +28,9 @@ class StepRule(Protocol):
 
     def init(self, params: np.ndarray) -> Any: ...
 
-    def update(self, g: np.ndarray, state: Any, alpha: float) -> tuple[np.ndarray, Any]: ...
+    def update(
+        self, g: np.ndarray, state: Any, alpha: float, *, norm2: np.ndarray | None = None
+    ) -> tuple[np.ndarray, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -38,7 +40,9 @@ class Fixed:
     def init(self, params: np.ndarray) -> None:
         del params
 
-    def update(self, g: np.ndarray, state: Any, alpha: float) -> tuple[np.ndarray, Any]:
+    def update(
+        self, g: np.ndarray, state: Any, alpha: float, *, norm2: np.ndarray | None = None
+    ) -> tuple[np.ndarray, Any]:
         return alpha * g, state
 
 
@@ -54,7 +58,9 @@ class Unit:
     def init(self, params: np.ndarray) -> None:
         del params
 
-    def update(self, g: np.ndarray, state: Any, alpha: float) -> tuple[np.ndarray, Any]:
+    def update(
+        self, g: np.ndarray, state: Any, alpha: float, *, norm2: np.ndarray | None = None
+    ) -> tuple[np.ndarray, Any]:
         if np.ndim(g) == 1:
             n = float(np.linalg.norm(g))
             return (alpha * g / n if n > 0 else np.zeros_like(g)), state
@@ -77,7 +83,12 @@ class Adam:
         return np.zeros_like(p), np.zeros_like(p), 0
 
     def update(
-        self, g: np.ndarray, state: tuple[np.ndarray, np.ndarray, int], alpha: float
+        self,
+        g: np.ndarray,
+        state: tuple[np.ndarray, np.ndarray, int],
+        alpha: float,
+        *,
+        norm2: np.ndarray | None = None,
     ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, int]]:
         m, v, k = state
         m_new = self.beta1 * m + (1.0 - self.beta1) * g
@@ -87,12 +98,34 @@ class Adam:
         return alpha * m_hat / (np.sqrt(v_hat) + self.eps), (m_new, v_new, k + 1)
 
 
+@dataclass(frozen=True)
+class KL:
+    """``Δ = √(ε / gᵀF⁻¹g) F⁻¹g`` with ``ε = alpha``: a step whose second-order KL divergence
+    ``½ ΔᵀFΔ`` is ``ε/2`` (Peters & Schaal 2008). ``g`` is the direction ``F⁻¹∇J`` (natural) or
+    ``∇J`` (vanilla, ``F = I``) and ``norm2`` its squared norm in the metric, ``∇JᵀF⁻¹∇J``
+    (default ``‖g‖²``). A zero direction gives a zero step."""
+
+    def init(self, params: np.ndarray) -> None:
+        del params
+
+    def update(
+        self, g: np.ndarray, state: Any, alpha: float, *, norm2: np.ndarray | None = None
+    ) -> tuple[np.ndarray, Any]:
+        n2 = np.sum(g * g, axis=-1, keepdims=True) if norm2 is None else np.asarray(norm2)
+        n2 = n2.reshape(*np.shape(g)[:-1], 1)
+        scale = np.sqrt(np.divide(alpha, n2, out=np.zeros_like(n2, dtype=float), where=n2 > 0))
+        return scale * g, state
+
+
 def step_rule(name: str, **options: Any) -> StepRule:
-    """The step rule called ``name`` (``fixed``, ``unit`` or ``adam``; ``options`` for Adam)."""
+    """The step rule called ``name`` (``fixed``, ``unit``, ``kl`` or ``adam``; ``options`` for
+    Adam)."""
     if name == "fixed":
         return Fixed()
     if name == "unit":
         return Unit()
+    if name == "kl":
+        return KL()
     if name == "adam":
         return Adam(**options)
     raise ValueError(f"unknown step rule {name!r}; expected one of {', '.join(STEP_RULES)}")

@@ -20,13 +20,60 @@ extreme is reached within the step size; optional) or after ``max_points`` point
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mopg.directions import pareto_direction
-from mopg.oracles import Oracle, Tally
+from mopg.directions import Metric, direction_se, gradient_frame, gradient_se, pareto_direction
+from mopg.directions import unit_gradients as to_unit
+from mopg.oracles import Estimate, Oracle, Tally
 from mopg.results import Result
-from mopg.steps import Fixed, Unit
+from mopg.steps import Fixed, StepRule
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """How learning measures and moves (docs/methods.md §5, §7): vanilla or natural gradients
+    (Fisher metric regularised by ``fisher_reg``), unit gradients in the phase 1 and the
+    correction, the step rule of those two moves, and the statistical tests (``stop_z``: a
+    correction stops when its direction is within ``tol_corr + stop_z`` standard errors of zero;
+    ``improve_z``: a child counts as improving unless its ``J_k`` is ``improve_z`` standard
+    errors below its parent's)."""
+
+    natural: bool = False
+    fisher_reg: float = 0.0
+    unit_gradients: bool = False
+    rule: StepRule = field(default_factory=Fixed)
+    stop_z: float = 0.0
+    improve_z: float = 0.0
+
+    def frame(
+        self, est: Estimate, *, unit: bool | None = None
+    ) -> tuple[Metric, np.ndarray, np.ndarray]:
+        u = self.unit_gradients if unit is None else unit
+        return gradient_frame(est.DJ, est.F, natural=self.natural, reg=self.fisher_reg, unit=u)
+
+
+@dataclass(frozen=True)
+class Points:
+    """Corrected points with their last estimates: ``J[n, q]``, its standard errors (zeros when
+    exact), the gradients ``H[n, q, d]`` in the metric (not unit-scaled) and the metric's
+    Cholesky factors (``None`` when vanilla)."""
+
+    theta: np.ndarray
+    J: np.ndarray
+    J_se: np.ndarray
+    H: np.ndarray
+    chol: np.ndarray | None
+    H_se: np.ndarray
+
+    def take(self, index: np.ndarray) -> Points:
+        chol = None if self.chol is None else self.chol[index]
+        return Points(
+            self.theta[index], self.J[index], self.J_se[index], self.H[index], chol,
+            self.H_se[index],
+        )  # fmt: skip
 
 
 def correct(
@@ -36,33 +83,50 @@ def correct(
     alpha_corr: float,
     tol_corr: float,
     max_corr_iter: int,
-    unit_gradients: bool,
+    geometry: Geometry,
     rng: np.random.Generator | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    tally: Tally,
+) -> Points:
     """``Γ``: follow the min-norm Pareto direction from each row of ``theta[n, d]`` to the front.
 
-    Returns ``(theta, J, DJ, iterations, samples)`` with ``J``, ``DJ`` the last estimates at the
-    returned points (reused by the caller, so no point is evaluated twice).
+    Returns the corrected points with their last estimates (reused by the caller, so no point is
+    evaluated twice); ``tally`` counts the evaluations.
     """
     theta = theta.copy()
-    n = len(theta)
-    J = np.empty((n, oracle.n_obj))
-    DJ = np.empty((n, oracle.n_obj, theta.shape[1]))
+    n, q, dim = len(theta), oracle.n_obj, theta.shape[1]
+    J, J_se, H = np.empty((n, q)), np.zeros((n, q)), np.empty((n, q, dim))
+    H_se = np.zeros((n, q))
+    chol = np.empty((n, dim, dim)) if geometry.natural else None
     active = np.ones(n, dtype=bool)
-    tally = Tally()
     for it in range(max_corr_iter + 1):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
         est = tally(oracle, theta[idx], rng)
-        J[idx], DJ[idx] = est.J, est.DJ
-        d, _ = pareto_direction(est.DJ, normalize=unit_gradients)
-        done = np.linalg.norm(d, axis=-1) < tol_corr
+        metric, Hu, norms = geometry.frame(est)
+        J[idx], H[idx] = est.J, metric.whiten(est.DJ)
+        if est.J_se is not None:
+            J_se[idx] = est.J_se
+        if chol is not None:
+            chol[idx] = metric.chol
+        if geometry.stop_z > 0 and est.DJ_episodes is not None:
+            H_se[idx] = gradient_se(est.DJ_episodes, metric)
+        d, lam = pareto_direction(Hu)
+        threshold = np.full(idx.size, tol_corr)
+        if geometry.stop_z > 0 and est.DJ_episodes is not None:
+            threshold += geometry.stop_z * direction_se(est.DJ_episodes, metric, lam, norms)
+        done = np.linalg.norm(d, axis=-1) < threshold
         if it == max_corr_iter:
             done[:] = True
-        theta[idx[~done]] += Fixed().update(d[~done], None, alpha_corr)[0]
+        move = ~done
+        if move.any():
+            sub = Metric(None if metric.chol is None else metric.chol[move])
+            delta = geometry.rule.update(
+                sub.ascent(d[move]), None, alpha_corr, norm2=(d[move] ** 2).sum(-1)
+            )[0]
+            theta[idx[move]] += delta
         active[idx[done]] = False
-    return theta, J, DJ, tally.iterations, tally.samples
+    return Points(theta, J, J_se, H, chol, H_se)
 
 
 def pareto_following(
@@ -80,6 +144,8 @@ def pareto_following(
     unit_gradients: bool = False,
     unit_step: bool = False,
     require_improvement: bool = True,
+    geometry: Geometry | None = None,
+    widen: Callable[[np.ndarray], np.ndarray] | None = None,
     rng: np.random.Generator | None = None,
 ) -> Result:
     """Run PFA from ``theta0[d]``; see the module docstring.
@@ -88,39 +154,46 @@ def pareto_following(
     the single-objective phase (sampled setting, docs/methods.md §5); ``unit_step`` makes the step of (1) a
     step of length ``alpha`` along ``∇J_k/‖∇J_k‖`` (evenly spaced points in parameter space instead
     of steps proportional to the gradient, which crowd the points where the gradient is small).
-    ``require_improvement`` ends a branch whose corrected point does not improve ``J_k`` (exact
-    setting); with noisy estimates a branch ends only by ``‖∇J_k‖ < tol_opt`` or ``max_points``.
+    ``require_improvement`` ends a branch whose corrected point does not improve ``J_k`` (by more
+    than ``geometry.improve_z`` standard errors of the difference, when estimated).
+    ``geometry`` (:class:`Geometry`; its ``unit_gradients`` is replaced by the argument) chooses
+    vanilla or natural gradients, the step rule and the statistical tests. ``widen`` maps the
+    point reached by the single-objective phase before the front is followed (the paper's
+    variance widening, IV-B: e.g. reset the policy's variance parameters).
     """
     t0 = time.perf_counter()
     q = oracle.n_obj
-    opt_rule = Unit() if unit_gradients else Fixed()
-    move_rule = Unit() if unit_step else Fixed()
-    iterations = samples = 0
+    geo = replace(geometry or Geometry(), unit_gradients=unit_gradients)
+    tally = Tally()
     # ---- phase 1: single-objective ascent on J_1
     theta = np.asarray(theta0, dtype=float).reshape(1, -1).copy()
     for _ in range(max_opt_iter):
-        est = oracle(theta, order=1, rng=rng)
-        iterations += 1
-        samples += est.samples
-        g = est.DJ[:, 0]
-        if np.linalg.norm(g) < tol_opt:
+        est = tally(oracle, theta, rng)
+        metric, Hu, _ = geo.frame(est)
+        threshold = tol_opt
+        if geo.stop_z > 0 and est.DJ_episodes is not None:
+            threshold += geo.stop_z * float(gradient_se(est.DJ_episodes, metric)[0, 0])
+        if np.linalg.norm(metric.whiten(est.DJ)[:, 0]) < threshold:
             break
-        theta = theta + opt_rule.update(g, None, alpha_opt)[0]
-    theta, J, DJ, it, sm = correct(
+        h = Hu[:, 0]
+        theta = theta + geo.rule.update(metric.ascent(h), None, alpha_opt, norm2=(h * h).sum(-1))[0]
+    if widen is not None:
+        theta = widen(theta)
+    pts = correct(
         oracle, theta, alpha_corr=alpha_corr, tol_corr=tol_corr, max_corr_iter=max_corr_iter,
-        unit_gradients=unit_gradients, rng=rng,
+        geometry=geo, rng=rng, tally=tally,
     )  # fmt: skip
-    iterations, samples = iterations + it, samples + sm
-    points_theta, points_J = [theta], [J]
+    points_theta, points_J = [pts.theta], [pts.J]
     # frontier: points with the index of the last objective followed and their estimates
-    front_theta, front_J, front_DJ = theta, J, DJ
+    front = pts
     front_i = np.zeros(1, dtype=int)
     n_points, generations = 1, 0
     history: list[dict] = []
-    while len(front_theta) and n_points < max_points:
+    while len(front.theta) and n_points < max_points:
         generations += 1
-        grad_norm = np.linalg.norm(front_DJ, axis=-1)  # (n, q)
-        optimal = grad_norm[np.arange(len(front_i)), front_i] < tol_opt
+        grad_norm = np.linalg.norm(front.H, axis=-1)  # (n, q)
+        rows = np.arange(len(front_i))
+        optimal = grad_norm[rows, front_i] < tol_opt + geo.stop_z * front.H_se[rows, front_i]
         if generations == 1:
             optimal[:] = True  # the end of phase 1 is the optimum of objective 1 by construction
         start = front_i + optimal
@@ -134,28 +207,32 @@ def pareto_following(
         parent_a, k_a = np.array(parent), np.array(objective)
         room = max_points - n_points
         parent_a, k_a = parent_a[:room], k_a[:room]
-        g = front_DJ[parent_a, k_a]
-        step = move_rule.update(g, None, alpha)[0]
-        child, cJ, cDJ, it, sm = correct(
-            oracle, front_theta[parent_a] + step, alpha_corr=alpha_corr, tol_corr=tol_corr,
-            max_corr_iter=max_corr_iter, unit_gradients=unit_gradients, rng=rng,
+        h = front.H[parent_a, k_a]
+        h = to_unit(h) if unit_step else h
+        metric = Metric(None if front.chol is None else front.chol[parent_a])
+        step = Fixed().update(metric.ascent(h), None, alpha)[0]  # (1): α ∇J_k, or unit length
+        kids = correct(
+            oracle, front.theta[parent_a] + step, alpha_corr=alpha_corr, tol_corr=tol_corr,
+            max_corr_iter=max_corr_iter, geometry=geo, rng=rng, tally=tally,
         )  # fmt: skip
-        iterations, samples = iterations + it, samples + sm
         # a child that does not improve the objective it followed ends its branch
-        improved = cJ[np.arange(len(k_a)), k_a] > front_J[parent_a, k_a]
+        rows = np.arange(len(k_a))
+        gain = kids.J[rows, k_a] - front.J[parent_a, k_a]
+        noise = np.hypot(kids.J_se[rows, k_a], front.J_se[parent_a, k_a])
+        improved = gain > -geo.improve_z * noise if geo.improve_z > 0 else gain > 0
         keep = improved if require_improvement else np.ones(len(k_a), dtype=bool)
-        points_theta.append(child[keep])
-        points_J.append(cJ[keep])
+        points_theta.append(kids.theta[keep])
+        points_J.append(kids.J[keep])
         n_points += int(keep.sum())
         history.append({"generation": generations, "expanded": len(k_a), "kept": int(keep.sum())})
-        front_theta, front_J, front_DJ, front_i = child[keep], cJ[keep], cDJ[keep], k_a[keep]
+        front, front_i = kids.take(np.flatnonzero(keep)), k_a[keep]
     theta_all = np.concatenate(points_theta)
     return Result(
         algorithm="pfa",
         theta=theta_all,
         J=np.concatenate(points_J),
-        iterations=iterations,
-        samples=samples,
+        iterations=tally.iterations,
+        samples=tally.samples,
         wall_seconds=time.perf_counter() - t0,
         history=tuple(history),
         extra={"generations": generations},

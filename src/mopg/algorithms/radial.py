@@ -4,8 +4,10 @@ From ``θ^(0)``, ``p`` preference vectors ``λ_i`` uniformly on the simplex; cha
 
     ``θ_i ← θ_i + α S(λ_i, θ_i)``,   ``S(λ, θ) = Σ_j λ_j ∇J_j(θ)``,
 
-until ``θ_i`` is Pareto-optimal (the min-norm Pareto direction has norm < ``tol``) or its step is
-shorter than ``step_tol``, or ``max_iter`` iterations. All chains advance together as one batch
+until ``θ_i`` is Pareto-optimal (the min-norm Pareto direction has norm < ``tol``, plus
+``stop_z`` standard errors when the gradients are estimated) or its step is shorter than
+``step_tol``, or ``max_iter`` iterations. With natural gradients ``∇J_j`` is replaced by
+``F⁻¹∇J_j`` and norms are taken in the Fisher metric. All chains advance together as one batch
 through the oracle, so the exact and the sampled setting share this code.
 """
 
@@ -16,11 +18,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mopg.directions import pareto_direction
-from mopg.directions import unit_gradients as to_unit
+from mopg.directions import direction_se, gradient_frame, pareto_direction
 from mopg.oracles import Oracle, Tally
 from mopg.results import Result
-from mopg.steps import Fixed
+from mopg.steps import Fixed, StepRule
 
 
 def radial(
@@ -33,17 +34,28 @@ def radial(
     step_tol: float = 0.0,
     max_iter: int = 1000,
     unit_gradients: bool = False,
+    natural: bool = False,
+    fisher_reg: float = 0.0,
+    step: StepRule | None = None,
+    stop_z: float = 0.0,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
     """Run RA from ``theta0[d]`` along the preferences ``lam[p, q]`` (rows on the simplex).
 
     ``unit_gradients`` scales each gradient to unit length before combining them (sampled
-    setting, docs/methods.md §5); ``project`` optionally maps parameters back to a feasible set after each step.
+    setting, docs/methods.md §5). ``natural`` takes the steps and the Pareto direction in the
+    Fisher metric of the oracle's ``Estimate.F`` (regularised by ``fisher_reg``): the chain
+    follows ``F⁻¹ Σ_j λ_j ∇J_j``. ``step`` is the step rule (default :class:`~mopg.steps.Fixed`,
+    ``α S``). A chain stops when the norm of its min-norm Pareto direction is below
+    ``tol + stop_z · se``, ``se`` its standard error from the oracle's per-episode gradient terms
+    (sampled oracles built with ``contributions=True``; 0 otherwise), so that a noisy estimate
+    stops a chain only where the direction is not significantly above zero.
+    ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
     lam = np.asarray(lam, dtype=float)
-    rule = Fixed()  # θ ← θ + α S(λ, θ)
+    rule = Fixed() if step is None else step  # θ ← θ + α S(λ, θ)
     theta = np.tile(np.asarray(theta0, dtype=float).reshape(1, -1), (len(lam), 1))
     active = np.ones(len(lam), dtype=bool)
     steps = np.zeros(len(lam), dtype=int)
@@ -55,15 +67,19 @@ def radial(
         if idx.size == 0:
             break
         est = tally(oracle, theta[idx], rng)
-        DJ = est.DJ
-        if unit_gradients:
-            DJ = to_unit(DJ)
-        d_pareto, _ = pareto_direction(DJ)
+        metric, H, norms = gradient_frame(
+            est.DJ, est.F, natural=natural, reg=fisher_reg, unit=unit_gradients
+        )
+        d_pareto, lam_star = pareto_direction(H)
         pareto_norm = np.linalg.norm(d_pareto, axis=-1)
-        step, _ = rule.update(np.einsum("pi,pid->pd", lam[idx], DJ), None, alpha)  # α S(λ, θ)
-        done = (pareto_norm < tol) | (np.linalg.norm(step, axis=-1) < step_tol)
+        threshold = np.full(idx.size, tol)
+        if stop_z > 0 and est.DJ_episodes is not None:
+            threshold += stop_z * direction_se(est.DJ_episodes, metric, lam_star, norms)
+        S_h = np.einsum("pi,pid->pd", lam[idx], H)  # S(λ, θ) in the step's metric
+        delta, _ = rule.update(metric.ascent(S_h), None, alpha, norm2=(S_h * S_h).sum(-1))
+        done = (pareto_norm < threshold) | (np.linalg.norm(delta, axis=-1) < step_tol)
         move = idx[~done]
-        theta[move] += step[~done]
+        theta[move] += delta[~done]
         if project is not None and move.size:
             theta[move] = project(theta[move])
         steps[move] += 1

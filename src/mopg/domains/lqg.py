@@ -60,31 +60,32 @@ def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, An
     """RA/PFA/PMGA defaults on ``lqgQ``. The paper gives θ0 (Fig. 6) and the numbers of
     directions; step sizes and tolerances are not printed and were tuned on the exact LQG."""
     sampled = setting == "sampled"
+    natural = {"gradient": "natural", "fisher_reg": 1e-6}
     if algorithm == "ra":
+        # natural steps (the Fisher of the discounted state distribution when exact, the
+        # estimated trajectory Fisher when sampled); tuned on the exact LQG and, sampled, on
+        # seeds 100-101 (docs/results.md reports seeds 0-9)
         cfg: dict[str, Any] = {
-            "theta0": _theta0(q), "directions": {2: 100, 3: 43}.get(q, 10),
-            "alpha": 0.002 if q == 2 else 0.0015, "tol": 1.0 if q == 2 else 0.5, "step_tol": 0.0,
-            "max_iter": 1000, "unit_gradients": False,
+            "theta0": _theta0(q), "directions": {2: 100, 3: 100}.get(q, 10), "alpha": 0.5,
+            "tol": 0.01, "step_tol": 0.0, "max_iter": 1000, "unit_gradients": False, **natural,
         }  # fmt: skip
         if sampled:
-            cfg.update(tol=3.0, max_iter=300, episodes=200, horizon=horizon)
+            # a chain stops when its Pareto direction is within 0.5 standard errors of zero
+            cfg.update(stop_z=0.5, max_iter=30, episodes=400, horizon=horizon)
             if q >= 3:
-                # the sampled Pareto-direction norm at the front is ~16-25 (noise) with 100-200
-                # episodes, far above any useful tol: run a fixed budget of 25 steps per chain
-                cfg.update(tol=0.0, max_iter=25, episodes=100)
+                cfg.update(directions=43, episodes=200)
         return cfg
     if algorithm == "pfa":
         cfg = {
-            "theta0": _theta0(q), "alpha_opt": 0.001, "alpha": 0.005 if q == 2 else 0.02,
-            "alpha_corr": 0.003 if q == 2 else 0.0015, "tol_opt": 1.0,
-            "tol_corr": 0.5 if q == 2 else 1.0, "unit_step": True, "unit_gradients": False,
-            "require_improvement": True, "max_opt_iter": 10_000, "max_corr_iter": 100,
-            "max_points": 20_000,
+            "theta0": _theta0(q), "alpha_opt": 0.3, "alpha": 0.05 if q == 2 else 0.3,
+            "alpha_corr": 0.3, "tol_opt": 0.01, "tol_corr": 0.01, "unit_step": True,
+            "unit_gradients": False, "require_improvement": True, "max_opt_iter": 10_000,
+            "max_corr_iter": 100, "max_points": 20_000, **natural,
         }  # fmt: skip
         if sampled:
             cfg.update(
-                tol_opt=3.0, tol_corr=5.0, max_corr_iter=5, max_points=400 if q == 2 else 1_000,
-                require_improvement=False, episodes=400 if q == 2 else 200, horizon=horizon,
+                stop_z=0.7, improve_z=3.0, max_corr_iter=5, max_points=400 if q == 2 else 1_000,
+                episodes=400 if q == 2 else 200, horizon=horizon,
             )  # fmt: skip
         return cfg
     if algorithm == "pmga":
@@ -424,6 +425,28 @@ class LQG(DomainBase):
         F = F.reshape(-1, self.q**2, self.q**2)
         if structure == "diagonal":
             idx = np.arange(self.q) * (self.q + 1)
+            return F[:, idx][:, :, idx]
+        return F
+
+    def discounted_fisher(self, theta: np.ndarray, structure: Structure) -> np.ndarray:
+        """Fisher information of the policy under the discounted state distribution,
+        ``F[P, d, d] = X ⊗ Σ⁻¹`` with ``X = Σ_t γ^t E[s_t s_tᵀ]`` (docs/methods.md §1).
+
+        ``X`` solves ``X = s0 s0ᵀ + γΣ/(1 − γ) + γ A_K X A_Kᵀ`` — the same ``X`` as in
+        ``∂J_i/∂K = −2 (R_i K + γ P_i A_K) X`` — so the natural gradient is
+        ``F⁻¹ vec(∂J_i/∂K) = vec(−2 Σ (R_i K + γ P_i A_K))`` (Kakade 2001; Peters & Schaal 2008).
+        """
+        K = self.gain(theta, structure)
+        self.check_stable(K)
+        q, n = self.q, K.shape[0]
+        L = self._lyapunov_matrix(np.eye(q) + K)
+        W = np.outer(self.s0, self.s0) + self.gamma * self.Sigma / (1.0 - self.gamma)
+        X = np.linalg.solve(L.transpose(0, 2, 1), np.broadcast_to(W.reshape(-1, 1), (n, q * q, 1)))
+        X = X.reshape(n, q, q)
+        X = 0.5 * (X + X.transpose(0, 2, 1))
+        F = np.einsum("pfg,ab->pfagb", X, np.eye(q) / self.sigma**2).reshape(n, q * q, q * q)
+        if structure == "diagonal":
+            idx = np.arange(q) * (q + 1)
             return F[:, idx][:, :, idx]
         return F
 

@@ -93,9 +93,17 @@ class MOFQIConfig(FQIConfig):
 
 @dataclass(frozen=True)
 class _FromTheta0(Config):
-    """Algorithms that start from one policy."""
+    """Gradient algorithms that start from one policy (RA, PFA): the start, the geometry of the
+    steps and the statistical stopping test (docs/methods.md §5–§7)."""
 
     theta0: tuple[float, ...] | None = param(None, "initial policy parameters (null: zeros)")
+    gradient: Literal["vanilla", "natural"] = param(
+        "vanilla", "natural: steps and Pareto directions in the Fisher metric, F⁻¹∇J"
+    )
+    fisher_reg: float = param(1e-6, "natural: Fisher regulariser, F + fisher_reg·(tr F/d)·I", ge=0)
+    stop_z: float = param(
+        0.0, "sampled: a Pareto direction counts as zero below tol + stop_z standard errors", ge=0
+    )
 
 
 @dataclass(frozen=True)
@@ -103,7 +111,10 @@ class RAConfig(_FromTheta0):
     """Radial algorithm, paper Algorithm 1 (docs/methods.md §6)."""
 
     directions: int = param(20, "divisions of the simplex grid of preferences", ge=1)
-    alpha: float = param(0.1, "step size", gt=0)
+    step: Literal["fixed", "unit", "kl"] = param(
+        "fixed", "step rule: alpha·S, alpha·S/|S|, or KL-bounded sqrt(alpha/SᵀFS)·S"
+    )
+    alpha: float = param(0.1, "step size (kl: the KL bound ε)", gt=0)
     tol: float = param(0.05, "a chain stops when its Pareto direction is shorter", ge=0)
     step_tol: float = param(0.0, "a chain stops when its step is shorter", ge=0)
     max_iter: int = param(100, "maximum steps per chain", ge=1)
@@ -125,6 +136,15 @@ class PFAConfig(_FromTheta0):
     unit_step: bool = param(True, "the move (1) has length alpha (unit gradient)")
     unit_gradients: bool = param(False, "unit gradients in the phase 1 and the correction")
     require_improvement: bool = param(True, "end a branch whose point does not improve")
+    improve_z: float = param(
+        0.0, "sampled: 'does not improve' means more than improve_z standard errors worse", ge=0
+    )
+    step: Literal["fixed", "kl"] = param(
+        "fixed", "step rule of the phase 1 and the correction (kl: alpha is the KL bound ε)"
+    )
+    widen_variance: bool = param(
+        False, "after the phase 1, reset the policy's variance parameters to theta0's (IV-B)"
+    )
     max_opt_iter: int = param(10_000, "maximum steps of the single-objective phase", ge=0)
     max_corr_iter: int = param(100, "maximum steps of one correction", ge=0)
     max_points: int = param(20_000, "maximum points in all", ge=1)

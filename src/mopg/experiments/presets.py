@@ -59,16 +59,43 @@ def run_mofqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     return fqi.run(domain, cfg.to_dict(), algorithm="mofqi", seed=seed)
 
 
+def learning_oracle(domain: Any, cfg: Any, setting: str) -> tuple[Any, str]:
+    """The domain's oracle, asked for the Fisher information (natural gradients) and the
+    per-episode gradient terms (statistical stopping) when ``cfg`` needs them."""
+    oracle, structure = domain.oracle(cfg, setting)
+    changes: dict[str, bool] = {}
+    if cfg.gradient == "natural":
+        changes["fisher"] = True
+    if cfg.stop_z > 0 and setting == "sampled":
+        changes["contributions"] = True
+    if changes:
+        if not hasattr(oracle, "replace"):
+            raise ValueError(
+                f"the {setting} oracle of {domain.name} takes no options; natural gradients and "
+                "stop_z need an oracle that gives the Fisher information and per-episode terms"
+            )
+        try:
+            oracle = oracle.replace(**changes)
+        except TypeError:
+            raise ValueError(
+                f"the {setting} oracle of {domain.name} cannot give {', '.join(changes)}; "
+                "use gradient=vanilla and stop_z=0 there"
+            ) from None
+    return oracle, structure
+
+
 def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """RA along the preferences ``simplex_grid(q, directions)`` (docs/methods.md §6)."""
     from mopg.algorithms.radial import radial
+    from mopg.steps import step_rule
 
-    oracle, structure = domain.oracle(cfg, setting)
+    oracle, structure = learning_oracle(domain, cfg, setting)
     lam = simplex_grid(domain.n_obj, cfg.directions)
     res = radial(
         oracle, _theta0(cfg, oracle.dim), lam, alpha=cfg.alpha, tol=cfg.tol,
         step_tol=cfg.step_tol, max_iter=cfg.max_iter, unit_gradients=cfg.unit_gradients,
-        rng=np.random.default_rng(seed),
+        natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, step=step_rule(cfg.step),
+        stop_z=cfg.stop_z, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
@@ -76,18 +103,43 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
 def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """PFA from ``theta0`` (docs/methods.md §7)."""
-    from mopg.algorithms.pareto_following import pareto_following
+    from mopg.algorithms.pareto_following import Geometry, pareto_following
+    from mopg.steps import step_rule
 
-    oracle, structure = domain.oracle(cfg, setting)
+    oracle, structure = learning_oracle(domain, cfg, setting)
+    theta0 = _theta0(cfg, oracle.dim)
+    geometry = Geometry(
+        natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, rule=step_rule(cfg.step),
+        stop_z=cfg.stop_z, improve_z=cfg.improve_z,
+    )  # fmt: skip
     res = pareto_following(
-        oracle, _theta0(cfg, oracle.dim), alpha_opt=cfg.alpha_opt, alpha=cfg.alpha,
+        oracle, theta0, alpha_opt=cfg.alpha_opt, alpha=cfg.alpha,
         alpha_corr=cfg.alpha_corr, tol_opt=cfg.tol_opt, tol_corr=cfg.tol_corr,
         max_opt_iter=cfg.max_opt_iter, max_corr_iter=cfg.max_corr_iter,
         max_points=cfg.max_points, unit_gradients=cfg.unit_gradients, unit_step=cfg.unit_step,
-        require_improvement=cfg.require_improvement, rng=np.random.default_rng(seed),
+        require_improvement=cfg.require_improvement, geometry=geometry,
+        widen=_widen(oracle, theta0) if cfg.widen_variance else None,
+        rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
+
+
+def _widen(oracle: Any, theta0: np.ndarray) -> Any:
+    """PFA's variance widening (paper IV-B): the variance parameters of the policy reset to
+    their values in ``theta0`` after the single-objective phase."""
+    policy = getattr(oracle, "policy", None)
+    if policy is None or policy.d_var == 0:
+        raise ValueError("widen_variance needs a policy with variance parameters (e.g. the "
+                         "reservoir's logistic variance)")  # fmt: skip
+    var = slice(policy.d_mean, policy.d)
+
+    def widen(theta: np.ndarray) -> np.ndarray:
+        out = theta.copy()
+        out[:, var] = theta0[var]
+        return out
+
+    return widen
 
 
 def make_indicator(cfg: Any, q: int) -> Any:

@@ -1,8 +1,17 @@
-"""Run one configuration: config → Result → metrics against the domain's reference front."""
+"""Run one configuration: config → Result → metrics against the domain's reference front.
+
+Before a run starts its memory budget is checked (:func:`check_budget`); while it runs every
+estimate its algorithm asks of the domain's oracle is checked for size (before the rollout) and
+for finiteness after it (:func:`check_estimate`: a diverging LQG policy stops with the
+unstable-gain error of docs/methods.md §1). :func:`write_run` writes a run directory whole
+(:func:`mopg.io.write_directory_atomically`).
+"""
 
 from __future__ import annotations
 
+import os
 import platform
+import re
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -12,8 +21,21 @@ import numpy as np
 
 from mopg import __version__, metrics
 from mopg.experiments.configs import algorithm_spec, build_domain, typed
-from mopg.io import front_csv, to_json, write_files_atomically
+from mopg.io import MANIFEST_FILE, front_csv, to_json, write_directory_atomically
 from mopg.results import Result
+
+#: The files of a run directory (:func:`write_run`).
+RUN_FILES = ("result.json", "front.csv", "manifold.json", MANIFEST_FILE)
+#: Plots of a run (``mopg plot``) that may sit in its directory and go when it is replaced.
+_PLOT_RE = re.compile(r"^fronts?\.(png|svg|pdf)$")
+
+
+class BudgetError(ValueError):
+    """A run or an evaluation that needs more memory than the machine has."""
+
+
+class DivergenceError(ArithmeticError):
+    """Estimates that became non-finite: the policy diverged."""
 
 
 @dataclass(frozen=True)
@@ -51,13 +73,168 @@ def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
     return out
 
 
+def memory_limit() -> int | None:
+    """Bytes of memory this machine has (physical memory, or a smaller cgroup limit); ``None``
+    when unknown."""
+    total: int | None = None
+    try:
+        total = int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        pass
+    for name in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = Path(name).read_text().strip()
+        except OSError:
+            continue
+        if text.isdigit() and (total is None or int(text) < total):
+            total = int(text)
+    return total
+
+
+def rollout_bytes(
+    policies: int,
+    episodes: int,
+    *,
+    n_obj: int,
+    dim: int,
+    hessian: bool = False,
+    contributions: bool = False,
+) -> int:
+    """A lower bound of the memory one batched rollout (``mopg.estimators.rollout``) holds at
+    once: for each of the ``policies × episodes`` episodes, ``8·2·(q + d)`` bytes (returns and
+    states, score sum and per-step score), ``8·2·d²`` more with the Hessian estimator (its sum
+    and per-step term) and ``8·q·d`` with per-episode gradient terms."""
+    per = (
+        2 * (n_obj + dim)
+        + (2 * dim * dim if hessian else 0)
+        + (n_obj * dim if contributions else 0)
+    )
+    return 8 * int(policies) * int(episodes) * per
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024
+    raise AssertionError  # pragma: no cover
+
+
+def check_memory(nbytes: int, what: str) -> None:
+    """Raise :class:`BudgetError` when ``nbytes`` exceed :func:`memory_limit`."""
+    limit = memory_limit()
+    if limit is not None and nbytes > limit:
+        raise BudgetError(
+            f"{what} needs at least {_size(nbytes)} of memory, more than this machine has "
+            f"({_size(limit)}); use fewer episodes"
+        )
+
+
+def check_budget(domain: Any, cfg: Any) -> None:
+    """Refuse, before it starts, a run whose sampling protocol cannot fit in memory: one policy's
+    gradient estimate (``episodes``) or evaluation (``eval_episodes``)."""
+    for key, what in (("episodes", "a gradient estimate"), ("eval_episodes", "an evaluation")):
+        n = getattr(cfg, key, None)
+        if isinstance(n, int) and not isinstance(n, bool):
+            check_memory(rollout_bytes(1, n, n_obj=domain.n_obj, dim=1), f"{what} of {key}={n}")
+
+
+def check_estimate(domain: Any, theta: np.ndarray, structure: str, est: Any) -> None:
+    """Raise a one-line error when an estimate holds nan or inf: the unstable-gain error when the
+    domain can tell (the LQG's ``check_stable``, docs/methods.md §1), else :class:`DivergenceError`."""
+    arrays = [
+        a for a in (est.J, getattr(est, "DJ", None), getattr(est, "HJ", None)) if a is not None
+    ]
+    if all(np.isfinite(a).all() for a in arrays):
+        return
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    check, gain = getattr(domain, "check_stable", None), getattr(domain, "gain", None)
+    if check is not None and gain is not None and structure in ("diagonal", "full"):
+        check(gain(theta, structure))
+    bad = [p for p in range(len(theta)) if not all(np.isfinite(a[p]).all() for a in arrays)]
+    row = ", ".join(f"{v:.6g}" for v in theta[bad[0] if bad else 0])
+    raise DivergenceError(
+        f"the estimates became non-finite (nan or inf) at theta = [{row}]: the policy diverged; "
+        "lower alpha or start from another theta0"
+    )
+
+
+class _GuardedOracle:
+    """An oracle whose every call is checked: memory before a sampled rollout, finiteness after."""
+
+    def __init__(self, oracle: Any, domain: Any, structure: str) -> None:
+        self._oracle, self._domain, self._structure = oracle, domain, structure
+        self._started = False
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        value = getattr(self._oracle, name)
+        if name == "replace":  # a copy with other options is guarded too
+
+            def replace(**changes: Any) -> _GuardedOracle:
+                return _GuardedOracle(value(**changes), self._domain, self._structure)
+
+            return replace
+        return value
+
+    def replace(self, **changes: Any) -> _GuardedOracle:
+        """The guarded oracle with some options of the bare one changed (``fisher``, ...)."""
+        return _GuardedOracle(self._oracle.replace(**changes), self._domain, self._structure)
+
+    def __call__(
+        self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
+    ) -> Any:
+        episodes = getattr(self._oracle, "episodes", None)
+        if not self._started:  # the start of a sampled LQG run: refuse an unstable gain
+            self._started = True
+            check, gain = (
+                getattr(self._domain, "check_stable", None),
+                getattr(self._domain, "gain", None),
+            )
+            if isinstance(episodes, int) and check is not None and gain is not None:
+                check(gain(np.atleast_2d(theta), self._structure))
+        if isinstance(episodes, int):
+            P = len(np.atleast_2d(theta))
+            nbytes = rollout_bytes(
+                P, episodes, n_obj=self._oracle.n_obj, dim=self._oracle.dim, hessian=order >= 2,
+                contributions=order >= 1 and bool(getattr(self._oracle, "contributions", False)),
+            )  # fmt: skip
+            check_memory(nbytes, f"an estimate of {P} policies × {episodes} episodes")
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            est = self._oracle(theta, order=order, rng=rng)
+        check_estimate(self._domain, theta, self._structure, est)
+        return est
+
+
+class _GuardedDomain:
+    """The domain as an algorithm sees it during :func:`run_config`: its oracles are guarded."""
+
+    def __init__(self, domain: Any) -> None:
+        self._domain = domain
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(self._domain, name)
+
+    def oracle(self, *args: Any, **kwargs: Any) -> tuple[Any, str]:
+        oracle, structure = self._domain.oracle(*args, **kwargs)
+        return _GuardedOracle(oracle, self._domain, structure), structure
+
+
 def run_config(config: dict[str, Any]) -> RunOutput:
-    """Run the algorithm a (validated) configuration names and measure its front."""
+    """Run the algorithm a (validated) configuration names and measure its front.
+
+    The memory budget is checked first (:func:`check_budget`) and every oracle call is guarded
+    (memory before, :func:`check_estimate` after); the numbers are those of the bare oracle.
+    """
     domain, cfg = typed(config, build_domain(config))
     spec = algorithm_spec(config["algorithm"]["name"])
     seed = int(config["seed"])
+    check_budget(domain, cfg)
     t0 = time.perf_counter()
-    result = spec.run(domain, cfg, setting=config["setting"], seed=seed)
+    result = spec.run(_GuardedDomain(domain), cfg, setting=config["setting"], seed=seed)
     wall = time.perf_counter() - t0
     if spec.evaluates:
         structure = str(result.extra.get("structure", "policy"))
@@ -89,8 +266,25 @@ def run_config(config: dict[str, Any]) -> RunOutput:
     return RunOutput(config=config, result=result, summary=summary)
 
 
-def write_run(out_dir: str | Path, output: RunOutput) -> Path:
-    """Write ``result.json`` and ``front.csv`` atomically into ``out_dir``."""
+def replaceable_run_directory(path: Path) -> str | None:
+    """``None`` when the existing directory ``path`` may be replaced by a run (it holds only a
+    run's files, plots of it and temporaries), else why not."""
+    try:
+        names = sorted(p.name for p in path.iterdir())
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror})"
+    for name in names:
+        if name in RUN_FILES or _PLOT_RE.match(name):
+            continue
+        if name.startswith(".") and name.endswith(".tmp"):
+            continue
+        return f"is not a mopg run directory (it holds {name!r}); name a new or empty directory"
+    return None
+
+
+def run_files(output: RunOutput) -> dict[str, str]:
+    """The files of a run directory as ``name -> text``: ``result.json``, ``front.csv`` and, for
+    a continuous front, ``manifold.json``."""
     res = output.result
     files = {
         "result.json": to_json(output.summary) + "\n",
@@ -100,4 +294,13 @@ def write_run(out_dir: str | Path, output: RunOutput) -> Path:
         from mopg.fronts import MANIFOLD_FILE, manifold_record
 
         files[MANIFOLD_FILE] = to_json(manifold_record(res.extra, output.config)) + "\n"
-    return write_files_atomically(out_dir, files)
+    return files
+
+
+def write_run(out_dir: str | Path, output: RunOutput) -> Path:
+    """Write the run directory ``out_dir`` whole (its files and a manifest), replacing a previous
+    run there as a whole, so it never mixes two runs; a directory holding anything else is
+    refused (:func:`replaceable_run_directory`)."""
+    return write_directory_atomically(
+        out_dir, run_files(output), replaceable=replaceable_run_directory
+    )

@@ -5,15 +5,29 @@ or on Ray, caches each finished run on disk (keyed by a hash of its full configu
 interrupted reproduction resumes, and formats mean ± std beside the paper's numbers. A run is
 fully determined by its configuration and seed, so the numbers do not depend on the backend or
 the number of workers.
+
+The cache (:func:`run_many`): each entry ``CACHE/KEY/`` is written whole by this process from the
+files a worker returns, with a manifest of sizes and SHA-256 (:mod:`mopg.io`), so it is complete
+or absent; an entry failing :func:`read_entry` is recomputed with one warning; a lock per entry
+lets concurrent reproductions share a cache and compute each run once. Local workers die with
+their driver; Ctrl-C stops them and raises :class:`RunsInterrupted`.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
+import logging
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
+from concurrent import futures
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +35,20 @@ from typing import Any
 import numpy as np
 
 from mopg.experiments.configs import apply_sets, default_config
-from mopg.io import to_json, write_files_atomically
+from mopg.io import (
+    OutputError,
+    check_manifest,
+    check_output_directory,
+    remove_stale_temporaries,
+    to_json,
+    write_directory_atomically,
+    write_files_atomically,
+)
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no entry locks
+    fcntl = None  # type: ignore[assignment]
 
 
 @dataclass(frozen=True)
@@ -114,64 +141,436 @@ def config_key(config: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _run_one(config: dict[str, Any], cache_dir: str) -> dict[str, Any]:
-    """Run one configuration (or read it from the cache) and return its summary."""
-    from mopg.experiments.runner import run_config, write_run
+# ------------------------------------------------------------------------------ the run cache
+#: Files every cache entry holds (besides its manifest; PMGA runs add manifold.json).
+ENTRY_FILES = ("result.json", "front.csv")
+_SUMMARY_KEYS = (
+    "seed",
+    "loss",
+    "iterations",
+    "solutions",
+    "samples",
+    "hypervolume",
+    "wall_seconds",
+)
 
-    key = config_key(config)
-    run_dir = Path(cache_dir) / key
-    summary_file = run_dir / "result.json"
-    if summary_file.exists():
-        return json.loads(summary_file.read_text())
-    out = run_config(config)
-    write_run(run_dir, out)
-    return json.loads((run_dir / "result.json").read_text())
+
+class RunsInterrupted(KeyboardInterrupt):
+    """A reproduction stopped by Ctrl-C or a signal; every finished run stays in the cache."""
+
+
+class WorkerDied(RuntimeError):
+    """A worker process died (killed, or out of memory) while computing a run."""
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def read_entry(
+    run_dir: str | os.PathLike[str], key: str
+) -> tuple[dict[str, Any] | None, str | None]:
+    """The summary of the complete cache entry ``run_dir`` of configuration ``key``.
+
+    ``(summary, None)`` when its manifest checks (every file with its size and SHA-256), its
+    ``result.json`` is a summary and its configuration hashes to ``key``; ``(None, None)`` when
+    there is no entry; ``(None, why)`` when the entry is incomplete, corrupt or foreign.
+    """
+    d = Path(run_dir)
+    if not (d.exists() or d.is_symlink()):
+        return None, None
+    if not d.is_dir():
+        return None, "it is not a directory"
+    why = check_manifest(d, required=ENTRY_FILES)
+    if why:
+        return None, why
+    try:
+        summary = json.loads((d / "result.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        return None, f"its result.json cannot be read ({' '.join(str(exc).split())})"
+    if not isinstance(summary, dict) or any(k not in summary for k in (*_SUMMARY_KEYS, "config")):
+        return None, "its result.json is not a run summary"
+    if not isinstance(summary["config"], dict) or config_key(summary["config"]) != key:
+        return None, "it holds the run of another configuration"
+    return summary, None
+
+
+class _EntryLock:
+    """An exclusive ``fcntl`` lock on one cache entry (``CACHE/.KEY.lock``), so concurrent
+    reproductions sharing a cache compute each run once; the kernel drops it when its holder
+    dies. Without ``fcntl`` (Windows) it always succeeds."""
+
+    def __init__(self, cache: Path, key: str) -> None:
+        self.path = cache / f".{key}.lock"
+        self.fd: int | None = None
+
+    def acquire(self) -> bool:
+        if fcntl is None:
+            return True
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return False
+        self.fd = fd
+        return True
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # closing the descriptor drops the lock
+            self.fd = None
+
+
+def _compute(config: dict[str, Any]) -> dict[str, str]:
+    """Run one configuration (in a worker, a Ray task or in-process); its run directory's files
+    as ``name -> text``, which the driver writes into the cache."""
+    from mopg.experiments.runner import run_config, run_files
+
+    return run_files(run_config(config))
+
+
+# ------------------------------------------------------------------------------ backends
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _worker_init(driver: int) -> None:
+    """Set up a local worker: Ctrl-C is the driver's to handle, and the worker dies with the
+    driver — at once through ``PR_SET_PDEATHSIG`` on Linux, else within half a second through a
+    thread watching the driver's pid."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent or not _alive(driver):
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="mopg-driver-watch", daemon=True).start()
+
+
+class _Inline:
+    """Runs each task in this process when it is waited for (one worker)."""
+
+    def __init__(self) -> None:
+        self.limit = 1
+        self._configs: dict[int, dict[str, Any]] = {}
+        self._done: dict[int, dict[str, str]] = {}
+        self._next = 0
+
+    def submit(self, config: dict[str, Any]) -> int:
+        self._next += 1
+        self._configs[self._next] = config
+        return self._next
+
+    def wait(self, handles: list[Any], timeout: float | None) -> list[Any]:
+        del timeout
+        handle = handles[0]
+        self._done[handle] = _compute(self._configs.pop(handle))
+        return [handle]
+
+    def result(self, handle: Any) -> dict[str, str]:
+        return self._done.pop(handle)
+
+    def close(self, handles: list[Any], abort: bool) -> None:
+        del handles, abort
+
+
+class _Processes:
+    """Local worker processes that die with the driver (:func:`_worker_init`)."""
+
+    def __init__(self, workers: int) -> None:
+        self.limit = workers
+        self._pool = ProcessPoolExecutor(
+            max_workers=workers, initializer=_worker_init, initargs=(os.getpid(),)
+        )
+
+    def submit(self, config: dict[str, Any]) -> Any:
+        return self._pool.submit(_compute, config)
+
+    def wait(self, handles: list[Any], timeout: float | None) -> list[Any]:
+        done, _ = futures.wait(handles, timeout=timeout, return_when=futures.FIRST_COMPLETED)
+        return list(done)
+
+    def result(self, handle: Any) -> dict[str, str]:
+        try:
+            return handle.result()
+        except BrokenProcessPool:
+            raise WorkerDied("a worker process died (killed, or out of memory)") from None
+
+    def close(self, handles: list[Any], abort: bool) -> None:
+        del handles
+        if not abort:
+            self._pool.shutdown(wait=True)
+            return
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        for proc in processes:
+            proc.kill()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            proc.join(timeout=5)
+
+
+class _Ray:
+    """Ray tasks on a private local Ray, or on an existing cluster (``address``, or the
+    ``RAY_ADDRESS`` environment variable); tasks return their files to the driver."""
+
+    def __init__(self, workers: int | None, address: str | None) -> None:
+        try:
+            import ray
+        except ModuleNotFoundError:
+            raise ValueError("the ray backend needs Ray: pip install 'mopg[ray]'") from None
+        self._ray = ray
+        self._owned = False
+        address = address or os.environ.get("RAY_ADDRESS") or None
+        if not ray.is_initialized():
+            try:
+                quiet = {"log_to_driver": False, "logging_level": logging.WARNING}
+                if address:
+                    ray.init(address=address, **quiet)
+                else:
+                    ray.init(  # "local": a private Ray, never one found by `ray start`
+                        address="local", num_cpus=workers or os.cpu_count() or 1,
+                        include_dashboard=False, **quiet,
+                    )  # fmt: skip
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                where = f"the Ray cluster at {address}" if address else "a local Ray"
+                raise ValueError(f"cannot start or join {where}: {exc}") from None
+            self._owned = True
+        self._task = ray.remote(num_cpus=1)(_compute)
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        self.limit = workers or max(1, cpus)
+
+    def submit(self, config: dict[str, Any]) -> Any:
+        return self._task.remote(config)
+
+    def wait(self, handles: list[Any], timeout: float | None) -> list[Any]:
+        ready, _ = self._ray.wait(handles, num_returns=1, timeout=timeout)
+        return list(ready)
+
+    def result(self, handle: Any) -> dict[str, str]:
+        from ray.exceptions import RayTaskError
+
+        try:
+            return self._ray.get(handle)
+        except RayTaskError as exc:
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, Exception):
+                raise cause from None
+            raise
+
+    def close(self, handles: list[Any], abort: bool) -> None:
+        if abort:
+            for handle in handles:
+                try:
+                    self._ray.cancel(handle, force=True)
+                except Exception:  # a task that has already finished
+                    pass
+        if self._owned:
+            self._ray.shutdown()
+
+
+class Progress:
+    """Progress of :func:`run_many` on a stream (stderr by default): a ``tqdm`` bar on a terminal
+    (runs done / total, elapsed, ETA), one plain line per finished run otherwise, nothing but
+    warnings when ``quiet``. Pass it as ``progress=``; :meth:`close` it at the end."""
+
+    def __init__(
+        self, *, quiet: bool = False, bar: bool | None = None, stream: Any = None, desc: str = ""
+    ) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.quiet = quiet
+        isatty = getattr(self.stream, "isatty", None)
+        self.use_bar = (bool(isatty and isatty()) if bar is None else bar) and not quiet
+        self.desc = desc
+        self._bar: Any = None
+
+    def start(self, total: int, cached: int) -> None:
+        """``total`` runs, of which ``cached`` were found in the cache."""
+        if self.quiet:
+            return
+        if self.use_bar:
+            import tqdm
+
+            tqdm.tqdm.monitor_interval = 0  # no monitor thread (worker processes are forked)
+            self._bar = tqdm.tqdm(
+                total=total, initial=cached, unit="run", desc=self.desc or None,
+                file=self.stream, dynamic_ncols=True, smoothing=0.0,
+            )  # fmt: skip
+        elif cached:
+            self.write(f"  {cached} of {total} runs already in the cache")
+
+    def __call__(self, summary: dict[str, Any]) -> None:
+        if self.quiet:
+            return
+        if self._bar is not None:
+            self._bar.set_postfix_str(_describe(summary), refresh=False)
+            self._bar.update(1)
+            return
+        self.write(f"  done {_describe(summary)}, {summary['wall_seconds']:.1f} s")
+
+    def write(self, line: str) -> None:
+        """One line on the stream, above the bar when there is one."""
+        if self._bar is not None:
+            self._bar.write(line, file=self.stream)
+        else:
+            print(line, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+def _describe(summary: dict[str, Any]) -> str:
+    loss = summary.get("loss")
+    loss_text = "n/a" if loss is None else f"{loss:.4e}"
+    return (
+        f"{summary.get('domain')} {summary.get('algorithm')} {summary.get('setting')} "
+        f"seed {summary.get('seed')}: loss {loss_text}"
+    )
+
+
+def _executor(backend: str, workers: int | None, address: str | None) -> Any:
+    if backend == "ray":
+        return _Ray(workers, address)
+    if backend != "local":
+        raise ValueError(f"unknown backend {backend!r}; expected 'local' or 'ray'")
+    if address:
+        raise ValueError("--address applies to --backend ray only")
+    n = workers or os.cpu_count() or 1
+    return _Inline() if n <= 1 else _Processes(n)
 
 
 def run_many(
     configs: Sequence[dict[str, Any]],
     *,
     cache_dir: str | os.PathLike[str],
-    workers: int = 1,
+    workers: int | None = 1,
     backend: str = "local",
+    address: str | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run configurations on local processes (``backend="local"``) or Ray (``"ray"``).
+    """Run configurations, each once, through the cache ``cache_dir`` and return their summaries
+    in the order of ``configs``, whatever the backend and the number of workers.
 
-    Results come back in the order of ``configs`` whatever the backend and worker count.
+    A run found complete in the cache (:func:`read_entry`) is not recomputed; an incomplete,
+    corrupt or foreign entry is recomputed with one warning line naming it. Each run is computed
+    under a lock of its entry, so concurrent reproductions sharing a cache compute it once. Runs
+    are computed in-process (``workers=1``), in local worker processes that die with this one, or
+    as Ray tasks (``backend="ray"``; ``address`` or ``RAY_ADDRESS`` joins an existing cluster);
+    workers return their files and this process writes each entry whole
+    (:func:`mopg.io.write_directory_atomically`), so no shared file system is needed.
+
+    ``progress(summary)`` is called as each run finishes; when ``progress`` also has
+    ``start(total, cached)`` it is called once before, and ``write(line)`` is used for warnings.
+    Ctrl-C (``KeyboardInterrupt``) stops the workers and raises :class:`RunsInterrupted`.
     """
-    cache = str(cache_dir)
-    if backend == "ray":
-        try:
-            import ray
-        except ModuleNotFoundError:
-            raise ValueError("the ray backend needs Ray: pip install 'mopg[ray]'") from None
-        if not ray.is_initialized():
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        remote = ray.remote(_run_one)
-        refs = [remote.remote(c, cache) for c in configs]
-        results = ray.get(refs)
-        if progress:
-            for r in results:
-                progress(r)
-        return results
-    if backend != "local":
-        raise ValueError(f"unknown backend {backend!r}; expected 'local' or 'ray'")
-    if workers <= 1:
-        results = []
-        for c in configs:
-            results.append(_run_one(c, cache))
-            if progress:
-                progress(results[-1])
-        return results
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_run_one, c, cache) for c in configs]
-        results = []
-        for f in futures:
-            results.append(f.result())
-            if progress:
-                progress(results[-1])
-        return results
+    cache = Path(cache_dir)
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot write the cache {cache}: {exc.strerror}") from None
+    remove_stale_temporaries(cache)
+    write = getattr(progress, "write", None) or _stderr
+    keys = [config_key(c) for c in configs]
+    first: dict[str, dict[str, Any]] = {}  # one run per key, in the order of configs
+    for k, c in zip(keys, configs, strict=True):
+        first.setdefault(k, c)
+    summaries: dict[str, dict[str, Any]] = {}
+    for k in first:
+        summary, _ = read_entry(cache / k, k)
+        if summary is not None:
+            summaries[k] = summary
+    start = getattr(progress, "start", None)
+    if start is not None:
+        start(len(first), len(summaries))
+    pending = [k for k in first if k not in summaries]
+    if pending:
+        _schedule(pending, first, summaries, cache, _executor(backend, workers, address),
+                  progress, write)  # fmt: skip
+    return [summaries[k] for k in keys]
+
+
+def _schedule(
+    pending: list[str],
+    configs: dict[str, dict[str, Any]],
+    summaries: dict[str, dict[str, Any]],
+    cache: Path,
+    executor: Any,
+    progress: Callable[[dict[str, Any]], None] | None,
+    write: Callable[[str], None],
+) -> None:
+    """Compute the ``pending`` keys (:func:`run_many`): lock an entry, check it again, dispatch
+    it, write it when its files come back; entries another process holds are waited for."""
+    total = len(configs)
+    running: dict[Any, tuple[str, _EntryLock]] = {}
+    told_waiting = False
+    aborted = True
+    try:
+        while pending or running:
+            for k in list(pending):
+                if len(running) >= executor.limit:
+                    break
+                lock = _EntryLock(cache, k)
+                if not lock.acquire():
+                    continue  # another process computes it: come back later
+                pending.remove(k)
+                summary, why = read_entry(cache / k, k)
+                if summary is None:
+                    if why:
+                        write(f"mopg: warning: cache entry {cache / k} is not usable ({why}); "
+                              "recomputing it")  # fmt: skip
+                    remove_stale_temporaries(cache, k)
+                    running[executor.submit(configs[k])] = (k, lock)
+                    continue
+                lock.release()
+                summaries[k] = summary
+                if progress:
+                    progress(summary)
+            if not running:
+                if pending and not told_waiting and progress and not getattr(progress, "quiet", 0):
+                    told_waiting = True
+                    write(f"  waiting for {len(pending)} run(s) that another mopg process is "
+                          f"computing in {cache}")  # fmt: skip
+                time.sleep(0.2)
+                continue
+            for handle in executor.wait(list(running), 0.5 if pending else None):
+                k, lock = running.pop(handle)
+                try:
+                    files = executor.result(handle)
+                    if (cache / k).is_symlink() or (cache / k).is_file():
+                        (cache / k).unlink()  # junk where the entry goes (read_entry warned)
+                    write_directory_atomically(cache / k, files)
+                finally:
+                    lock.release()
+                summaries[k] = json.loads(files["result.json"])
+                if progress:
+                    progress(summaries[k])
+        aborted = False
+    except KeyboardInterrupt:
+        raise RunsInterrupted(
+            f"interrupted: {len(summaries)} of {total} runs finished (cached in {cache}); run "
+            "the same command again to resume"
+        ) from None
+    finally:
+        executor.close(list(running), abort=aborted)
+        for _, lock in running.values():
+            lock.release()
 
 
 def _fmt(values: Sequence[float], kind: str) -> str:
@@ -208,14 +607,18 @@ def reproduce(
     table: str,
     *,
     out_dir: str | os.PathLike[str] = "runs",
-    workers: int = 1,
+    workers: int | None = 1,
     seeds: int | None = None,
     only: Sequence[str] = (),
     backend: str = "local",
+    address: str | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> str:
-    """Run (or resume) a paper table and return it as markdown; also written to
-    ``out_dir/TABLE.md`` and ``out_dir/TABLE.json``."""
+    """Run (or resume) a paper table (docs/methods.md §13) and return it as markdown; also
+    written to ``out_dir/TABLE.md`` and ``out_dir/TABLE.json``; runs as in :func:`run_many`.
+
+    ``out_dir`` is checked before any run starts (a file, a read-only or an impossible location
+    is refused with one line)."""
     if table not in TABLES:
         raise ValueError(f"unknown table {table!r}; valid tables: {', '.join(TABLES)}")
     cells = [
@@ -226,9 +629,10 @@ def reproduce(
         raise ValueError(f"--only matches no cell of {table}; cells: {labels}")
     groups = [cell_configs(c, seeds) for c in cells]
     flat = [cfg for g in groups for cfg in g]
+    check_output_directory(out_dir, whole=False)
     results = run_many(
         flat, cache_dir=Path(out_dir) / "cache", workers=workers, backend=backend,
-        progress=progress,
+        address=address, progress=progress,
     )  # fmt: skip
     summaries, i = [], 0
     for g in groups:
