@@ -112,6 +112,13 @@ def _add_sets(parser: argparse.ArgumentParser, help_text: str) -> None:
     )  # fmt: skip
 
 
+def _domain_command(sub: Any, name: str, help_text: str, description: str) -> Any:
+    """A subcommand whose first argument is a domain name."""
+    parser = sub.add_parser(name, help=help_text, description=description)
+    parser.add_argument("domain", metavar="DOMAIN", help="domain name, e.g. lqg2, lqg3, dam2")
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="mopg",
@@ -122,13 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
-    ev = sub.add_parser(
-        "evaluate",
-        help="evaluate one policy: exact closed form or Monte-Carlo returns",
-        description="Print one JSON object with the returns J of the policy theta. For lqgQ, "
-        "--theta holds Q values (diagonal K) or Q*Q values (full K, column-major).",
-    )
-    ev.add_argument("domain", metavar="DOMAIN", help="domain name, e.g. lqg2, lqg3")
+    ev = _domain_command(
+        sub, "evaluate", "evaluate one policy: exact closed form or Monte-Carlo returns",
+        "Print one JSON object with the returns J of the policy theta. For lqgQ, --theta holds "
+        "Q values (diagonal K) or Q*Q values (full K, column-major).",
+    )  # fmt: skip
     ev.add_argument("--theta", required=True, help="comma-separated policy parameters")
     mode = ev.add_mutually_exclusive_group(required=True)
     mode.add_argument("--exact", action="store_true", help="closed-form (infinite-horizon) J")
@@ -145,13 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sets(ev, "a domain option (e.g. gym:ENV_ID features, centres, widths, env_kwargs; "
               "VALUE is JSON, else a string); repeatable")  # fmt: skip
 
-    run = sub.add_parser(
-        "run",
-        help="run an algorithm and write DIR/result.json and DIR/front.csv",
-        description="Run ALGORITHM on DOMAIN and write DIR/result.json (summary, metrics, config) "
-        "and DIR/front.csv (J1..Jq then the policy parameters, one row per solution).",
-    )
-    run.add_argument("domain", metavar="DOMAIN", help="domain name, e.g. lqg2, lqg3")
+    run = _domain_command(
+        sub, "run", "run an algorithm and write DIR/result.json and DIR/front.csv",
+        "Run ALGORITHM on DOMAIN and write DIR/result.json (summary, metrics, config) and "
+        "DIR/front.csv (J1..Jq then the policy parameters, one row per solution).",
+    )  # fmt: skip
     run.add_argument("algorithm", metavar="ALGORITHM", help="algorithm name, e.g. ws")
     run.add_argument("--setting", help="exact or sampled (default: the algorithm's first)")
     run.add_argument("--seed", type=_seed, default=None, help="random seed (default 0)")

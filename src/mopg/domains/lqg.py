@@ -115,12 +115,12 @@ class LQG(DomainBase):
     reference fronts (``Σ = sigma² I``); ``horizon`` is the episode length of the sampled setting.
     """
 
-    q: int = 2
-    xi: float = 0.1
-    gamma: float = 0.9
-    s0_value: float = 10.0
-    sigma: float = 1.0
-    horizon: int = 50
+    q: int = param(2, "number of objectives (and of state and action dimensions)")
+    xi: float = param(0.1, "cost weight ξ: Q_i = ξ I except (1 − ξ) on axis i; R_i the converse")
+    gamma: float = param(0.9, "discount factor γ")
+    s0_value: float = param(10.0, "every component of the initial state s0")
+    sigma: float = param(1.0, "standard deviation σ of the Gaussian policy (Σ = σ² I)")
+    horizon: int = param(50, "episode length of the sampled setting")
     name: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:

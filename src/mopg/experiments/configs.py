@@ -40,14 +40,14 @@ class WSConfig(Config):
 class SDPConfig(Config):
     """Stochastic dynamic programming front of the reservoir (docs/methods.md §10, docs/sdp.md)."""
 
+    quadrature: Literal["equiprobable", "gauss-hermite"] = param(
+        "equiprobable", "inflow quadrature rule"
+    )
     divisions: int = param(10, "divisions of the simplex grid of weights", ge=1)
     storage_nodes: int = param(81, "storage grid nodes on [0, storage_max]", ge=2)
     release_nodes: int = param(41, "post-release storage candidates on [0, 100]", ge=2)
     inflow_nodes: int = param(21, "inflow quadrature cells", ge=1)
     storage_max: float = param(200.0, "upper end of the storage grid", gt=0)
-    quadrature: Literal["equiprobable", "gauss-hermite"] = param(
-        "equiprobable", "inflow quadrature rule"
-    )
     criterion: Literal["discounted", "average"] = param("discounted", "SDP criterion")
     discount: float = param(0.99, "discount of the discounted criterion", gt=0, lt=1)
     normalisation: Literal["box", "reference", "none"] = param(
@@ -65,6 +65,9 @@ class FQIConfig(Config):
     """Fitted Q-iteration with Extra-Trees, one run per weight (docs/methods.md §11, docs/fqi.md)."""
 
     n_samples: int = param(10_000, "one-step transitions collected", ge=1)
+    normalisation: Literal["box", "reference", "none"] = param(
+        "box", "divisors of the objectives before weighting"
+    )
     horizon: int = param(10, "steps per collection episode", ge=1)
     n_iterations: int = param(20, "fitted-Q iterations", ge=1)
     gamma: float = param(0.99, "discount of the fitted Q-functions", gt=0, lt=1)
@@ -73,9 +76,6 @@ class FQIConfig(Config):
     n_estimators: int = param(50, "trees per Extra-Trees regressor", ge=1)
     min_samples_leaf: int = param(50, "minimum samples per leaf", ge=1)
     max_features: float = param(1.0, "fraction of features tried per split", gt=0, le=1)
-    normalisation: Literal["box", "reference", "none"] = param(
-        "box", "divisors of the objectives before weighting"
-    )
     weight_divisions: int = param(10, "divisions of the simplex grid of weights", ge=1)
     storage_step: float = param(0.5, "spacing of the greedy-policy storage grid", gt=0)
     storage_max: float = param(200.0, "upper end of the greedy-policy storage grid", gt=0)
@@ -87,8 +87,8 @@ class FQIConfig(Config):
 class MOFQIConfig(FQIConfig):
     """Multi-objective FQI: one regressor with the weight as an input (docs/methods.md §11)."""
 
-    n_tuples: int = param(50_000, "weight-augmented tuples per iteration", ge=1)
     tuple_weights: Literal["random", "grid"] = param("random", "weights of the tuples")
+    n_tuples: int = param(50_000, "weight-augmented tuples per iteration", ge=1)
 
 
 @dataclass(frozen=True)
@@ -110,10 +110,8 @@ class _FromTheta0(Config):
 class RAConfig(_FromTheta0):
     """Radial algorithm, paper Algorithm 1 (docs/methods.md §6)."""
 
+    step: Literal["fixed", "unit", "kl"] = param("fixed", "alpha·S, alpha·S/|S|, √(alpha/SᵀFS)·S")
     directions: int = param(20, "divisions of the simplex grid of preferences", ge=1)
-    step: Literal["fixed", "unit", "kl"] = param(
-        "fixed", "step rule: alpha·S, alpha·S/|S|, or KL-bounded sqrt(alpha/SᵀFS)·S"
-    )
     alpha: float = param(0.1, "step size (kl: the KL bound ε)", gt=0)
     tol: float = param(0.05, "a chain stops when its Pareto direction is shorter", ge=0)
     step_tol: float = param(0.0, "a chain stops when its step is shorter", ge=0)
@@ -130,10 +128,10 @@ class PFAConfig(_FromTheta0):
 
     alpha_opt: float = param(0.1, "step size of the single-objective phase", gt=0)
     alpha: float = param(0.1, "step size of the move along one objective, (1)", gt=0)
+    unit_step: bool = param(True, "the move (1) has length alpha (unit gradient)")
     alpha_corr: float = param(0.1, "step size of the correction Γ", gt=0)
     tol_opt: float = param(0.05, "an objective is optimal when its gradient is shorter", ge=0)
     tol_corr: float = param(0.05, "the correction stops when its direction is shorter", ge=0)
-    unit_step: bool = param(True, "the move (1) has length alpha (unit gradient)")
     unit_gradients: bool = param(False, "unit gradients in the phase 1 and the correction")
     require_improvement: bool = param(True, "end a branch whose point does not improve")
     improve_z: float = param(

@@ -19,8 +19,7 @@ Every run goes through :func:`mopg.experiments.tables.run_many` with the tables'
 from __future__ import annotations
 
 import dataclasses
-import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -131,9 +130,17 @@ def _reference(config: dict[str, Any], q: int) -> Any:
     return reference_series(config, q)
 
 
+def _draw(series: list[Any], q: int, run: Any, title: str, caption: str) -> Any:
+    """The fronts of ``series`` over the objectives of ``run``'s domain."""
+    from mopg.plotting import objective_names, plot_fronts
+
+    return plot_fronts(series, q=q, names=objective_names(run.domain, q), title=title,
+                       caption=caption)  # fmt: skip
+
+
 def _fig6(fig: str, run: Any) -> tuple[Any, str]:
     from mopg.experiments.configs import build_domain
-    from mopg.plotting import objective_names, plot_fronts, run_series
+    from mopg.plotting import run_series
 
     alg = run.algorithm.upper()
     q = run.q
@@ -154,8 +161,7 @@ def _fig6(fig: str, run: Any) -> tuple[Any, str]:
                f"{density} Grey: the exact weighted-sum front.")  # fmt: skip
     series = [_reference(run.config, q), run_series(run)]
     series[1] = dataclasses.replace(series[1], size=7.0 if q == 3 else 10.0)
-    out = plot_fronts(series, q=q, names=objective_names(run.domain, q), title=title,
-                      caption=caption)  # fmt: skip
+    out = _draw(series, q, run, title, caption)
     if q == 2:
         _density_inset(out.axes[0], arc_positions(run.J, Jref), series[1].color)
     return out, f"{alg} {q}-obj: {len(run.J)} points, loss {run.summary['loss']:.4g}; {density}"
@@ -176,7 +182,7 @@ def _density_inset(ax: Any, positions: np.ndarray, color: str | None) -> None:
 def _fig7_iterations(fig: str, run: Any, rhos: np.ndarray) -> tuple[Any, str]:
     """A 2-objective PMGA run redrawn at a few iterations from its ρ history."""
     from mopg.fronts import load_front
-    from mopg.plotting import Series, objective_names, plot_fronts
+    from mopg.plotting import Series
 
     base = load_front(run.path)
     t = np.linspace(0.0, 1.0, 201)[:, None]
@@ -205,8 +211,7 @@ def _fig7_iterations(fig: str, run: Any, rhos: np.ndarray) -> tuple[Any, str]:
                f"{last}, loss {run.summary['loss']:.3g}, markers every 0.05 of t: "
                f"{100 * share:.0f} % of them in the middle third of the arc length (even: "
                "33 %). Grey: the exact weighted-sum front.")  # fmt: skip
-    fig_obj = plot_fronts(series, q=2, names=objective_names(run.domain, 2), title=title,
-                          caption=caption)  # fmt: skip
+    fig_obj = _draw(series, 2, run, title, caption)
     _zoom_inset(fig_obj.axes[0], series)
     note = (
         f"PMGA 2-obj, {cfg['indicator']} from rho0 = ({rho0}): iterations "
@@ -254,7 +259,7 @@ def uncovered(J: np.ndarray, reference: np.ndarray, radius: float = 0.05) -> np.
 
 def _fig7b(run: Any) -> tuple[Any, str]:
     from mopg.experiments.configs import build_domain
-    from mopg.plotting import REFERENCE_COLOR, Series, objective_names, plot_fronts
+    from mopg.plotting import REFERENCE_COLOR, Series
 
     _, Jref = build_domain(run.config).reference_front()
     tol = 1e-3 * float(np.ptp(Jref, axis=0).max())
@@ -273,12 +278,13 @@ def _fig7b(run: Any) -> tuple[Any, str]:
                marker="x", size=12.0, zorder=4.0),
     ]  # fmt: skip
     title = f"Fig. 7(b): PMGA, mixed indicator, rho0 = {rho0}, 3-objective LQG"
-    caption = (f"The manifold on the {len(run.J)}-point grid of t after "
-               f"{run.summary['iterations']} updates; loss {run.summary['loss']:.3g}. Dominated: "
-               f"some front point better by > {tol:.2g} in every objective. Not reached: "
-               "farther than 0.05 (range-normalised) from every PMGA point.")  # fmt: skip
-    fig = plot_fronts(series, q=3, names=objective_names(run.domain, 3), title=title,
-                      caption=caption)  # fmt: skip
+    caption = " ".join([
+        f"The manifold on the {len(run.J)}-point grid of t after",
+        f"{run.summary['iterations']} updates; loss {run.summary['loss']:.3g}.",
+        f"Dominated: some front point better by > {tol:.2g} in every objective.",
+        "Not reached: farther than 0.05 (range-normalised) from every PMGA point.",
+    ])  # fmt: skip
+    fig = _draw(series, 3, run, title, caption)
     note = (
         f"PMGA 3-obj: {len(run.J)} points, {n_dom} dominated by the WS front, "
         f"{n_missed} of {len(Jref)} front points not reached, loss {run.summary['loss']:.4g}"
@@ -335,17 +341,7 @@ def _rho_history(run_dir: Path, config: dict[str, Any]) -> np.ndarray:
         return np.asarray(rho_history(run_config(config).result.history), dtype=float)
 
 
-def reproduce_figures(
-    table: str = "figures",
-    *,
-    out_dir: str | os.PathLike[str] = "runs",
-    workers: int | None = 1,
-    seeds: int | None = None,
-    only: Sequence[str] = (),
-    backend: str = "local",
-    address: str | None = None,
-    progress: Callable[[dict[str, Any]], None] | None = None,
-) -> str:
+def reproduce_figures(table: str = "figures", **options: Any) -> str:
     """Run (or reuse from ``out_dir/cache``) every run the figures need and write
     ``out_dir/figures/FIG.png``; returns one line per figure saying what it shows.
 
@@ -355,7 +351,10 @@ def reproduce_figures(
     ``address`` and ``progress`` go to :func:`~mopg.experiments.tables.run_many`."""
     from mopg.plotting import load_run, save_figure
 
-    del seeds
+    out_dir = options.get("out_dir", "runs")
+    only: Sequence[str] = options.get("only", ())
+    address = options.get("address")
+    run_options = {k: options[k] for k in ("workers", "backend", "progress") if k in options}
     if table != "figures":
         raise ValueError(f"reproduce_figures draws 'figures', not {table!r}")
 
@@ -366,8 +365,7 @@ def reproduce_figures(
     names = list(dict.fromkeys(n for f in figs for n in _RUNS_OF[f]))
     cache = Path(out_dir) / "cache"
     joins = {} if address is None else {"address": address}  # an existing Ray cluster
-    run_many([configs[n] for n in names], cache_dir=cache, workers=workers, backend=backend,
-             progress=progress, **joins)  # fmt: skip
+    run_many([configs[n] for n in names], cache_dir=cache, **run_options, **joins)
     runs = {n: load_run(cache / config_key(configs[n])) for n in names}
     lines = []
     for f in figs:

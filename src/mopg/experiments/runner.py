@@ -293,7 +293,9 @@ def run_files(output: RunOutput) -> dict[str, str]:
     if "manifold" in res.extra:  # a continuous front: keep φ_ρ so it can be queried at any t
         from mopg.fronts import MANIFOLD_FILE, manifold_record
 
-        files[MANIFOLD_FILE] = to_json(manifold_record(res.extra, output.config)) + "\n"
+        files[MANIFOLD_FILE] = (
+            to_json(manifold_record(res.extra, output.config, res.history)) + "\n"
+        )
     return files
 
 
