@@ -73,7 +73,7 @@ def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, An
             # a chain stops when its Pareto direction is within 0.5 standard errors of zero
             cfg.update(stop_z=0.5, max_iter=30, episodes=400, horizon=horizon)
             if q >= 3:
-                cfg.update(directions=43, episodes=200)
+                cfg.update(directions=43, episodes=250)
         return cfg
     if algorithm == "pfa":
         cfg = {
@@ -84,8 +84,8 @@ def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, An
         }  # fmt: skip
         if sampled:
             cfg.update(
-                stop_z=0.7, improve_z=3.0, max_corr_iter=5, max_points=400 if q == 2 else 1_000,
-                episodes=400 if q == 2 else 200, horizon=horizon,
+                stop_z=0.7, improve_z=3.0, max_corr_iter=5, max_points=400 if q == 2 else 2_000,
+                episodes=400 if q == 2 else 550, horizon=horizon,
             )  # fmt: skip
         return cfg
     if algorithm == "pmga":
