@@ -22,84 +22,10 @@ import time
 
 import numpy as np
 
+from mopg.bench import lqg_batched as batched
+from mopg.bench import lqg_policy_batch as policy_batch
+from mopg.bench import plain_loop  # the measured paths live in mopg.bench (mopg bench)
 from mopg.domains.lqg import LQG
-from mopg.estimators import rollout
-from mopg.oracles import lqg_policy
-
-
-def policy_batch(domain: LQG, n: int, structure: str) -> np.ndarray:
-    """``n`` stable gains spread between the single-objective optima (weighted-sum gains)."""
-    w = np.zeros((n, domain.q))
-    t = np.linspace(0.0, 1.0, n)
-    w[:, 0] = t
-    w[:, 1:] = ((1.0 - t) / (domain.q - 1))[:, None]
-    k = domain.weighted_sum_gains(w)
-    if structure == "diagonal":
-        return k
-    K = np.zeros((n, domain.q, domain.q))
-    idx = np.arange(domain.q)
-    K[:, idx, idx] = k
-    K[:, 0, 1] = 0.02  # a small off-diagonal entry so the full structure is exercised
-    return K.transpose(0, 2, 1).reshape(n, -1)  # column-major vec(K)
-
-
-def batched(domain: LQG, structure: str, theta: np.ndarray, episodes: int, horizon: int, seed: int):
-    """What the sampled oracle does for a first-order G(PO)MDP estimate."""
-    policy = lqg_policy(domain, structure)
-    batch = rollout(
-        domain,
-        policy,
-        theta,
-        episodes=episodes,
-        horizon=horizon,
-        rng=np.random.default_rng(seed),
-        gpomdp=True,
-        scores=True,
-    )
-    return batch.returns, batch.score_sum
-
-
-def plain_loop(
-    domain: LQG, structure: str, theta: np.ndarray, episodes: int, horizon: int, seed: int
-):
-    """One episode at a time, one step at a time: the textbook implementation.
-
-    The reward uses the cost matrices ``Q_i``, ``R_i`` directly (not ``LQG.step``), the score is
-    ``∇_K log N(a; K s, σ²I) = (a − Ks) sᵀ / σ²`` (diagonal part or column-major vec).
-    """
-    rng = np.random.default_rng(seed)
-    q, g, sig = domain.q, domain.gamma, domain.sigma
-    v = sig * sig
-    Qm, Rm, s0 = domain.Q, domain.R, domain.s0
-    P = theta.shape[0]
-    d = theta.shape[1]
-    R = np.zeros((P, episodes, q))
-    G = np.zeros((P, episodes, d))
-    rw = np.empty((P, episodes, horizon, q))
-    C = np.empty((P, episodes, horizon, d))
-    for p in range(P):
-        if structure == "diagonal":
-            K = np.diag(theta[p])
-        else:
-            K = theta[p].reshape(q, q).T  # column-major vec
-        for n in range(episodes):
-            s = s0.copy()
-            ret = np.zeros(q)
-            gsum = np.zeros(d)
-            for t in range(horizon):
-                mu = K @ s
-                a = mu + sig * rng.standard_normal(q)
-                e = (a - mu) / v
-                score = e * s if structure == "diagonal" else np.outer(e, s).ravel(order="F")
-                gsum += score
-                r = -(Qm @ s @ s + Rm @ a @ a) * g**t
-                ret += r
-                rw[p, n, t] = r
-                C[p, n, t] = gsum
-                s = s + a
-            R[p, n] = ret
-            G[p, n] = gsum
-    return R, G
 
 
 def best_time(fn, repeats: int):

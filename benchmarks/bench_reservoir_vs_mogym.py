@@ -8,9 +8,10 @@ under the same linear-Gaussian policy ``a = θᵀφ(s) + σ ξ`` with mopg's pap
 1. **mopg** — one call of ``mopg.estimators.rollout(Reservoir(3), ...)`` per batch size in
    ``--episodes`` (default 1,000 and 10,000, the evaluation protocol's episodes per policy): all
    episodes advance together (numpy), the only Python loop is over the ``horizon`` steps. Each
-   size is timed twice: sampling only (``scores=False``, the same work as path 2, and what
-   ``Reservoir.evaluate_policies`` does) and with the trajectory scores ``Σ_t ∇log π`` that a
-   gradient estimate needs (``scores=True``, more work than path 2);
+   size is timed twice: sampling only (``scores=False``, the same work as path 2) and with the
+   trajectory scores ``Σ_t ∇log π`` that a gradient estimate needs (``scores=True``, more work
+   than path 2); then ``Reservoir.evaluate_policies`` (the evaluation protocol's own loop, the
+   same numbers as the sampling-only rollout, bit for bit, with every array allocated once);
 2. **MO-Gymnasium** — the usual Gymnasium loop: ``env.reset(seed=...)`` then ``env.step`` one step
    at a time, the action computed from the observation with the same ``φ`` and ``θ``; timed
    before and after the mopg paths, and the ratio uses the fastest of those runs;
@@ -48,15 +49,13 @@ import argparse
 import platform
 import sys
 import time
-import warnings
 
 import numpy as np
 
-from mopg.domains.reservoir import Reservoir
+from mopg.bench import SIGMA_DAM as SIGMA
+from mopg.bench import THETA_DAM as THETA
+from mopg.bench import run_evaluation, run_mogym, run_mopg  # the paths `mopg bench` measures
 from mopg.estimators import rollout
-
-THETA = np.array([50.0, -40.0, -10.0, 30.0, 80.0])  # a release that grows with the storage
-SIGMA = 0.1
 
 
 def pin_one_core(cpu: int | None) -> str:
@@ -66,41 +65,6 @@ def pin_one_core(cpu: int | None) -> str:
         return "not pinned (no sched_setaffinity on this OS)"
     os.sched_setaffinity(0, {cpu})
     return f"pinned to CPU {cpu}"
-
-
-def run_mopg(
-    episodes: int, horizon: int, seed: int, scores: bool = True
-) -> tuple[float, np.ndarray]:
-    dom = Reservoir(3, horizon=horizon)
-    policy = dom.policy(sigma=SIGMA)
-    rng = np.random.default_rng(seed)
-    t0 = time.perf_counter()
-    batch = rollout(
-        dom, policy, THETA[None], episodes=episodes, horizon=horizon, rng=rng, scores=scores
-    )
-    return time.perf_counter() - t0, batch.returns[0]
-
-
-def run_mogym(steps: int, horizon: int, seed: int) -> tuple[float, np.ndarray, int]:
-    import mo_gymnasium as mo_gym
-
-    with warnings.catch_warnings():  # DamEnv's float64 reward bounds in a float32 Box
-        warnings.simplefilter("ignore", UserWarning)
-        env = mo_gym.make("water-reservoir-v0", nO=3, time_limit=horizon)
-    phi = Reservoir(3).phi
-    rng = np.random.default_rng(seed)
-    episodes = max(1, steps // horizon)
-    returns = np.zeros((episodes, 3))
-    t0 = time.perf_counter()
-    for n in range(episodes):
-        obs, _ = env.reset(seed=int(rng.integers(2**31 - 1)))
-        for _ in range(horizon):
-            a = float(phi(np.asarray(obs, dtype=float)) @ THETA) + SIGMA * rng.standard_normal()
-            obs, r, _, _, _ = env.step(np.array([a]))
-            returns[n] += r
-    wall = time.perf_counter() - t0
-    env.close()
-    return wall, returns / horizon, episodes * horizon
 
 
 def run_adapter(steps: int, horizon: int, seed: int) -> tuple[float, int]:
@@ -169,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
                 key=lambda x: x[0],
             )
             mopg_rows.append((n_ep, scores, t, R))
+    evals = {n: min(run_evaluation(n, args.seed + i) for i in range(args.mopg_repeats))
+             for n in args.episodes}  # fmt: skip
     gym_runs += [run_mogym(args.gym_steps, H, args.seed + 200 + i) for i in range(args.repeats)]
     t_gym, R_gym, gym_steps = min(gym_runs, key=lambda x: x[0])
     rate_gym = gym_steps / t_gym
@@ -185,6 +151,11 @@ def main(argv: list[str] | None = None) -> int:
         ratio = n_ep * H / t / rate_gym
         ratios[n_ep, scores] = ratio
         print(f"{label:62s} {n_ep * H:9d} {t:9.4f} {n_ep * H / t:11.4g} {ratio:6.0f}x")
+    for n_ep, t in evals.items():
+        label = f"mopg evaluate_policies, {n_ep} episodes (evaluation protocol)"
+        ratio = n_ep * 100 / t / rate_gym
+        ratios[n_ep, "evaluation"] = ratio
+        print(f"{label:62s} {n_ep * 100:9d} {t:9.4f} {n_ep * 100 / t:11.4g} {ratio:6.0f}x")
     if not args.no_adapter:
         t_ad, ad_steps = min(
             (run_adapter(args.gym_steps, H, args.seed + 300 + i) for i in range(args.repeats)),
@@ -197,9 +168,10 @@ def main(argv: list[str] | None = None) -> int:
         )
     print("\nlike-for-like (sampling only) against the 1,000x target:")
     for n_ep in args.episodes:
-        ratio = ratios[n_ep, False]
-        verdict = "meets" if ratio >= 1000 else "misses"
-        print(f"  {n_ep:>6d} episodes: {ratio:,.0f}x ({verdict} it)")
+        for kind, name in ((False, "rollout"), ("evaluation", "evaluate_policies")):
+            ratio = ratios[n_ep, kind]
+            verdict = "meets" if ratio >= 1000 else "misses"
+            print(f"  {n_ep:>6d} episodes, {name}: {ratio:,.0f}x ({verdict} it)")
 
     R_mopg = mopg_rows[-1][3]  # the largest batch, with scores
     se = np.sqrt(R_mopg.var(0, ddof=1) / len(R_mopg) + R_gym.var(0, ddof=1) / len(R_gym))

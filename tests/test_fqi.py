@@ -131,6 +131,60 @@ def test_deterministic_prediction_equals_sklearn():
         np.testing.assert_allclose(F._predict(forest, Z, n_jobs), forest.predict(Z), rtol=1e-12)
 
 
+def test_direct_trees_are_those_of_extra_trees_regressor():
+    """``_fit`` builds the trees ``ExtraTreesRegressor(random_state=seed)`` builds, bit for bit."""
+    from sklearn.ensemble import ExtraTreesRegressor
+
+    rng = np.random.default_rng(2)
+    X = np.column_stack([rng.uniform(0, 160, 800), rng.uniform(0, 1, (800, 2))]).astype(np.float32)
+    y = np.sin(X[:, 0] / 20) + X[:, 1] - X[:, 2] ** 2 + rng.normal(0, 0.1, 800)
+    opts = F._TreeOptions(n_estimators=6, min_samples_leaf=5, max_features=1.0, n_jobs=2)
+    ref = ExtraTreesRegressor(n_estimators=6, min_samples_leaf=5, max_features=1.0,
+                              bootstrap=False, random_state=12345).fit(X, y)  # fmt: skip
+    for threads in (1, 2):
+        forest = F._fit(X, y, opts, 12345, threads)
+        for a, b in zip(forest.trees, ref.estimators_, strict=True):
+            np.testing.assert_array_equal(a.tree_.threshold, b.tree_.threshold)
+            np.testing.assert_array_equal(a.tree_.feature, b.tree_.feature)
+            np.testing.assert_array_equal(a.tree_.value, b.tree_.value)
+
+
+def test_deduplicated_prediction_is_bit_identical():
+    rng = np.random.default_rng(5)
+    X = np.column_stack([rng.uniform(0, 160, 2000), rng.choice(np.arange(0, 170, 10), 2000)])
+    X = X.astype(np.float32)
+    y = np.cos(X[:, 0] / 30) * X[:, 1] / 100 + rng.normal(0, 0.05, 2000)
+    opts = F._TreeOptions(n_estimators=8, min_samples_leaf=10, max_features=1.0, n_jobs=2)
+    forest = F._fit(X, y, opts, 7, 1)
+    # queries: the data, exact thresholds (ties go left), their float32 neighbours, duplicates
+    thr = np.concatenate([t.tree_.threshold[t.tree_.feature >= 0] for t in forest.trees])
+    s = np.concatenate([X[:, 0], thr.astype(np.float32), np.nextafter(thr.astype(np.float32), 1e9)])
+    Z = np.column_stack([s, rng.choice(np.arange(0, 170, 10), s.size)]).astype(np.float32)
+    Z = np.vstack([Z, Z[:500]])
+    plain = F._predict(forest, Z, 2)
+    for threads in (1, 2):
+        np.testing.assert_array_equal(F._predict(forest, Z, 2, dedupe=True, threads=threads), plain)
+    np.testing.assert_allclose(plain, np.mean([t.predict(Z) for t in forest.trees], 0), rtol=1e-12)
+    key = forest.cell_keys(Z)
+    assert key is not None and np.unique(key).size < Z.shape[0]
+
+
+def test_sorted_candidate_rows_give_the_same_greedy_values():
+    dom = Reservoir(q=3)
+    rng = np.random.default_rng(0)
+    s = rng.uniform(0, 200, 300)
+    W = rng.dirichlet(np.ones(3), 300)
+    plain = F._CandidateRows.build(dom, s, _grid(), W)
+    sorted_ = F._CandidateRows.build(dom, s, _grid(), W, sort=True)
+    assert sorted_.order is not None
+
+    def q_fn(X):
+        return np.sin(X[:, 0].astype(float) / 7) * X[:, 1] + X[:, 2] * X[:, 4]
+
+    for a, b in zip(plain.best(q_fn(plain.X)), sorted_.best(q_fn(sorted_.X)), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 # --------------------------------------------------------------------------------------------
 # the algorithms
 # --------------------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ metadata, not dynamics, and are not compared.
 
 from __future__ import annotations
 
+import json
 import pickle
 import sys
 import warnings
@@ -207,7 +208,7 @@ def dam_gym(mo_gym):
 
     dom = make_gym_domain(
         "gym:water-reservoir-v0", env_kwargs={"nO": 3}, features="rbf",
-        centres=list(PAPER_CENTRES), widths=list(PAPER_WIDTHS),
+        centres=list(PAPER_CENTRES), widths=list(PAPER_WIDTHS), returns="average",
     )  # fmt: skip
     yield dom
     dom.close()
@@ -262,10 +263,12 @@ def test_gym_done_stops_counting(mo_gym):
             "water-reservoir-v0", env_kwargs={"time_limit": limit}, features="rbf",
             centres=list(PAPER_CENTRES), widths=list(PAPER_WIDTHS),
         )  # fmt: skip
+        assert dom.horizon == limit  # the environment's own time limit
         out[limit] = rollout(dom, dom.policy(), theta, episodes=4, horizon=10,
                              rng=np.random.default_rng(1), per_step=True)  # fmt: skip
         dom.close()
     short, full = out[5], out[10]
+    assert (short.steps, full.steps) == (4 * 5, 4 * 10)  # real steps only
     assert np.allclose(short.returns, full.step_rewards[:, :, :5].sum(2), rtol=0, atol=1e-12)
     assert np.array_equal(short.step_rewards[:, :, 5:], np.zeros_like(short.step_rewards[:, :, 5:]))
     assert np.allclose(short.score_sum, full.cum_score[:, :, 4], rtol=0, atol=1e-12)
@@ -275,8 +278,9 @@ def test_gym_mountaincar_continuous(mo_gym):
     from mopg.domains.gym import make_gym_domain
 
     dom = make_gym_domain(
-        "mo-mountaincarcontinuous-v0", horizon=40, averaged=False, gamma=0.99, features="rbf",
-        centres=[[-0.9, 0.0], [-0.3, 0.0], [0.3, 0.0]], widths=0.5,
+        "mo-mountaincarcontinuous-v0", horizon=40, returns="discounted", gamma=0.99,
+        features="rbf", centres=[[-0.9, 0.0], [-0.3, 0.0], [0.3, 0.0]], widths=0.5,
+        obs_norm="none", variance="fixed",
     )  # fmt: skip
     assert (dom.n_obj, dom.state_dim, dom.action_dim, dom.n_features) == (2, 2, 1, 4)
     weight = sum(0.99**t for t in range(40))
@@ -296,12 +300,12 @@ def test_gym_options_rebuild_and_reresolve(mo_gym):
     dom = make_gym_domain("water-reservoir-v0")
     opts = dom.options()
     assert opts["utopia"] is None and opts["horizon"] is None  # "the environment's"
-    assert dom.utopia == (-0.5, -9.0) and dom.horizon == 100  # resolved
+    assert dom.utopia == (-50.0, -900.0) and dom.horizon == 100  # per-step points x 100 steps
     again = make_gym_domain(dom.name, env_id=dom.env_id, **opts)  # what a config round trip does
     assert (again.utopia, again.antiutopia, again.horizon) == (dom.utopia, dom.antiutopia, 100)
-    three = make_gym_domain(dom.name, **{**opts, "env_kwargs": {"nO": 3}})
+    three = make_gym_domain(dom.name, **{**opts, "env_kwargs": {"nO": 3}, "returns": "average"})
     assert three.n_obj == 3 and three.utopia == (-0.5, -9.0, -0.0001)
-    summed = make_gym_domain(dom.name, **{**opts, "averaged": False, "horizon": 10})
+    summed = make_gym_domain(dom.name, **{**opts, "horizon": 10})
     assert summed.utopia == (-5.0, -90.0)  # per-step points x sum of the step weights
 
 
@@ -357,7 +361,14 @@ def test_single_objective_env_is_refused(mo_gym):
         ({"features": "rbf"}, "needs centres"),
         ({"features": "rbf", "centres": [[0.0, 1.0]], "widths": 1.0}, "shape (k, 1)"),
         ({"utopia": [0.0]}, "utopia must be 2"),
-        ({"gamma": 1.5}, "gamma"),
+        ({"gamma": 0.9}, "gamma has no effect with returns='sum'"),
+        ({"returns": "discounted", "gamma": 1.0}, "gamma must be in (0, 1)"),
+        ({"returns": "mean"}, "unknown returns"),
+        ({"horizon": 200}, "exceeds water-reservoir-v0's own time limit of 100"),
+        ({"tau": 2.0}, "tau has no effect with variance='fixed'"),
+        ({"variance": "logistic", "sigma": 1.0, "tau": 0.5}, "sigma has no effect"),
+        ({"obs_norm": "bounds"}, "needs a bounded observation space"),
+        ({"max_envs": 0}, "max_envs"),
         ({"env_kwargs": {"bogus": 1}}, "bad env_kwargs"),
     ],
 )
@@ -377,3 +388,240 @@ def test_missing_extra_names_the_install(monkeypatch):
         make_gym_domain("water-reservoir-v0")
     assert isinstance(excinfo.value, ImportError) and isinstance(excinfo.value, ValueError)
     assert "pip install 'mopg[gym]'" in _one_line_error(excinfo)
+
+
+# ----------------------------------------------------------------------------- issue 12
+def _plain_loop(env_id, seeds, action_fn, horizon=None, **kwargs):
+    """Episode returns (sums) and real steps of a plain Gymnasium loop, one env, given seeds."""
+    import mo_gymnasium
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = mo_gymnasium.make(env_id, **kwargs)
+    R, steps = [], 0
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed))
+        total, t, done = 0.0, 0, False
+        while not done and (horizon is None or t < horizon):
+            obs, r, term, trunc, _ = env.step(action_fn(obs))
+            total, t, steps, done = total + np.asarray(r, float), t + 1, steps + 1, term or trunc
+        R.append(total)
+    env.close()
+    return np.array(R), steps
+
+
+PUMP = np.array([0.0, 0.0, 3.0])  # a = 3 v/0.07 (affine features on [-1, 1]): reaches the goal
+
+
+def _mountaincar(**options):
+    from mopg.domains.gym import make_gym_domain
+
+    return make_gym_domain("mo-mountaincarcontinuous-v0", variance="fixed", **options)
+
+
+def test_finished_episodes_are_not_stepped_and_samples_are_real_steps(mo_gym):
+    """Deterministic goal-reaching policy: returns and steps equal a plain loop exactly, and
+    finished environments are never stepped again."""
+    from mopg.domains.gym_protocol import MeanActionPolicy
+
+    dom = _mountaincar()
+    calls = []
+    rng = np.random.default_rng(4)
+    seeds = np.random.default_rng(4).integers(0, 2**31 - 1, size=6)
+    batch = rollout(dom, MeanActionPolicy(dom.policy()), PUMP[None], episodes=6,
+                    horizon=dom.horizon, rng=rng, scores=False)  # fmt: skip
+    for env in dom._pool[:6]:
+        calls.append(env.unwrapped.state is not None)
+
+    def act(obs):
+        return np.array([np.clip(3.0 * obs[1] / 0.07, -1, 1)], dtype=np.float32)
+
+    R, steps = _plain_loop("mo-mountaincarcontinuous-v0", seeds, act)
+    assert batch.steps == steps and steps < 6 * dom.horizon  # the episodes end early
+    assert np.allclose(batch.returns[0], R, rtol=0, atol=1e-4)
+    # the oracle reports the real steps
+    from mopg.oracles import SampledOracle
+
+    oracle = SampledOracle(dom, MeanActionPolicy(dom.policy()), episodes=6, horizon=dom.horizon)
+    est = oracle(PUMP[None], order=0, rng=np.random.default_rng(4))
+    assert est.samples == steps
+    dom.close()
+
+
+def test_finished_environments_get_no_step_calls(mo_gym, monkeypatch):
+    dom = _mountaincar(horizon=30)
+    policy = dom.policy()
+    rollout(dom, policy, np.zeros((1, 3)), episodes=3, horizon=5, rng=np.random.default_rng(0))
+    counts = [0] * 3
+    for i, env in enumerate(dom._pool[:3]):
+        original = env.step
+
+        def counted(a, i=i, original=original):
+            counts[i] += 1
+            return original(a)
+
+        monkeypatch.setattr(env, "step", counted)
+    b = rollout(dom, policy, np.zeros((1, 3)), episodes=3, horizon=100,
+                rng=np.random.default_rng(1))  # fmt: skip
+    assert counts == [30, 30, 30] and b.steps == 90  # horizon=30 replaced the 999-step limit
+
+
+def test_returns_kinds_and_gamma(mo_gym):
+    theta = PUMP[None]
+    out = {}
+    for kind, extra in (("sum", {}), ("average", {}), ("discounted", {"gamma": 0.9})):
+        dom = _mountaincar(horizon=50, returns=kind, **extra)
+        b = rollout(dom, dom.policy(), theta, episodes=3, horizon=50,
+                    rng=np.random.default_rng(5), per_step=True)  # fmt: skip
+        out[kind] = b
+        dom.close()
+    raw = out["sum"].step_rewards
+    assert np.allclose(out["average"].returns, raw.sum(2) / 50)
+    assert np.allclose(out["discounted"].returns, (raw * 0.9 ** np.arange(50)[:, None]).sum(2))
+    assert np.allclose(out["sum"].returns[..., 0], -50.0)  # time: -1 per step, no goal in 50
+
+
+def test_pool_is_reused_and_bounded(mo_gym):
+    dom = _mountaincar(horizon=5, max_envs=4)
+    policy = dom.policy()
+    theta = np.zeros((5, 3))
+    rollout(dom, policy, theta, episodes=2, horizon=5, rng=np.random.default_rng(0))
+    first = list(dom._pool)
+    assert len(first) == 4  # groups of 2 policies x 2 episodes
+    rollout(dom, policy, theta[:1], episodes=3, horizon=5, rng=np.random.default_rng(0))
+    assert dom._pool[:3] == first[:3] and len(dom._pool) == 4  # reused, not made again
+    grouped = rollout(dom, policy, theta, episodes=2, horizon=5, rng=np.random.default_rng(9))
+    assert grouped.returns.shape == (5, 2, 2) and grouped.steps == 50
+    dom.close()
+
+
+def test_running_observation_normalisation(mo_gym):
+    from mopg.domains.gym import make_gym_domain
+
+    dom = make_gym_domain("water-reservoir-v0", obs_norm="running")
+    policy = dom.policy()
+    theta = np.array([[50.0, 0.0]])
+    s = np.array([[100.0]])
+    assert np.allclose(dom.phi(s), [[1.0, 100.0]])  # no statistics yet: identity
+    rollout(dom, policy, theta, episodes=4, horizon=20, rng=np.random.default_rng(0))
+    dom.reset(1, np.random.default_rng(0))  # folds the statistics of the rollout
+    state = dom.run_state()
+    assert state["obs_count"] == 4 * 21 + 1
+    mean, std = state["obs_mean"][0], np.sqrt(state["obs_m2"][0] / state["obs_count"])
+    assert np.allclose(dom.phi(s), [[1.0, (100.0 - mean) / std]])
+    J = dom.evaluate_policies(theta, episodes=3, rng=np.random.default_rng(1))  # frozen
+    assert dom.run_state()["obs_count"] == state["obs_count"] and J.shape == (1, 2)
+    again = make_gym_domain("water-reservoir-v0", obs_norm="running")
+    again.load_state(state)
+    assert np.array_equal(again.phi(s), dom.phi(s))
+
+
+def test_logistic_variance_and_theta0(mo_gym):
+    dom = _mountaincar()
+    assert dom.policy().d == 3
+    mc = __import__("mopg.domains.gym", fromlist=["x"]).make_gym_domain(
+        "mo-mountaincarcontinuous-v0"
+    )  # the preset: learnable σ = 1 with τ = 2
+    pol = mc.policy()
+    assert (pol.variance, pol.d, mc.sigma, mc.tau) == ("logistic", 4, 1.0, 2.0)
+    v = pol.variance_terms(mc.theta0()[None])[0]
+    assert np.allclose(v, 1.0)
+    custom = _mountaincar(sigma=0.3)
+    assert custom.policy().sigma == 0.3 and custom.describe()["theta_length"] == 3
+
+
+def test_describe_and_wrong_length_hint(mo_gym, capsys):
+    from mopg.cli import main
+
+    assert main(["describe", "gym:mo-mountaincarcontinuous-v0"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["theta_length"] == 4 and info["n_features"] == 3 and info["objectives"] == 2
+    assert "Box" in info["observation_space"] and info["returns"] == "sum"
+    assert main(["evaluate", "gym:mo-mountaincarcontinuous-v0", "--theta", "0,0",
+                 "--episodes", "2"]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "takes 4" in err and "mopg describe" in err
+    assert main(["evaluate", "lqg2", "--theta", "-0.5,-0.5", "--episodes", "2",
+                 "--deterministic"]) == 2  # fmt: skip
+    assert "gym:ENV_ID domains only" in capsys.readouterr().err
+    assert main(["evaluate", "gym:deep-sea-treasure-v0", "--theta", "0", "--episodes", "2"]) == 2
+    assert "mopg describe" in capsys.readouterr().err
+
+
+def test_evaluate_deterministic_counts_real_steps(mo_gym, capsys):
+    from mopg.cli import main
+
+    args = ["evaluate", "gym:mo-mountaincarcontinuous-v0", "--theta", "0,0,3", "--episodes", "4",
+            "--set", "variance=fixed", "--deterministic"]  # fmt: skip
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    seeds = np.random.default_rng(0).integers(0, 2**31 - 1, size=4)
+
+    def act(obs):
+        return np.array([np.clip(3.0 * obs[1] / 0.07, -1, 1)], dtype=np.float32)
+
+    R, steps = _plain_loop("mo-mountaincarcontinuous-v0", seeds, act)
+    assert out["samples"] == steps and np.allclose(out["J"], R.mean(0), atol=1e-4)
+
+
+def _run(domain, algorithm, sets, seed=1):
+    from mopg.experiments.configs import apply_sets, default_config
+    from mopg.experiments.runner import run_config
+
+    config = default_config(domain, algorithm, seed=seed)
+    return run_config(apply_sets(config, sets))
+
+
+@pytest.mark.parametrize("algorithm", ["ra", "pfa", "pmga"])
+def test_algorithms_run_on_gym_domains(mo_gym, algorithm, tmp_path):
+    sets = {
+        "ra": ["directions=2", "max_iter=3"],
+        "pfa": ["max_opt_iter=2", "max_corr_iter=1", "max_points=4"],
+        "pmga": ["iterations=2", "vertex_iters=2", "n_points=2"],
+    }[algorithm]
+    domain = "gym:water-reservoir-v0"
+    out = _run(domain, algorithm, [*sets, "episodes=4", "domain.horizon=10", "eval_episodes=2"])
+    s = out.summary
+    assert s["samples"] > 0 and s["solutions"] >= 1 and s["hypervolume_kind"] == "normalised_box"
+    assert s["ref_point"] == [-25.0, -110.0]  # the antiutopia (sums of 10 steps)
+    assert s["sparsity"] >= 0 and s["expected_utility"] is not None
+    if algorithm == "pmga":
+        V = np.asarray(s["domain_state"]["vertex_theta"])
+        assert V.shape == (2, 2) and s["setup_samples"] > 0
+    from mopg.experiments.runner import reevaluate_run, write_run
+
+    path = write_run(tmp_path / "run", out)
+    again = reevaluate_run(path, episodes=2, seed=1)  # the run's own evaluation, repeated
+    assert np.allclose(again["J"], out.result.J)
+
+
+def test_budget_in_environment_steps(mo_gym):
+    out = _run("gym:mo-mountaincarcontinuous-v0", "ra",
+               ["directions=1", "max_iter=50", "episodes=4", "max_steps=20000",
+                "eval_episodes=2"])  # fmt: skip
+    s = out.summary
+    one_call = 2 * 4 * 999  # 2 chains x 4 episodes x the horizon
+    assert 20_000 <= s["samples"] < 20_000 + one_call
+    assert s["domain_state"]["budget_exhausted"] is True
+
+
+def test_cannot_move_is_flagged(mo_gym, capsys):
+    out = _run("gym:mo-mountaincarcontinuous-v0", "ra",
+               ["domain.variance=fixed", "directions=1", "max_iter=2", "episodes=4",
+                "eval_episodes=2", "tol=0.05"])  # fmt: skip
+    flags = out.summary["cannot_move"]
+    assert "zero_gradients" in flags and "converged_at_start" in flags
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("mopg: warning:") and "cannot move" in err[0]
+
+
+def test_hypervolume_from_a_reference_point_alone():
+    from mopg import metrics
+
+    F = np.array([[1.0, 3.0], [2.0, 2.0], [3.0, 1.0], [0.5, 0.5]])
+    assert metrics.hypervolume_ref(F, [0.0, 0.0]) == pytest.approx(6.0)  # 3 + 2 + 1 (stairs)
+    assert metrics.hypervolume_ref(F, [2.5, 0.0]) == pytest.approx(0.5)
+    assert metrics.hypervolume_ref(F, [5.0, 5.0]) == 0.0
+    assert metrics.sparsity(F[:3]) == pytest.approx((1 + 1 + 1 + 1) / 2)
+    W = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])
+    assert metrics.expected_utility(F, W) == pytest.approx((3 + 2 + 3) / 3)

@@ -13,6 +13,7 @@ import pytest
 from mopg import indicators as ind
 from mopg import manifolds, metrics
 from mopg.algorithms.pmga import (
+    ImportanceOracle,
     commutation_matrix,
     equation2,
     front_at,
@@ -237,13 +238,94 @@ def test_exact_lqg2_mixed_reaches_table1() -> None:
     assert np.allclose(_evaluate(dom, cfg, res, 0), res.J)
 
 
-def test_exact_lqg3_mixed_reaches_table1() -> None:
+def test_exact_lqg3_without_the_fold_beats_table1_tenfold() -> None:
     dom = LQG(3)
     cfg = algorithm_config(dom, "pmga", "exact")
+    assert cfg.indicator == "antiutopia_utopia" and cfg.rel_tol > 0
     res = run_pmga(dom, cfg, setting="exact", seed=0)
-    assert 0 < res.iterations <= cfg.iterations
+    assert 0 < res.iterations < cfg.iterations  # stopped by the relative-improvement test
     assert res.theta.shape[0] >= 1000 and res.J.shape[1] == 3
-    assert _loss(dom, res.J) <= 0.0045
+    assert _loss(dom, res.J) <= 4.5e-4
+
+
+def test_exact_lqg3_mixed_folds() -> None:
+    """The mixed indicator is negative on part of the manifold, so I·Vol gains by folding it:
+    the loss grows from ρ0 (docs/methods.md §9)."""
+    dom = LQG(3)
+    cfg = algorithm_config(dom, "pmga", "exact").replace(indicator="mixed", iterations=20)
+    res = run_pmga(dom, cfg, setting="exact", seed=0)
+    assert res.history[0]["L"] < 0
+    m = manifolds.lqg3_pinned()
+    J0 = front_at(m, np.zeros(9), np.array(res.extra["t"]), ExactLQGOracle(dom))[1]
+    assert _loss(dom, res.J) > 5 * _loss(dom, J0)
+
+
+# ------------------------------------------------------------------------- stopping rules
+def test_target_loss_stops_and_counts() -> None:
+    dom = LQG(2)
+    cfg = algorithm_config(dom, "pmga", "exact").replace(target_loss=1e-4)
+    res = run_pmga(dom, cfg, setting="exact", seed=0)
+    assert res.extra["reached_target"] is True
+    assert res.extra["iterations_to_target"] == res.iterations
+    assert res.extra["samples_to_target"] == res.samples == 0
+    losses = [h["loss"] for h in res.history]
+    assert losses[-1] < 1e-4 and all(x >= 1e-4 for x in losses[:-1])
+    assert _loss(dom, res.J) == pytest.approx(losses[-1], rel=1e-12)
+    # without a target the same run goes on to the relative-improvement test
+    full = run_pmga(dom, cfg.replace(target_loss=0.0), setting="exact", seed=0)
+    assert full.iterations > res.iterations and full.extra["reached_target"] is None
+
+
+def test_sampled_target_counts_only_the_samples_that_made_the_front() -> None:
+    dom = LQG(2)
+    cfg = algorithm_config(dom, "pmga", "sampled").replace(target_loss=1e-3, iterations=300)
+    res = run_pmga(dom, cfg, setting="sampled", seed=3)
+    per_eval = cfg.n_points * cfg.episodes * cfg.horizon
+    assert res.extra["reached_target"]
+    # tuning="none": the manifold that reaches the target is not estimated any more
+    assert res.samples == res.extra["samples_to_target"] == res.iterations * per_eval
+    assert _loss(dom, _evaluate(dom, cfg, res, 3)) < 1e-3
+    never = run_pmga(dom, cfg.replace(target_loss=1e-12, iterations=3), setting="sampled", seed=3)
+    assert never.extra["reached_target"] is False and never.extra["samples_to_target"] is None
+
+
+# ------------------------------------------------------------------------- sample reuse
+def test_importance_oracle_with_one_policy_is_the_plain_estimator() -> None:
+    dom = LQG(2)
+    oracle = SampledOracle(dom, lqg_policy(dom, "diagonal"), episodes=20, horizon=15)
+    theta = np.array([[-0.5, -0.4]])
+    a = oracle(theta, order=2, rng=np.random.default_rng(1))
+    b = ImportanceOracle(oracle)(theta, order=2, rng=np.random.default_rng(1))
+    for x, y in ((a.J, b.J), (a.DJ, b.DJ), (a.HJ, b.HJ)):
+        np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10)
+    assert b.samples == a.samples
+
+
+def test_importance_oracle_pools_policies_and_iterations() -> None:
+    dom = LQG(2)
+    base = SampledOracle(dom, lqg_policy(dom, "diagonal"), episodes=400, horizon=40)
+    theta = np.array([[-0.5, -0.4], [-0.55, -0.35], [-0.6, -0.3]])
+    exact = ExactLQGOracle(dom, "diagonal")(theta, order=2)
+    io = ImportanceOracle(base, memory=2)
+    rng = np.random.default_rng(5)
+    io(theta, order=2, rng=rng)
+    est = io(theta + 0.01, order=2, rng=rng)  # pools 2 × 3 × 400 episodes
+    assert est.samples == 3 * 400 * 40  # fresh samples only
+    ex = ExactLQGOracle(dom, "diagonal")(theta + 0.01, order=2)
+    np.testing.assert_allclose(est.J, ex.J, rtol=0.01)
+    np.testing.assert_allclose(est.DJ, ex.DJ, rtol=0.1, atol=0.05 * np.abs(ex.DJ).max())
+    assert exact.J.shape == est.J.shape
+    # order 0 is the plain oracle (the written front is never importance-weighted)
+    assert io(theta, order=0, rng=np.random.default_rng(0)).DJ is None
+
+
+def test_reuse_reaches_the_target_with_few_fresh_samples() -> None:
+    dom = LQG(2)
+    cfg = algorithm_config(dom, "pmga", "sampled").replace(reuse="importance", target_loss=5e-4)
+    res = run_pmga(dom, cfg, setting="sampled", seed=0)
+    # (docs/results.md: 2.9e4 fresh samples on average over seeds 0-9; this one seed is slower)
+    assert res.extra["reached_target"] and res.extra["samples_to_target"] <= 1.0e5
+    assert _loss(dom, _evaluate(dom, cfg, res, 0)) < 5e-4
 
 
 # ------------------------------------------------------------------------- sampled setting
@@ -336,7 +418,7 @@ def test_front_at_saved_rho_reproduces_the_run() -> None:
     assert np.array_equal(theta, res.theta)
     assert np.array_equal(J, res.J)
     rebuilt = indicator_from_description(saved["indicator"])
-    assert rebuilt == ind.Mixed(dom.utopia, dom.antiutopia)
+    assert rebuilt == ind.AntiutopiaUtopia(dom.utopia, dom.antiutopia, beta=1.0)
     # any t can be queried, e.g. the vertices: the single-objective optima
     _, Jv = front_at(m, np.array(saved["rho"]), manifolds.simplex_vertices(2), ExactLQGOracle(dom))
     assert np.allclose(Jv, dom.extreme_points())

@@ -132,10 +132,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev = _domain_command(
         sub, "evaluate", "evaluate one policy: exact closed form or Monte-Carlo returns",
         "Print one JSON object with the returns J of the policy theta. For lqgQ, --theta holds "
-        "Q values (diagonal K) or Q*Q values (full K, column-major).",
+        "Q values (diagonal K) or Q*Q values (full K, column-major). With a run directory "
+        "(written by 'mopg run') instead of DOMAIN, re-evaluate every policy of the run on its "
+        "own domain, features and sigma (default: the run's evaluation episodes).",
     )  # fmt: skip
-    ev.add_argument("--theta", required=True, help="comma-separated policy parameters")
-    mode = ev.add_mutually_exclusive_group(required=True)
+    ev.add_argument("--theta", help="comma-separated policy parameters (required with DOMAIN)")
+    ev.add_argument("--deterministic", action="store_true",
+                    help="gym domains: take the mean action (no exploration noise)")  # fmt: skip
+    mode = ev.add_mutually_exclusive_group()
     mode.add_argument("--exact", action="store_true", help="closed-form (infinite-horizon) J")
     mode.add_argument(
         "--episodes", type=_positive_int("--episodes"), help="Monte-Carlo J from N episodes"
@@ -168,6 +172,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--show-config", action="store_true", help="print the full configuration and exit"
     )
+    desc = _domain_command(
+        sub, "describe", "print a domain's spaces, objectives, features and theta length",
+        "Print one JSON object describing DOMAIN: for gym:ENV_ID the observation, action and "
+        "reward spaces, the returns, the policy features, the length and layout of theta, the "
+        "points and the algorithms that run on it.",
+    )  # fmt: skip
+    _add_sets(desc, "a domain option (as for evaluate); repeatable")
     qry = sub.add_parser(
         "query",
         help="policy parameters and returns of a saved PMGA front at any t",
@@ -184,6 +195,14 @@ def build_parser() -> argparse.ArgumentParser:
     from mopg.plotting import add_plot_parser
 
     add_plot_parser(sub)
+    bench = sub.add_parser(
+        "bench", help="measure throughput and scaling as ratios within one run (mopg.bench)",
+        description="Reservoir sampling against the RNG floor and MO-Gymnasium's loop, LQG "
+        "sampling against a per-episode loop, exact-oracle policies/s, one Table I row, one "
+        "PMGA iteration and log-log scaling slopes, all measured in one run.",
+    )  # fmt: skip
+    bench.add_argument("--quick", action="store_true", help="smaller sizes (well under a minute)")
+    bench.add_argument("--json", action="store_true", help="print one JSON object")
     rep = sub.add_parser(
         "reproduce",
         help="reproduce a table of the paper (mean ± std over seeds beside the paper's values) "
@@ -265,10 +284,41 @@ def _cmd_query(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_describe(args: argparse.Namespace) -> int:
+    from mopg.domains import make_domain
+
+    domain = make_domain(args.domain, **_parse_domain_sets(args.sets))
+    describe = getattr(domain, "describe", None)
+    print(json.dumps(describe() if describe is not None else {"domain": domain.name}))
+    domain.close()
+    return 0
+
+
+def _cmd_evaluate_run(args: argparse.Namespace) -> int:
+    from mopg.experiments.runner import reevaluate_run
+
+    for flag, value in (("--theta", args.theta), ("--exact", args.exact or None),
+                        ("--horizon", args.horizon), ("--set", args.sets or None),
+                        ("--grad", args.grad or None)):  # fmt: skip
+        if value is not None:
+            raise CLIError(f"{flag} does not apply to a run directory (its config fixes it)")
+    out = reevaluate_run(
+        args.domain, episodes=args.episodes, seed=args.seed, deterministic=args.deterministic
+    )
+    print(json.dumps(out))
+    return 0
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from mopg.domains import make_domain
     from mopg.experiments.runner import check_estimate, check_memory, rollout_bytes
 
+    if os.path.isdir(args.domain):
+        return _cmd_evaluate_run(args)
+    if args.theta is None:
+        raise CLIError("evaluate DOMAIN needs --theta (its length: 'mopg describe DOMAIN')")
+    if not args.exact and args.episodes is None:
+        raise CLIError("evaluate DOMAIN needs --exact or --episodes N")
     theta = _parse_theta(args.theta)
     if args.exact and args.horizon is not None:
         raise CLIError(
@@ -276,9 +326,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     options = _parse_domain_sets(args.sets)
     domain = make_domain(args.domain, **options)
-    oracle, info = domain.policy_oracle(
-        theta.size, exact=args.exact, episodes=args.episodes, horizon=args.horizon
-    )
+    extra = {"deterministic": True} if args.deterministic else {}
+    try:
+        oracle, info = domain.policy_oracle(
+            theta.size, exact=args.exact, episodes=args.episodes, horizon=args.horizon, **extra
+        )
+    except TypeError:
+        raise CLIError("--deterministic applies to gym:ENV_ID domains only") from None
     out: dict[str, Any] = {"domain": args.domain}
     if "structure" in info:
         out["structure"] = info.pop("structure")
@@ -393,6 +447,12 @@ def _dispatch(parser: argparse.ArgumentParser, argv: list[str]) -> int:
             return _cmd_reproduce(args)
         if args.command == "query":
             return _cmd_query(args)
+        if args.command == "bench":
+            from mopg.bench import main as bench_main
+
+            return bench_main(quick=args.quick, as_json=args.json)
+        if args.command == "describe":
+            return _cmd_describe(args)
         if args.command == "plot":
             from mopg.plotting import cmd_plot
 

@@ -29,7 +29,9 @@ class Batch:
     (``ω_t r_t``) and ``cum_score[P,N,H,d]`` (``C_{n,t}``) for G(PO)MDP; optional
     ``hess_sum[P,N,d,d]`` (``Σ_t ∇²log π``) for the Hessian estimator; optional
     ``gpomdp_grad[P,q,d]``, the G(PO)MDP estimate accumulated during the rollout, and optional
-    ``gpomdp_episodes[P,N,q,d]``, its per-episode terms (their mean over ``N`` is the estimate).
+    ``gpomdp_episodes[P,N,q,d]``, its per-episode terms (their mean over ``N`` is the estimate);
+    ``steps`` the environment steps that really happened (docs/methods.md §8), ``None`` when no
+    episode can end early (then it is ``P·N·H``).
     """
 
     returns: np.ndarray
@@ -39,6 +41,7 @@ class Batch:
     hess_sum: np.ndarray | None = None
     gpomdp_grad: np.ndarray | None = None
     gpomdp_episodes: np.ndarray | None = None
+    steps: int | None = None
 
     @property
     def episodes(self) -> int:
@@ -70,7 +73,11 @@ def rollout(
 
     All ``P·N`` episodes advance together; the score uses the raw sampled action (docs/methods.md §2).
     A domain whose ``step`` also returns ``done[n]`` ends episodes early: after the step that ends
-    an episode, its rewards and scores no longer count.
+    an episode, its rewards and scores no longer count, ``Batch.steps`` counts only the steps
+    before it, and the loop stops once every episode has ended (what is left of it would add
+    only zeros). Such a domain may bound how many episodes run at once (``max_envs``, e.g. a pool
+    of environments): then the policies are simulated in consecutive groups of at most
+    ``max(max_envs, N)`` episodes, each group a rollout of its own on the same ``rng``.
 
     ``per_step`` stores ``ω_t r_t`` and ``C_t`` for every step (memory ``P·N·H·(q + d)``);
     ``gpomdp`` instead accumulates the G(PO)MDP estimate online, step by step, from the four sums
@@ -82,6 +89,18 @@ def rollout(
     P, N, H = theta.shape[0], int(episodes), int(horizon)
     if N < 1 or H < 1:
         raise ValueError(f"episodes and horizon must be >= 1, got {N} and {H}")
+    max_envs = getattr(domain, "max_envs", None)
+    if max_envs is not None and P > 1 and P * N > max_envs:
+        group = max(1, int(max_envs) // N)
+        parts = [
+            rollout(
+                domain, policy, theta[i : i + group], episodes=N, horizon=H, rng=rng,
+                per_step=per_step, hessian=hessian, scores=scores, gpomdp=gpomdp,
+                contributions=contributions,
+            )
+            for i in range(0, P, group)
+        ]  # fmt: skip
+        return _concatenate(parts)
     omega = step_weights(domain, H)
     s = domain.reset(P * N, rng)
     s = s.reshape(P, N, *s.shape[1:])
@@ -97,6 +116,7 @@ def rollout(
     g_online = np.zeros((P, q, d)) if gpomdp else None
     g_episodes = np.zeros((P, N, q, d)) if gpomdp and contributions else None
     alive: np.ndarray | None = None  # (P, N, 1) mask, only for domains that end episodes early
+    steps = 0  # real steps, counted only when the domain can end episodes early
     vt = policy.variance_terms(theta)  # constant over the rollout
     for t in range(H):
         phi = policy.phi(s)  # once per step, shared by the sample and the score
@@ -118,6 +138,7 @@ def rollout(
         if alive is not None:
             r = r * alive
         if len(out) > 2:
+            steps += P * N if alive is None else int(alive.sum())
             done = np.asarray(out[2], dtype=bool).reshape(P, N, 1)
             alive = (~done if alive is None else alive * ~done).astype(float)
         R += r
@@ -132,12 +153,33 @@ def rollout(
             if g_episodes is not None:
                 g_episodes += Gc[:, :, None, :] * (r[:, :, :, None] - b[:, None, :, :])
         s = s_next.reshape(s.shape)
+        if alive is not None and not alive.any():  # every episode has ended: only zeros remain
+            if per_step:
+                rw[:, :, t + 1 :] = 0.0
+                C[:, :, t + 1 :] = G[:, :, None]
+            break
     if gpomdp:
         g_online /= N
     G = np.ascontiguousarray(G)
     return Batch(
         returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs, gpomdp_grad=g_online,
-        gpomdp_episodes=g_episodes,
+        gpomdp_episodes=g_episodes, steps=None if alive is None else steps,
+    )  # fmt: skip
+
+
+def _concatenate(parts: list[Batch]) -> Batch:
+    """One :class:`Batch` of the policies of consecutive rollouts (policy axis first)."""
+
+    def cat(name: str) -> np.ndarray | None:
+        arrays = [getattr(b, name) for b in parts]
+        return None if arrays[0] is None else np.concatenate(arrays, axis=0)
+
+    steps = [b.steps for b in parts]
+    return Batch(
+        returns=cat("returns"), score_sum=cat("score_sum"), step_rewards=cat("step_rewards"),
+        cum_score=cat("cum_score"), hess_sum=cat("hess_sum"), gpomdp_grad=cat("gpomdp_grad"),
+        gpomdp_episodes=cat("gpomdp_episodes"),
+        steps=None if any(x is None for x in steps) else int(sum(steps)),
     )  # fmt: skip
 
 

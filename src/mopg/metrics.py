@@ -8,6 +8,10 @@ Public functions
 - :func:`nondominated_mask`, :func:`nondominated` — Pareto filtering (maximisation).
 - :func:`loss` — the Castelletti et al. (2012) weighted loss of docs/methods.md §12.
 - :func:`hypervolume` — exact hypervolume in the ``[p_AU, p_U]`` box normalised to ``[0, 1]^q``.
+- :func:`hypervolume_ref` — hypervolume in raw units from a reference point alone (pymoo's and
+  MORL-Baselines' ``ref_point`` convention).
+- :func:`sparsity`, :func:`expected_utility` — MORL-Baselines' front sparsity and expected
+  utility of linear preferences.
 - :func:`igd` — inverted generational distance to a reference front.
 - :func:`check_weights` — validation of a weight matrix (shared with the algorithms).
 
@@ -22,7 +26,17 @@ import moocore
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["check_weights", "hypervolume", "igd", "loss", "nondominated", "nondominated_mask"]
+__all__ = [
+    "check_weights",
+    "expected_utility",
+    "hypervolume",
+    "hypervolume_ref",
+    "igd",
+    "loss",
+    "nondominated",
+    "nondominated_mask",
+    "sparsity",
+]
 
 #: Absolute tolerance on ``|sum(w) - 1|`` for a row of the weight matrix of :func:`loss`.
 WEIGHT_SUM_ATOL = 1e-9
@@ -219,6 +233,48 @@ def hypervolume(
     if not exact:
         return float(moocore.hv_approx(pts, ref=np.zeros(q), maximise=True, method="Rphi-FWE+"))
     return float(moocore.hypervolume(pts, ref=np.zeros(q), maximise=True))
+
+
+def hypervolume_ref(front: ArrayLike, ref_point: ArrayLike, *, exact: bool | None = None) -> float:
+    """Hypervolume of ``front`` in raw units w.r.t. ``ref_point`` alone (docs/methods.md §12).
+
+    The volume (maximisation) of the region dominated by the front and dominating
+    ``ref_point``: the definition of pymoo's ``HV(ref_point)`` and MORL-Baselines'
+    ``hypervolume(ref_point, points)`` (there with the signs flipped for minimisers). Points
+    that do not strictly dominate the reference point in every objective add nothing; no
+    normalisation, no clipping. An empty front gives 0.0. ``exact`` as in :func:`hypervolume`.
+    """
+    F = _as_front(front, "front", allow_empty=True)
+    q = F.shape[1]
+    ref = _as_point(ref_point, "ref_point", q)
+    pts = F[np.all(F > ref, axis=1)]
+    if pts.shape[0] == 0:
+        return 0.0
+    if exact is None:
+        exact = q <= EXACT_HV_MAX_Q
+    if not exact:
+        return float(moocore.hv_approx(pts, ref=ref, maximise=True, method="Rphi-FWE+"))
+    return float(moocore.hypervolume(pts, ref=ref, maximise=True))
+
+
+def sparsity(front: ArrayLike) -> float:
+    """MORL-Baselines' sparsity of a front (lower is denser; docs/methods.md §12):
+    ``(1/(n − 1)) Σ_j Σ_i (P_j[i+1] − P_j[i])²`` over each objective ``j`` sorted, raw units.
+    0.0 for fewer than two points."""
+    F = _as_front(front, "front", allow_empty=True)
+    if F.shape[0] < 2:
+        return 0.0
+    gaps = np.diff(np.sort(F, axis=0), axis=0)
+    return float((gaps**2).sum() / (F.shape[0] - 1))
+
+
+def expected_utility(front: ArrayLike, weights: ArrayLike) -> float:
+    """Expected utility of linear preferences (MORL-Baselines; docs/methods.md §12):
+    ``(1/|W|) Σ_w max_{J∈F} wᵀJ`` over the rows of ``weights`` (non-negative, summing to 1),
+    raw units, higher is better."""
+    F = _as_front(front, "front", allow_empty=False)
+    W = check_weights(weights, F.shape[1])
+    return float((W @ F.T).max(axis=1).mean())
 
 
 # --------------------------------------------------------------------------------------------

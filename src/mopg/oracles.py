@@ -127,7 +127,9 @@ class ExactLQGOracle:
 
 @dataclass(frozen=True)
 class SampledOracle:
-    """Monte-Carlo ``J`` and the estimators of docs/methods.md §4 from ``episodes × horizon`` rollouts per θ."""
+    """Monte-Carlo ``J`` and the estimators of docs/methods.md §4 from ``episodes × horizon`` rollouts per θ.
+
+    ``samples`` is ``P·N·H``, or the real environment steps when episodes can end early (§8)."""
 
     domain: Domain
     policy: LinearGaussianPolicy
@@ -193,5 +195,7 @@ class SampledOracle:
                 DJ = np.einsum("pkl,pil->pik", F, DJ)
         if order >= 1 and self.contributions:
             episodes = episode_terms(batch, self.estimator)
-        samples = theta.shape[0] * self.episodes * self.horizon
+        samples = theta.shape[0] * self.episodes * self.horizon  # every episode runs H steps
+        if batch.steps is not None:  # episodes can end early: the steps that really happened
+            samples = batch.steps
         return Estimate(J=J, DJ=DJ, HJ=HJ, samples=samples, J_se=J_se, F=F, DJ_episodes=episodes)

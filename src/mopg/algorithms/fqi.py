@@ -58,6 +58,11 @@ along an extra, oblique direction of the simplex). FQI has no tuples: each of it
 regressions uses the ``n_samples`` transitions once (the simulator budget of both methods is
 ``n_samples``, the number reported as ``Result.samples``).
 
+**Speed** (docs/fqi.md, "How it is computed"; no number changes): the trees are fitted one by
+one as ``ExtraTreesRegressor`` would (:func:`_fit`); FQI's weights run side by side on
+``n_jobs`` threads; the next states' candidate pairs are built once (:class:`_CandidateRows`);
+FQI predicts each cell of the forest's thresholds once (:meth:`_Forest.cell_keys`).
+
 **Policies and evaluation**: the greedy release of each learned ``Q`` is tabulated on a storage
 grid ``0, Δ, …, s_max`` (``storage_step = Δ``); ``Result.theta[w]`` is that table (the
 release at each grid storage), and the policy at storage ``s`` applies the release of the nearest
@@ -72,8 +77,8 @@ weight (not filtered: the weights are in ``extra['weights']``).
 from __future__ import annotations
 
 import math
+import threading
 import time
-import warnings
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -258,7 +263,7 @@ def collect(
 
 
 # --------------------------------------------------------------------------------------------
-# Extra-Trees with a deterministic, threaded prediction
+# Extra-Trees: the trees of ``ExtraTreesRegressor``, fitted directly; exact, deduplicated prediction
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _TreeOptions:
@@ -268,48 +273,206 @@ class _TreeOptions:
     n_jobs: int
 
 
-def _fit(X: np.ndarray, y: np.ndarray, opts: _TreeOptions, rng: np.random.Generator) -> Any:
-    from sklearn.ensemble import ExtraTreesRegressor
+@dataclass
+class _Forest:
+    """The fitted trees of one Extra-Trees regressor, with what exact deduplication needs.
 
-    forest = ExtraTreesRegressor(
-        n_estimators=opts.n_estimators,
-        min_samples_leaf=opts.min_samples_leaf,
-        max_features=opts.max_features,
-        bootstrap=False,
-        n_jobs=opts.n_jobs,
-        random_state=int(rng.integers(2**31 - 1)),
-    )
-    with warnings.catch_warnings():
-        # scikit-learn's thread workers sometimes miss the propagated config and warn (harmless,
-        # scikit-learn issue #32631); thousands of copies would bury the run's output
-        warnings.filterwarnings(
-            "ignore", message=".*sklearn.utils.parallel.delayed", category=UserWarning
+    ``trees`` are those ``ExtraTreesRegressor(random_state=seed)`` builds (same seeds, same data,
+    same splitter: bit for bit the same trees, ``tests/test_fqi.py`` checks it). ``groups`` fix
+    the order in which predictions are summed (see :func:`_predict`). ``thresholds[f]``, built on
+    first use, holds the sorted distinct split thresholds of input ``f`` over all trees.
+    """
+
+    trees: list[Any]
+    groups: list[np.ndarray]
+    thresholds: list[np.ndarray] | None = None
+
+    def cell_keys(self, X: np.ndarray) -> np.ndarray | None:
+        """One integer per row of ``X`` (float32), equal for two rows iff every split of every
+        tree sends them the same way, or ``None`` when the key would not fit in 63 bits.
+
+        A tree sends ``x`` left at a node on input ``f`` iff ``x_f <= t`` (the float32 value
+        compared with the float64 threshold ``t``, as scikit-learn does). The number of distinct
+        thresholds of input ``f`` below ``x_f`` therefore determines every such comparison, and
+        the tuple of these counts (one per input) is the key.
+        """
+        if self.thresholds is None:
+            n_in = X.shape[1]
+            self.thresholds = [
+                np.unique(
+                    np.concatenate([t.tree_.threshold[t.tree_.feature == f] for t in self.trees])
+                )
+                for f in range(n_in)
+            ]
+        sizes = [len(t) + 1 for t in self.thresholds]
+        if math.prod(sizes) >= 2**62:
+            return None
+        key = np.zeros(X.shape[0], dtype=np.int64)
+        for f, thr in enumerate(self.thresholds):
+            key *= sizes[f]
+            key += np.searchsorted(thr, X[:, f].astype(np.float64), side="left")
+        return key
+
+
+def _tree_seeds(seed: int, n: int) -> list[int]:
+    """The ``random_state`` of each tree of ``ExtraTreesRegressor(random_state=seed)``.
+
+    scikit-learn draws them in order with ``RandomState(seed).randint(np.iinfo(np.int32).max)``
+    (``sklearn.ensemble._base._set_random_states``).
+    """
+    rs = np.random.RandomState(seed)
+    return [int(rs.randint(np.iinfo(np.int32).max)) for _ in range(n)]
+
+
+_LOCAL = threading.local()
+
+
+def _random_state(seed: int) -> np.random.RandomState:
+    """``np.random.RandomState(seed)``, as a reseeded per-thread object (constructing one costs
+    more than fitting a small tree's splitter; reseeding gives the same state)."""
+    rs = getattr(_LOCAL, "random_state", None)
+    if rs is None:
+        rs = _LOCAL.random_state = np.random.RandomState()
+    rs.seed(seed)
+    return rs
+
+
+def _map(fn: Callable[[Any], Any], items: list[Any], n_jobs: int) -> list[Any]:
+    """``[fn(x) for x in items]``, on ``n_jobs`` threads when ``n_jobs > 1`` (order kept)."""
+    if n_jobs <= 1 or len(items) <= 1:
+        return [fn(x) for x in items]
+    with ThreadPoolExecutor(max_workers=min(n_jobs, len(items))) as pool:
+        return list(pool.map(fn, items))
+
+
+def _fit(X: np.ndarray, y: np.ndarray, opts: _TreeOptions, seed: int, n_jobs: int) -> _Forest:
+    """The trees of ``ExtraTreesRegressor(random_state=seed, bootstrap=False, ...)`` fitted on
+    ``(X, y)``, built one by one (on ``n_jobs`` threads) without the forest's per-fit overhead.
+
+    ``X`` must be C-contiguous float32 (scikit-learn's ``DTYPE``), ``y`` float64.
+    """
+    from sklearn import config_context
+    from sklearn.tree import ExtraTreeRegressor
+
+    def build(tree_seed: int) -> Any:
+        # RandomState(seed) is what scikit-learn makes of an int seed; a fresh one per tree (the
+        # tree draws its splitter's seed from it once, while fitting)
+        tree = ExtraTreeRegressor(
+            min_samples_leaf=opts.min_samples_leaf,
+            max_features=opts.max_features,
+            random_state=_random_state(tree_seed),
         )
-        return forest.fit(X, y)
+        # the options were checked once (_prepare); scikit-learn's config is per thread
+        with config_context(skip_parameter_validation=True):
+            return tree.fit(X, y, check_input=False)
+
+    trees = _map(build, _tree_seeds(seed, opts.n_estimators), n_jobs)
+    groups = [g for g in np.array_split(np.arange(len(trees)), max(1, opts.n_jobs)) if g.size]
+    return _Forest(trees, groups)
 
 
-def _predict(forest: Any, X: np.ndarray, n_jobs: int) -> np.ndarray:
-    """Mean of the trees' predictions, summed in a fixed order (threads over fixed tree groups)."""
+def _as_forest(forest: Any, n_jobs: int) -> _Forest:
+    """A :class:`_Forest` from one, or from a fitted scikit-learn forest (its ``estimators_``)."""
+    if isinstance(forest, _Forest):
+        return forest
+    trees = list(forest.estimators_)
+    return _Forest(
+        trees, [g for g in np.array_split(np.arange(len(trees)), max(1, n_jobs)) if g.size]
+    )
+
+
+def _predict(
+    forest: Any, X: np.ndarray, n_jobs: int, *, dedupe: bool = False, threads: int | None = None
+) -> np.ndarray:
+    """Mean of the trees' predictions, summed in a fixed order.
+
+    The trees are split into ``n_jobs`` fixed groups (:func:`_fit`); each group is summed tree by
+    tree, then the group sums are added in order and divided by the number of trees. (The order
+    matters: scikit-learn's threaded ``predict`` adds trees in completion order, which changes
+    the last bits and can flip a near-tied ``max``.) The groups run on ``threads`` threads
+    (default ``n_jobs``); the result does not depend on ``threads``. With ``dedupe``, rows that
+    every split sends the same way (:meth:`_Forest.cell_keys`) are predicted once: the values
+    are the same, bit for bit.
+    """
+    f = _as_forest(forest, n_jobs)
     X = np.ascontiguousarray(X, dtype=np.float32)
-    trees = forest.estimators_
-    groups = [g for g in np.array_split(np.arange(len(trees)), max(1, n_jobs)) if g.size]
+    inverse = None
+    if dedupe and X.shape[0] > 1:
+        key = f.cell_keys(X)
+        if key is not None:
+            _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+            X = X[first]
+    trees = f.trees
     out = np.empty(X.shape[0])
+    for start in range(0, X.shape[0], _PREDICT_CHUNK):
+        rows = slice(start, min(start + _PREDICT_CHUNK, X.shape[0]))
+        Xr = X[rows]
 
-    def part(idx: np.ndarray, rows: slice) -> np.ndarray:
-        acc = np.zeros(rows.stop - rows.start)
-        for i in idx:
-            acc += trees[i].predict(X[rows], check_input=False)
-        return acc
+        def part(idx: np.ndarray, Xr: np.ndarray = Xr) -> np.ndarray:
+            acc = np.zeros(Xr.shape[0])
+            for i in idx:
+                acc += trees[i].predict(Xr, check_input=False)
+            return acc
 
-    with ThreadPoolExecutor(max_workers=len(groups)) as pool:
-        for start in range(0, X.shape[0], _PREDICT_CHUNK):
-            rows = slice(start, min(start + _PREDICT_CHUNK, X.shape[0]))
-            parts = list(pool.map(lambda g, r=rows: part(g, r), groups))
-            total = parts[0]
-            for p in parts[1:]:
-                total = total + p
-            out[rows] = total / len(trees)
-    return out
+        parts = _map(part, f.groups, n_jobs if threads is None else threads)
+        total = parts[0]
+        for p in parts[1:]:
+            total = total + p
+        out[rows] = total / len(trees)
+    return out if inverse is None else out[inverse.reshape(-1)]
+
+
+@dataclass(frozen=True)
+class _CandidateRows:
+    """The candidate pairs ``(s, a ∈ A(s))`` of storages ``s[m]`` as regressor inputs, built once.
+
+    ``X[k, 2 + e]`` (float32) are the rows :func:`greedy` predicts, ``mask`` places them in the
+    ``(m, K)`` table of candidates ``values``; ``order`` is a permutation of the rows that keeps
+    similar rows together (faster tree traversal, same values).
+    """
+
+    values: np.ndarray
+    mask: np.ndarray
+    X: np.ndarray
+    order: np.ndarray | None
+
+    @classmethod
+    def build(
+        cls,
+        domain: Reservoir,
+        s: np.ndarray,
+        release_grid: np.ndarray,
+        extra: np.ndarray | None = None,
+        *,
+        sort: bool = False,
+        dtype: type = np.float32,
+    ) -> _CandidateRows:
+        values, n = _candidates(domain, s, release_grid)
+        mask = np.arange(values.shape[1])[None, :] < n[:, None]
+        rows = np.repeat(np.arange(s.size), n)
+        parts = [s[rows, None], values[mask][:, None]]
+        if extra is not None:
+            parts.append(extra[rows])
+        X = np.ascontiguousarray(np.hstack(parts), dtype=dtype)
+        order = None
+        if sort and X.shape[1] > 2:  # by coarse cells of the extra inputs, then storage, release
+            keys = [X[:, 1], np.floor(X[:, 0] / 5.0)]
+            keys += [np.floor(X[:, j] * 20.0) for j in range(X.shape[1] - 1, 1, -1)]
+            order = np.lexsort(keys)
+            X = np.ascontiguousarray(X[order])
+        return cls(values, mask, X, order)
+
+    def best(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(max, argmax release)`` per storage from the predictions ``q`` of the rows ``X``."""
+        if self.order is not None:
+            q_rows = np.empty_like(q)
+            q_rows[self.order] = q
+            q = q_rows
+        Q = np.full(self.values.shape, -np.inf)
+        Q[self.mask] = q
+        k = np.argmax(Q, axis=1)
+        i = np.arange(Q.shape[0])
+        return Q[i, k], self.values[i, k]
 
 
 def greedy(
@@ -325,17 +488,8 @@ def greedy(
     columns of the state's row, e.g. MOFQI's weights) to values ``Q[k]``; only the candidate pairs
     are predicted. Ties go to the smallest release. Returns values ``[m]`` and releases ``[m]``.
     """
-    values, n = _candidates(domain, s, release_grid)
-    mask = np.arange(values.shape[1])[None, :] < n[:, None]
-    rows = np.repeat(np.arange(s.size), n)
-    parts = [s[rows, None], values[mask][:, None]]
-    if extra is not None:
-        parts.append(extra[rows])
-    Q = np.full(values.shape, -np.inf)
-    Q[mask] = q_fn(np.hstack(parts))
-    k = np.argmax(Q, axis=1)
-    i = np.arange(s.size)
-    return Q[i, k], values[i, k]
+    rows = _CandidateRows.build(domain, s, release_grid, extra, dtype=np.float64)
+    return rows.best(q_fn(rows.X))
 
 
 # --------------------------------------------------------------------------------------------
@@ -457,6 +611,8 @@ def _prepare(
     for k, v in checked.items():
         if int(v) < 1:
             raise ValueError(f"{k} must be >= 1, got {v}")
+    if not 0.0 < float(o["max_features"]) <= 1.0:
+        raise ValueError(f"max_features must be in (0, 1], got {o['max_features']}")
     W = check_weights(weights, domain.q)
     grid = _check_release_grid(release_grid)
     scale = objective_scale(domain, o["normalisation"])
@@ -477,34 +633,38 @@ def _prepare(
     )
 
 
-def _q_function(forest: Any, n_jobs: int) -> Callable[[np.ndarray], np.ndarray]:
-    """The regressor ``forest`` as the ``q_fn`` of :func:`greedy`."""
-    return lambda X: _predict(forest, X, n_jobs)
-
-
 def _q_iteration(
     domain: Reservoir,
     batch: _Batch,
     X: np.ndarray,
     r_w: np.ndarray,
-    s_next: np.ndarray,
-    n_iterations: int,
-    extra: np.ndarray | None = None,
-) -> Any:
-    """The last of ``n_iterations`` forests ``Q_k`` fitted on ``r_w + γ max_a' Q_{k−1}(s', a')``.
+    next_rows: _CandidateRows,
+    seeds: list[int],
+    *,
+    threads: int,
+    dedupe: bool,
+) -> _Forest:
+    """The last of ``len(seeds)`` forests ``Q_k`` fitted on ``r_w + γ max_a' Q_{k−1}(s', a')``.
 
-    ``X`` are the regressor inputs of the tuples, ``s_next`` their next storages and ``extra``
-    the columns appended to the next-state inputs (MOFQI's weights; see :func:`greedy`).
+    ``X`` are the regressor inputs of the tuples (float32), ``next_rows`` the candidate pairs of
+    their next states (built once: they are the same at every iteration) and ``seeds[k]`` the
+    ``random_state`` of fit ``k``; ``threads`` threads fit and predict.
     """
     forest = None
-    for _ in range(int(n_iterations)):
+    for seed in seeds:
         y = r_w.copy()
         if forest is not None:
-            q_fn = _q_function(forest, batch.trees.n_jobs)
-            q_next, _ = greedy(domain, q_fn, s_next, batch.release_grid, extra)
+            q = _predict(forest, next_rows.X, batch.trees.n_jobs, dedupe=dedupe, threads=threads)
+            q_next, _ = next_rows.best(q)
             y += batch.gamma * q_next
-        forest = _fit(X, y, batch.trees, batch.fit_rng)
+        forest = _fit(X, y, batch.trees, seed, threads)
+    assert forest is not None
     return forest
+
+
+def _draw_seeds(rng: np.random.Generator, n: int) -> list[int]:
+    """``n`` fit seeds, drawn one at a time from ``rng`` (one draw per Q-iteration fit)."""
+    return [int(rng.integers(2**31 - 1)) for _ in range(n)]
 
 
 def _result(
@@ -564,14 +724,25 @@ def fqi(
     )  # fmt: skip
     X = np.column_stack([b.data.s, b.data.a]).astype(np.float32)
     r_norm = b.data.r / b.scale
-    tables = np.empty((b.weights.shape[0], b.storage_grid.size))
-    for p, w in enumerate(b.weights):
-        forest = _q_iteration(domain, b, X, r_norm @ w, b.data.s_next, n_iterations)
-        q_fn = _q_function(forest, b.trees.n_jobs)
-        _, tables[p] = greedy(domain, q_fn, b.storage_grid, b.release_grid)
+    P = b.weights.shape[0]
+    seeds = _draw_seeds(b.fit_rng, P * int(n_iterations))  # weight by weight, as run in turn
+    next_rows = _CandidateRows.build(domain, b.data.s_next, b.release_grid)
+    grid_rows = _CandidateRows.build(domain, b.storage_grid, b.release_grid)
+    workers = max(1, min(b.trees.n_jobs, P))
+    threads = max(1, b.trees.n_jobs // workers)
+
+    def table(p: int) -> np.ndarray:
+        """Weight ``p``'s Q-iteration (its own, independent fits) and greedy release table."""
+        its = seeds[p * int(n_iterations) : (p + 1) * int(n_iterations)]
+        forest = _q_iteration(
+            domain, b, X, r_norm @ b.weights[p], next_rows, its, threads=threads, dedupe=True
+        )
+        q = _predict(forest, grid_rows.X, b.trees.n_jobs, dedupe=True, threads=threads)
+        return grid_rows.best(q)[1]
+
+    tables = np.stack(_map(table, list(range(P)), workers))  # weights side by side
     return _result(
-        domain, "fqi", b, tables, iterations=b.weights.shape[0] * n_iterations,
-        n_samples=n_samples, t0=t0,
+        domain, "fqi", b, tables, iterations=P * n_iterations, n_samples=n_samples, t0=t0,
     )  # fmt: skip
 
 
@@ -608,11 +779,16 @@ def mofqi(
         Wt = W[np.arange(int(n_tuples)) % W.shape[0]]
     X = np.column_stack([b.data.s[i], b.data.a[i], Wt]).astype(np.float32)
     r_w = np.einsum("nq,nq->n", b.data.r[i] / b.scale, Wt)
-    forest = _q_iteration(domain, b, X, r_w, b.data.s_next[i], n_iterations, Wt)
+    seeds = _draw_seeds(b.fit_rng, int(n_iterations))
+    next_rows = _CandidateRows.build(domain, b.data.s_next[i], b.release_grid, Wt, sort=True)
+    threads = b.trees.n_jobs
+    forest = _q_iteration(domain, b, X, r_w, next_rows, seeds, threads=threads, dedupe=False)
+    del next_rows
     S = np.tile(sgrid, W.shape[0])
     Wrep = np.repeat(W, sgrid.size, axis=0)
-    _, a_best = greedy(domain, _q_function(forest, b.trees.n_jobs), S, b.release_grid, Wrep)
-    tables = a_best.reshape(W.shape[0], sgrid.size)
+    grid_rows = _CandidateRows.build(domain, S, b.release_grid, Wrep)
+    q = _predict(forest, grid_rows.X, b.trees.n_jobs, threads=threads)
+    tables = grid_rows.best(q)[1].reshape(W.shape[0], sgrid.size)
     return _result(
         domain, "mofqi", b, tables, iterations=n_iterations, n_samples=n_samples, t0=t0,
         n_tuples=int(n_tuples),

@@ -47,6 +47,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from mopg.estimators import step_weights as _step_weights
 from mopg.indicators import describe_indicator
 from mopg.manifolds import ManifoldJet, describe_manifold, simplex_points, simplex_sample
 from mopg.oracles import Estimate, Oracle
@@ -54,6 +55,7 @@ from mopg.results import Result
 from mopg.steps import StepRule, step_rule
 
 __all__ = [
+    "ImportanceOracle",
     "PMGAInfo",
     "commutation_matrix",
     "equation2",
@@ -238,6 +240,143 @@ def front_nodes(b: int) -> np.ndarray:
     return simplex_points(b, 1024, "sobol")[0]
 
 
+# --------------------------------------------------------------------------------- sample reuse
+def _logsumexp(x: np.ndarray, axis: int) -> np.ndarray:
+    m = np.max(x, axis=axis, keepdims=True)
+    return np.squeeze(m, axis) + np.log(np.exp(x - m).sum(axis))
+
+
+def _weighted_baseline(w: np.ndarray, X2: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """``Σ_τ w X² Y / Σ_τ w X²`` over the trajectory axis 1 (0 where the denominator is 0)."""
+    num = np.einsum("pn,pn...k,pni->pi...k", w, X2, Y)
+    den = np.einsum("pn,pn...k->p...k", w, X2)[:, None]
+    return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+
+
+class ImportanceOracle:
+    """Sampled ``J``, ``DJ`` (G(PO)MDP) and ``HJ`` at every ``θ_n`` of a call from the trajectories
+    of all of them — and of the last ``memory − 1`` calls — through self-normalised multiple
+    importance sampling with the balance heuristic (docs/methods.md §9, "Sample reuse").
+
+    Each call draws ``episodes × horizon`` fresh steps per ``θ_n`` (the only ``samples``
+    counted). Pooling the ``K`` behaviour policies ``θ_j`` of the stored calls, each with the
+    same number ``M`` of episodes, a trajectory ``τ`` gets for target ``θ_n`` the weight
+    ``w_n(τ) = p(τ|θ_n) / ((1/K) Σ_j p(τ|θ_j))`` (``≤ K``), normalised to sum to one over the
+    pool; the transition densities cancel, so only the policy's log-likelihoods are needed.
+    The estimators are the plain ones with ``1/N`` replaced by these weights and the scores
+    taken under ``θ_n``: ``Ĵ_n = Σ w̄ R``, G(PO)MDP with the weighted per-step baseline and the
+    Hessian estimator with the weighted element-wise baseline. ``order=0`` is the plain oracle.
+    """
+
+    def __init__(self, base: Any, *, memory: int = 1) -> None:
+        self.base = base
+        self.domain, self.policy = base.domain, base.policy
+        self.episodes, self.horizon = int(base.episodes), int(base.horizon)
+        self.memory = int(memory)
+        self._pool: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        if getattr(base, "estimator", "gpomdp") != "gpomdp":
+            raise ValueError("reuse=importance implements the G(PO)MDP estimator only")
+
+    @property
+    def n_obj(self) -> int:
+        return int(self.base.n_obj)
+
+    @property
+    def dim(self) -> int:
+        return int(self.base.dim)
+
+    def _simulate(
+        self, theta: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """States ``s[H, T, ·]``, actions ``a[H, T, m]`` and weighted rewards ``r[H, T, q]`` of
+        ``T = P·M`` fresh episodes, episode ``p·M + i`` drawn from ``theta[p]``."""
+        P, M, H = theta.shape[0], self.episodes, self.horizon
+        dom, pol = self.domain, self.policy
+        omega = _step_weights(dom, H)
+        s = dom.reset(P * M, rng)
+        S, A, R = [], [], []
+        for t in range(H):
+            sp = s.reshape(P, M, *s.shape[1:])
+            a = pol.sample(theta, sp, rng).reshape(P * M, -1)
+            out = dom.step(s, a, rng)
+            if len(out) > 2:
+                raise ValueError("reuse=importance needs a domain whose episodes never end early")
+            S.append(s)
+            A.append(a)
+            R.append(np.asarray(out[1]).reshape(P * M, -1) * omega[t])
+            s = out[0]
+        return np.stack(S), np.stack(A), np.stack(R)
+
+    def __call__(
+        self, theta: np.ndarray, *, order: int = 2, rng: np.random.Generator | None = None
+    ) -> Estimate:
+        if order < 1:
+            return self.base(theta, order=order, rng=rng)
+        if rng is None:
+            raise ValueError("a sampled oracle needs an explicit numpy Generator (rng=...)")
+        theta = self.policy.check_theta(np.atleast_2d(np.asarray(theta, dtype=float)))
+        S, A, R = self._simulate(theta, rng)
+        behaviour = np.repeat(theta, self.episodes, axis=0)  # [T, d]
+        self._pool = [*self._pool, (behaviour, S, A, R)][-self.memory :]
+        Bh = np.concatenate([p[0] for p in self._pool])
+        S = np.concatenate([p[1] for p in self._pool], axis=1)
+        A = np.concatenate([p[2] for p in self._pool], axis=1)
+        R = np.concatenate([p[3] for p in self._pool], axis=1)
+        J, DJ, HJ = self._estimates(theta, np.unique(Bh, axis=0), S, A, R, order)
+        samples = theta.shape[0] * self.episodes * self.horizon
+        return Estimate(J=J, DJ=DJ, HJ=HJ, samples=samples)
+
+    def _estimates(
+        self, theta: np.ndarray, behaviours: np.ndarray, S: np.ndarray, A: np.ndarray,
+        R: np.ndarray, order: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:  # fmt: skip
+        pol = self.policy
+        H, T = A.shape[0], A.shape[1]
+        P, K = theta.shape[0], behaviours.shape[0]
+        # log-likelihoods of every pooled trajectory under the targets and the behaviours
+        ll_t = np.zeros((P, T))
+        ll_b = np.zeros((K, T))
+        for t in range(H):
+            ll_t += pol.log_prob(theta, np.broadcast_to(S[t], (P, *S[t].shape)),
+                                 np.broadcast_to(A[t], (P, *A[t].shape)))  # fmt: skip
+            ll_b += pol.log_prob(behaviours, np.broadcast_to(S[t], (K, *S[t].shape)),
+                                 np.broadcast_to(A[t], (K, *A[t].shape)))  # fmt: skip
+        log_w = ll_t - (_logsumexp(ll_b, 0) - np.log(K))[None]
+        w = np.exp(log_w - log_w.max(1, keepdims=True))
+        w /= w.sum(1, keepdims=True)  # self-normalised, [P, T]
+        Rtot = R.sum(0)  # [T, q]
+        J = w @ Rtot
+        # G(PO)MDP with weights: Σ_t Σ_τ w C_t (r_t − b_t), b_t = Σ w C_t² r_t / Σ w C_t²
+        d = pol.d
+        C = np.zeros((P, T, d))
+        Hs = np.zeros((P, T, d, d)) if order >= 2 else None
+        DJ = np.zeros((P, self.n_obj, d))
+        for t in range(H):
+            st = np.broadcast_to(S[t], (P, *S[t].shape))
+            at = np.broadcast_to(A[t], (P, *A[t].shape))
+            g, h = pol.score_and_hessian(theta, st, at, hessian=order >= 2)
+            C += g
+            if Hs is not None:
+                Hs += h
+            r = np.broadcast_to(R[t], (P, *R[t].shape))  # [P, T, q]
+            b = _weighted_baseline(w, C * C, r)  # [P, q, d]: per objective and parameter
+            DJ += (
+                np.einsum("pn,pnk,pni->pik", w, C, r)
+                - np.einsum("pn,pnk->pk", w, C)[:, None, :] * b
+            )
+        HJ = None
+        if Hs is not None:
+            X = np.einsum("pnk,pnl->pnkl", C, C) + Hs
+            Rb = np.broadcast_to(Rtot, (P, *Rtot.shape))
+            bH = _weighted_baseline(w, X * X, Rb)  # [P, q, d, d]
+            HJ = (
+                np.einsum("pn,pnkl,pni->pikl", w, X, Rb)
+                - np.einsum("pn,pnkl->pkl", w, X)[:, None] * bH
+            )
+            HJ = 0.5 * (HJ + HJ.swapaxes(-1, -2))
+        return J, DJ, HJ
+
+
 # --------------------------------------------------------------------------------- algorithm
 def integration_nodes(
     b: int,
@@ -274,6 +413,10 @@ def pmga(
     tuning: Tuning = "revert_halve",
     tol: float = 0.0,
     min_alpha: float = 1e-10,
+    rel_tol: float = 0.0,
+    alpha_decay: float = 0.0,
+    monitor: Callable[[np.ndarray], float] | None = None,
+    target_loss: float = 0.0,
     front_t: np.ndarray | None = None,
     rng: np.random.Generator | None = None,
 ) -> Result:
@@ -293,7 +436,9 @@ def pmga(
 
     Update of ``ρ`` (ascent, ``L`` is maximised): ``ρ ← ρ + Δ`` with ``Δ`` from the step rule
     ``step`` (a :class:`mopg.steps.StepRule` or its name: ``"unit"`` ``α g/‖g‖``, ``"fixed"``
-    ``α g``, ``"adam"``); a rejected trial keeps the rule's previous state.
+    ``α g``, ``"adam"``); a rejected trial keeps the rule's previous state. Update ``k``
+    (0-based) uses ``α_k = α / (1 + alpha_decay·k)``: large steps first, small ones once the
+    noise of sampled estimates dominates (``alpha_decay = 0``: a constant ``α``).
 
     ``tuning="revert_halve"`` (the reference's in-learning tuning, exact PMGA): after a step, if
     ``L`` at the new ``ρ`` is lower than at the previous one, the step is rejected (``ρ`` reverts),
@@ -303,8 +448,17 @@ def pmga(
     Under Monte-Carlo integration the two values of ``L`` are estimated at different random
     nodes, so ``"revert_halve"`` then compares noisy estimates.
 
-    The run stops after ``iterations`` accepted updates, or earlier when ``‖∇L‖ < tol`` or
-    ``α < min_alpha`` (which also bounds the number of consecutive rejections).
+    Stopping (docs/methods.md §9): after ``iterations`` accepted updates (a cap), or earlier
+    when ``‖∇L‖ < tol``, when ``α < min_alpha`` (which also bounds the number of consecutive
+    rejections), when an accepted update improves ``L`` by less than ``rel_tol·|L|``
+    (relative-improvement test), or when ``monitor(ρ)`` — the loss of the current manifold
+    against a reference front, a measurement that spends no learning samples — falls below
+    ``target_loss > 0`` (the paper's Table III protocol). ``monitor`` is called at ``ρ0`` and
+    after every accepted update; with ``tuning="none"`` it is called on the candidate ``ρ``
+    before its estimates are drawn, so ``samples_to_target`` counts only the samples needed to
+    produce the manifold that reaches the target. ``extra`` then has ``reached_target``,
+    ``iterations_to_target`` and ``samples_to_target`` (``None`` when not reached) and
+    ``history[j]["loss"]`` the monitored loss.
 
     Counters (docs/methods.md §8): ``iterations`` = accepted ``ρ`` updates; ``samples`` = environment steps
     spent by the oracle during learning (every evaluation, rejected trials included; the final
@@ -347,29 +501,59 @@ def pmga(
 
     t0 = time.perf_counter()
     rho = np.asarray(rho0, dtype=float).copy()
-    L, g = evaluate(rho)
-    state = rule.init(rho)
-    history: list[dict[str, Any]] = []
+    target = monitor is not None and target_loss > 0
+    reached: dict[str, Any] = {"reached_target": False, "iterations_to_target": None,
+                               "samples_to_target": None}  # fmt: skip
+    loss = monitor(rho) if monitor is not None else None
+
+    def hit(value: float | None) -> bool:
+        if not target or value is None or not value < target_loss:
+            return False
+        reached.update(reached_target=True, iterations_to_target=done, samples_to_target=samples)
+        return True
+
     done = 0
-    while done < iterations:
+    history: list[dict[str, Any]] = []
+    L: float | None = None
+    g: np.ndarray | None = None
+    if not hit(loss):
+        L, g = evaluate(rho)
+    state = rule.init(rho)
+    while g is not None and done < iterations:
         g_norm = float(np.linalg.norm(g))
         if g_norm < tol or alpha < min_alpha or g_norm == 0.0:
             break
-        delta, new_state = rule.update(g, state, alpha)
+        alpha_k = alpha / (1.0 + alpha_decay * done)
+        delta, new_state = rule.update(g, state, alpha_k)
         rho_new = rho + delta
+        entry = {"L": L, "grad_norm": g_norm, "alpha": alpha_k, "samples": samples,
+                 "rho": rho.tolist(), "loss": loss}  # fmt: skip
+        if tuning == "none" and monitor is not None:
+            loss_new = monitor(rho_new)
+            if target and loss_new < target_loss:  # reached: its estimates are not needed
+                history.append(entry)
+                rho, state, loss, L, g = rho_new, new_state, loss_new, None, None
+                done += 1
+                hit(loss)
+                break
         L_new, g_new = evaluate(rho_new)
         if tuning == "revert_halve" and L_new < L:
             rejected += 1
             alpha *= 0.5  # reject: keep ρ and its gradient, retry with half the step
             continue
-        history.append(
-            {"L": L, "grad_norm": g_norm, "alpha": alpha, "samples": samples, "rho": rho.tolist()}
-        )
+        history.append(entry)
+        improvement = L_new - L
         rho, L, g, state = rho_new, L_new, g_new, new_state
         done += 1
+        if monitor is not None:
+            loss = loss_new if tuning == "none" else monitor(rho)
+            if hit(loss):
+                break
+        if rel_tol > 0 and improvement < rel_tol * abs(L):
+            break
     history.append(
-        {"L": L, "grad_norm": float(np.linalg.norm(g)), "alpha": alpha, "samples": samples,
-         "rho": rho.tolist()}
+        {"L": L, "grad_norm": None if g is None else float(np.linalg.norm(g)), "alpha": alpha,
+         "samples": samples, "rho": rho.tolist(), "loss": loss}
     )  # fmt: skip
 
     t_front = front_nodes(b) if front_t is None else np.asarray(front_t, dtype=float)
@@ -390,5 +574,6 @@ def pmga(
             "t": t_front.tolist(),
             "evaluations": evaluations,
             "rejected": rejected,
+            **(reached if target else dict.fromkeys(reached)),
         },
     )

@@ -91,17 +91,31 @@ def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, An
     if algorithm == "pmga":
         if q not in (2, 3):
             raise ValueError(f"PMGA presets exist for lqg2 and lqg3, not lqg{q}")
+        # Fig. 7: ρ0 = [2, 2]ᵀ (2-obj, pinned form with one ρ per gain), ρ0 = 0 (3-obj). The
+        # exact runs stop on the relative-improvement test (iterations is only a cap); 3-obj
+        # uses D_AU(1 − β D_U), which stays positive, instead of the mixed indicator, whose
+        # negative values make I·Vol fold the manifold (docs/methods.md §9)
         cfg = {
-            # Fig. 7: ρ0 = [2, 2]ᵀ (2-obj, pinned form with one ρ per gain), ρ0 = 0 (3-obj)
-            "rho0": [2.0, 2.0] if q == 2 else [0.0] * 9, "alpha": 1.0,
-            "iterations": 46 if q == 2 else 141, "integration": "quadrature",
+            "rho0": [2.0, 2.0] if q == 2 else [0.0] * 9, "alpha": 1.0, "iterations": 1000,
+            "rel_tol": 1e-6, "integration": "quadrature",
             "n_points": 512 if q == 2 else 1326, "quadrature": "trapezoid" if q == 2 else "grid",
             "step": "unit", "tuning": "revert_halve",
         }  # fmt: skip
-        if sampled:
+        if q == 3:
+            cfg.update(indicator="antiutopia_utopia", beta=1.0)
+        if sampled and q == 2:
+            # tuned on seeds 100-129: 10 fixed trapezoid nodes × 5 episodes, decaying unit
+            # steps; reuse=importance pools the last 6 iterations (docs/methods.md §9)
             cfg.update(
-                iterations=141 if q == 2 else 151, integration="monte_carlo", n_points=5,
-                quadrature="", tuning="none", alpha=0.1, episodes=30, horizon=horizon,
+                iterations=400, rel_tol=0.0, integration="quadrature", n_points=10,
+                quadrature="trapezoid", tuning="none", alpha=0.5, alpha_decay=0.2,
+                episodes=5, horizon=horizon, reuse_iterations=6,
+            )  # fmt: skip
+        elif sampled:
+            # tuned on seeds 100-102: small steps and 100 episodes (fewer bias the volume)
+            cfg.update(
+                iterations=200, rel_tol=0.0, integration="monte_carlo", n_points=5,
+                quadrature="", tuning="none", alpha=0.02, episodes=100, horizon=horizon,
             )  # fmt: skip
         return cfg
     return {}

@@ -349,20 +349,31 @@ class Reservoir(DomainBase):
     # ----------------------------------------------------------------------------- features
     def phi(self, s: np.ndarray) -> np.ndarray:
         """Radial features ``[1, exp(−|s − c_i|/w_i)]`` of docs/methods.md §3, ``s[..., 1] -> φ[..., 5]``."""
-        c, neg_w = _RBF[self.features]
         # feature-major buffer: every operation runs over the contiguous batch axis (a trailing
         # axis of length 4 makes numpy's inner loops short and slow); returned as a (..., 5) view
         x = np.asarray(s, dtype=float)[..., 0]
         out = np.empty((5, *x.shape))
         out[0] = 1.0
-        rbf = out[1:]
-        shape = (4,) + (1,) * x.ndim
-        np.subtract(x, c.reshape(shape), out=rbf)
-        np.abs(rbf, out=rbf)
-        # |s − c|/(−w) is exactly −(|s − c|/w): IEEE division is sign-symmetric
-        np.divide(rbf, neg_w.reshape(shape), out=rbf)
-        np.exp(rbf, out=rbf)
+        self._rbf_into(x, out[1:])
         return out.transpose(*range(1, out.ndim), 0)
+
+    def _rbf_into(self, x: np.ndarray, rbf: np.ndarray, nonneg: bool = False) -> None:
+        """The four radial features of storages ``x[...]`` into ``rbf[4, ...]`` (:meth:`phi`).
+
+        ``nonneg``: the caller guarantees ``x >= 0`` (or ``-0.0``), so a centre at 0 needs no
+        subtraction and no absolute value (``exp(±0/w)`` is 1 either way: the same values).
+        """
+        c, neg_w = _RBF[self.features]
+        k = 1 if nonneg and c[0] == 0.0 else 0
+        if k:
+            np.divide(x, neg_w[0], out=rbf[0])
+        shape = (4 - k,) + (1,) * x.ndim
+        part = rbf[k:]
+        np.subtract(x, c[k:].reshape(shape), out=part)
+        np.abs(part, out=part)
+        # |s − c|/(−w) is exactly −(|s − c|/w): IEEE division is sign-symmetric
+        np.divide(part, neg_w[k:].reshape(shape), out=part)
+        np.exp(rbf, out=rbf)
 
     def policy(
         self,
@@ -385,23 +396,169 @@ class Reservoir(DomainBase):
         episodes: int = 10_000,
         rng: np.random.Generator,
         max_steps: int = 2_000_000,
+        crn: bool = False,
     ) -> np.ndarray:
         """Returns ``J[n, q]`` of the policies ``theta[n, d]`` under the evaluation protocol of
-        docs/methods.md §2 (``episodes`` × 100 steps from the ten storages, raw per-step averages, no penalty),
-        in chunks of at most ``max_steps`` simulated steps per batch."""
+        docs/methods.md §2 (``episodes`` × 100 steps from the ten storages, raw per-step averages,
+        no penalty), in batches of at most ``max_steps`` simulated steps.
+
+        ``crn=False`` (default): every policy gets its own initial storages and inflows, the draws
+        of :func:`mopg.estimators.rollout` (the numbers are those of ``rollout(..., scores=False)``
+        on each batch, bit for bit). ``crn=True``: common random numbers (paper §VI-B evaluates
+        every policy of a front under the same protocol): one draw of the initial storages and
+        of the inflow sequences, shared by every policy, and the policy noise of policy ``i`` from
+        its own stream, so ``J[i]`` depends on ``theta[i]``, ``i`` and ``rng`` only, not on the
+        other policies or the batching. The means are the same in expectation; differences
+        between policies have a smaller variance, and the inflows are drawn once per batch
+        instead of once per policy.
+        """
         from mopg.estimators import rollout
 
         ev = self.evaluation()
-        theta = np.atleast_2d(theta)
+        theta = policy.check_theta(np.atleast_2d(theta))
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
         J = np.empty((len(theta), self.n_obj))
         chunk = max(1, max_steps // (episodes * ev.horizon))
+        fused = type(ev) is Reservoir and type(policy) is LinearGaussianPolicy
+        fused = fused and policy.n_actions == 1
+        if crn:
+            if not fused:
+                raise ValueError("common random numbers need a one-action linear-Gaussian policy")
+            shared_seed, noise_seed = (int(x) for x in rng.integers(2**63 - 1, size=2))
         for i in range(0, len(theta), chunk):
-            batch = rollout(
-                ev, policy, theta[i : i + chunk], episodes=episodes, horizon=ev.horizon, rng=rng,
-                scores=False,
-            )  # fmt: skip
-            J[i : i + chunk] = batch.returns.mean(1)
+            th = theta[i : i + chunk]
+            if crn:
+                shared = np.random.default_rng(shared_seed)  # the same draws for every batch
+                noise = [np.random.default_rng([noise_seed, i + p]) for p in range(len(th))]
+                R = ev._simulate(policy, th, episodes, shared, noise)
+            elif fused:
+                R = ev._simulate(policy, th, episodes, rng, None)
+            else:
+                R = rollout(
+                    ev, policy, th, episodes=episodes, horizon=ev.horizon, rng=rng, scores=False
+                ).returns
+            J[i : i + chunk] = R.mean(1)
         return J
+
+    def _simulate(
+        self,
+        policy: LinearGaussianPolicy,
+        theta: np.ndarray,
+        episodes: int,
+        rng: np.random.Generator,
+        noise: list[np.random.Generator] | None,
+    ) -> np.ndarray:
+        """Returns ``R[P, N, q]`` (``Σ_t r_t / H``) of ``N = episodes`` episodes per policy.
+
+        ``noise=None``: the draws of :func:`mopg.estimators.rollout` from ``rng`` (``s0[P·N]``,
+        then per step the policy noise ``[P, N]`` and the inflows ``[P·N]``), and the same
+        arithmetic, so the same returns bit for bit. Otherwise common random numbers: ``s0[N]``
+        and per step the inflows ``[N]`` from ``rng``, shared by all policies, and the policy
+        noise of policy ``p`` from ``noise[p]``. One Python loop over the steps, every array
+        allocated once (the per-step work is the two normal draws and about 25 array
+        operations).
+        """
+        P, N, H, q = theta.shape[0], int(episodes), self.horizon, self.q
+        shared = noise is not None
+        s0 = self.reset(N if shared else P * N, rng)[:, 0]
+        x = np.empty((P, N))
+        x[...] = s0.reshape(1 if shared else P, N)
+        own_phi = (
+            getattr(policy.features, "__func__", None) is Reservoir.phi
+            and getattr(policy.features.__self__, "features", None) == self.features
+        )
+        if own_phi:
+            feat = np.empty((policy.n_features, P, N))
+            feat[0] = 1.0
+            phi = feat.transpose(1, 2, 0)
+        vt = policy.variance_terms(theta)
+        sd = np.sqrt(vt[0])[:, None, :]  # (P, 1, 1): e = sqrt(v) z, as LinearGaussianPolicy.sample
+        z = np.empty((P, N, 1))
+        mu = np.empty((P, N, 1))
+        eps = np.empty(N if shared else (P, N))
+        buf = _StepBuffers.empty((P, N), q)
+        R = np.zeros((q, P, N))
+        omega = 1.0 / H  # estimators.step_weights of a per-step-average domain
+        for _ in range(H):
+            if own_phi:
+                self._rbf_into(x, feat[1:], nonneg=True)
+                np.matmul(phi, theta[:, : policy.d_mean].reshape(P, -1, 1), out=mu)
+            else:
+                mu[...] = policy.action_mean(theta, policy.phi(x[..., None]))
+            if noise is None:
+                rng.standard_normal(out=z)
+            else:
+                for p, g in enumerate(noise):
+                    g.standard_normal(out=z[p])
+            np.multiply(sd, z, out=z)
+            np.add(mu, z, out=mu)  # a = μ + e
+            rng.standard_normal(out=eps)  # = rng.normal(mean, std): mean + std·z, bit for bit
+            eps *= self.inflow_std
+            eps += self.inflow_mean
+            self._advance(x, mu[..., 0], eps, buf, nonneg=True)
+            np.multiply(buf.r, omega, out=buf.r)
+            R += buf.r
+            x, buf.s_next = buf.s_next, x
+        return np.ascontiguousarray(R.transpose(1, 2, 0))
+
+    def _advance(
+        self, s: np.ndarray, a: np.ndarray, eps: np.ndarray, b: _StepBuffers, nonneg: bool = False
+    ) -> None:
+        """One step of :meth:`transition` into preallocated buffers: ``b.s_next[...]`` and the
+        rewards ``b.r[q, ...]`` (objective-major), the same values (``nonneg``: ``s >= 0``, see
+        :meth:`_rewards_into`)."""
+        np.subtract(s, self.s_min_rel, out=b.a_lo)
+        np.maximum(b.a_lo, 0.0, out=b.a_lo)
+        rel = b.rel
+        np.maximum(a, b.a_lo, out=rel)
+        np.minimum(rel, s, out=rel)  # = clip(a, a_lo, a_hi), a_hi = s
+        s_next = b.s_next
+        np.add(s, eps, out=s_next)
+        s_next -= rel
+        np.maximum(s_next, 0.0, out=s_next)
+        h = s_next if self.S == 1.0 else np.divide(s_next, self.S, out=b.tmp)
+        self._rewards_into(h, rel, b.r, b.tmp2, nonneg=nonneg)
+        if self.penalty == "printed":
+            p = -np.maximum(a - s, b.a_lo - a)
+            b.r += p
+        elif self.penalty == "hinge":
+            b.r += -np.abs(rel - a)
+        if self.normalise:
+            b.r /= self.scale.reshape((-1,) + (1,) * s.ndim)
+
+    def _rewards_into(
+        self, h: np.ndarray, rel: np.ndarray, r: Any, tmp: np.ndarray, nonneg: bool = False
+    ) -> None:
+        """Raw rewards of docs/methods.md §2 into ``r[0..q−1]`` (arrays shaped like ``h``).
+
+        Each reward ``−max(y, 0)`` is computed as ``min(−y, 0)``, with ``−y`` the reversed
+        (exactly negated) subtraction (0 may come out as +0.0). When ``r`` is one array (not a
+        list of views) the ``min`` runs once over it. ``nonneg``: the storages are ``>= 0``, so
+        the applied release is too and ``max(ã − Q_MEF, 0)`` with ``Q_MEF = 0`` is ``ã`` (a
+        zero of either sign gives the same reward).
+        """
+        whole = isinstance(r, np.ndarray)
+        np.subtract(self.h_flo, h, out=r[0])
+        np.subtract(rel, self.w_irr, out=r[1])
+        if self.q >= 3:
+            # P = η g γ h max(ã − Q_MEF, 0) / 3.6e6, evaluated left to right (ã − 0 is ã)
+            power = r[2]
+            np.multiply(self.eta * self.g * self.gamma_h2o, h, out=power)
+            if self.q_mef or not nonneg:
+                m = np.subtract(rel, self.q_mef, out=tmp) if self.q_mef else rel
+                power *= np.maximum(m, 0.0, out=tmp)
+            else:
+                power *= rel
+            power /= 3.6e6
+            np.subtract(power, self.w_hyd, out=power)
+        if self.q >= 4:
+            np.subtract(self.q_flo_d, rel, out=r[3])
+        if whole:
+            np.minimum(r, 0.0, out=r)
+        else:
+            for k in range(self.q):
+                np.minimum(r[k], 0.0, out=r[k])
 
     # ----------------------------------------------------------------------------- simulator
     def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -414,7 +571,11 @@ class Reservoir(DomainBase):
         self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:
         """Draw the inflows and advance: ``s[n, 1], a[n, 1] -> (s'[n, 1], r[n, q])``."""
-        eps = rng.normal(self.inflow_mean, self.inflow_std, size=s.shape)
+        # mean + std · z is what rng.normal(mean, std) computes, bit for bit, without its
+        # per-element overhead
+        eps = rng.standard_normal(s.shape)
+        eps *= self.inflow_std
+        eps += self.inflow_mean
         return self.transition(s, a, eps)
 
     def transition(
@@ -428,20 +589,9 @@ class Reservoir(DomainBase):
         s_next -= rel
         np.maximum(s_next, 0.0, out=s_next)
         h = s_next / self.S if self.S != 1.0 else s_next  # x / 1 == x exactly
-        # each reward −max(y, 0) is computed as min(−y, 0), with −y the reversed (exactly negated)
-        # subtraction: the same values in two passes instead of three (0 may come out as +0.0)
         r = np.empty((*s.shape[:-1], self.q))
         h0, rel0 = h[..., 0], rel[..., 0]
-        np.minimum(self.h_flo - h0, 0.0, out=r[..., 0])
-        np.minimum(rel0 - self.w_irr, 0.0, out=r[..., 1])
-        if self.q >= 3:
-            # P = η g γ h max(ã − Q_MEF, 0) / 3.6e6, evaluated left to right (ã − 0 is ã)
-            power = (self.eta * self.g * self.gamma_h2o) * h0
-            power *= np.maximum(rel0 - self.q_mef if self.q_mef else rel0, 0.0)
-            power /= 3.6e6
-            np.minimum(np.subtract(power, self.w_hyd, out=power), 0.0, out=r[..., 2])
-        if self.q >= 4:
-            np.minimum(self.q_flo_d - rel0, 0.0, out=r[..., 3])
+        self._rewards_into(h0, rel0, [r[..., k] for k in range(self.q)], np.empty(h0.shape))
         if self.penalty == "printed":
             r += -np.maximum(a - a_hi, a_lo - a)
         elif self.penalty == "hinge":
@@ -449,3 +599,20 @@ class Reservoir(DomainBase):
         if self.normalise:
             r /= self.scale
         return s_next, r
+
+
+@dataclass
+class _StepBuffers:
+    """Arrays reused at every step of :meth:`Reservoir._simulate` (state-shaped, rewards
+    objective-major ``r[q, ...]``)."""
+
+    s_next: np.ndarray
+    a_lo: np.ndarray
+    rel: np.ndarray
+    tmp: np.ndarray
+    tmp2: np.ndarray
+    r: np.ndarray
+
+    @classmethod
+    def empty(cls, shape: tuple[int, ...], q: int) -> _StepBuffers:
+        return cls(*(np.empty(shape) for _ in range(5)), np.empty((q, *shape)))

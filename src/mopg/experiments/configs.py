@@ -179,6 +179,19 @@ class PMGAConfig(Config):
     )
     tol: float = param(0.0, "stop when the norm of the gradient of L is smaller", ge=0)
     min_alpha: float = param(1e-10, "stop when alpha falls below", ge=0)
+    rel_tol: float = param(
+        0.0, "stop when an accepted update improves L by less than rel_tol·|L|", ge=0
+    )
+    alpha_decay: float = param(0.0, "update k uses alpha / (1 + alpha_decay·k)", ge=0)
+    target_loss: float = param(
+        0.0, "stop once the loss against the reference front is below (0: off)", ge=0
+    )
+    reuse: Literal["none", "importance"] = param(
+        "none", "reuse the trajectories of all points of an iteration (importance sampling)"
+    )
+    reuse_iterations: int = param(
+        1, "reuse: iterations whose trajectories are pooled (1: the current one)", ge=1
+    )
 
 
 # ------------------------------------------------------------------------------ algorithms

@@ -167,21 +167,52 @@ def make_indicator(cfg: Any, q: int) -> Any:
     )
 
 
+def loss_monitor(domain: Any, manifold: Any, cfg: Any, structure: str, *, seed: int) -> Any:
+    """``ρ ↦`` the loss (docs/methods.md §12) of the front PMGA would write at ``ρ`` (the
+    manifold at :func:`~mopg.algorithms.pmga.front_nodes`, measured by ``domain.evaluate``, its
+    non-dominated points) against the domain's reference front; ``None`` without a reference."""
+    from mopg import metrics
+    from mopg.algorithms.pmga import front_nodes
+
+    ref = domain.reference_front()
+    if ref is None:
+        return None
+    weights, Jref = ref
+    t = front_nodes(manifold.b)
+
+    def monitor(rho: np.ndarray) -> float:
+        J = np.asarray(domain.evaluate(manifold.phi(rho, t), cfg, seed=seed, structure=structure))
+        return float(metrics.loss(metrics.nondominated(J), Jref, weights))
+
+    return monitor
+
+
 def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
-    """PMGA on the domain's manifold (docs/methods.md §9)."""
-    from mopg.algorithms.pmga import pmga
+    """PMGA on the domain's manifold (docs/methods.md §9); ``target_loss > 0`` stops it once the
+    loss of its front against the domain's reference front is below (paper §VI-C)."""
+    from mopg.algorithms.pmga import ImportanceOracle, pmga
     from mopg.steps import step_rule
 
     manifold, structure = domain.manifold(cfg)
     oracle, _ = domain.oracle(cfg, setting, structure)
+    if cfg.reuse == "importance":
+        if setting != "sampled":
+            raise ValueError("reuse=importance applies to the sampled setting only")
+        oracle = ImportanceOracle(oracle, memory=cfg.reuse_iterations)
     indicator = make_indicator(cfg, domain.n_obj)
     rho0 = np.zeros(manifold.n_params) if cfg.rho0 is None else np.asarray(cfg.rho0, float)
     if rho0.shape != (manifold.n_params,):
         raise ValueError(f"rho0 must have {manifold.n_params} values, got {rho0.size}")
+    monitor = None
+    if cfg.target_loss > 0:
+        monitor = loss_monitor(domain, manifold, cfg, structure, seed=seed)
+        if monitor is None:
+            raise ValueError(f"target_loss needs a reference front, and {domain.name} has none")
     res = pmga(
         oracle, manifold, rho0, indicator, alpha=cfg.alpha, iterations=cfg.iterations,
         integration=cfg.integration, n_points=cfg.n_points, quadrature=cfg.quadrature or None,
         step=step_rule(cfg.step), tuning=cfg.tuning, tol=cfg.tol, min_alpha=cfg.min_alpha,
+        rel_tol=cfg.rel_tol, alpha_decay=cfg.alpha_decay, monitor=monitor, target_loss=cfg.target_loss,
         rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import platform
 import re
+import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -59,18 +60,80 @@ def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
     else:
         out["loss"] = None
         out["igd"] = None
+    out.update(_raw_metrics(domain, nd))
     if domain.utopia is None or domain.antiutopia is None:  # a gym domain that defines none
-        out.update(hypervolume=None, hypervolume_method=None, utopia=None, antiutopia=None)
+        # only a reference point is known (MuJoCo): report the raw hypervolume as hypervolume
+        hv = out["hypervolume_ref"]
+        out.update(hypervolume=hv, hypervolume_kind=None if hv is None else "ref_point",
+                   hypervolume_method=None if hv is None else _hv_method(J), utopia=None,
+                   antiutopia=None)  # fmt: skip
         return out
     out["hypervolume"] = (
         metrics.hypervolume(nd, utopia=domain.utopia, antiutopia=domain.antiutopia)
         if len(nd)
         else 0.0
     )
-    out["hypervolume_method"] = "exact" if J.shape[1] <= metrics.EXACT_HV_MAX_Q else "approx"
+    out["hypervolume_kind"] = "normalised_box"
+    out["hypervolume_method"] = _hv_method(J)
     out["utopia"] = np.asarray(domain.utopia).tolist()
     out["antiutopia"] = np.asarray(domain.antiutopia).tolist()
     return out
+
+
+def _hv_method(J: np.ndarray) -> str:
+    return "exact" if J.shape[1] <= metrics.EXACT_HV_MAX_Q else "approx"
+
+
+def _raw_metrics(domain: Any, nd: np.ndarray) -> dict[str, Any]:
+    """Metrics in raw units (docs/methods.md §12): the hypervolume from the domain's
+    ``ref_point`` alone (``None`` when it has none), the sparsity and the expected utility over
+    the weights ``simplex_grid(q, 10)`` (MORL-Baselines' conventions)."""
+    from mopg.simplex import simplex_grid
+
+    ref = getattr(domain, "ref_point", None)
+    out: dict[str, Any] = {
+        "hypervolume_ref": None if ref is None else metrics.hypervolume_ref(nd, ref),
+        "ref_point": None if ref is None else np.asarray(ref, dtype=float).tolist(),
+    }
+    if getattr(domain, "cannot_move", None) is None:  # keep the built-in domains' summaries
+        return out
+    out["sparsity"] = metrics.sparsity(nd)
+    q = nd.shape[1] if nd.ndim == 2 else domain.n_obj
+    out["expected_utility"] = metrics.expected_utility(nd, simplex_grid(q, 10)) if len(nd) else None
+    return out
+
+
+def cannot_move_flags(domain: Any, algorithm: str, result: Result) -> dict[str, Any]:
+    """Why a run could not move (docs/methods.md §15): every RA chain stopped at its first
+    iteration, PMGA made no update, and the domain's learning diagnostics (zero gradients,
+    signal-to-noise ratios below 1). Empty when nothing is wrong."""
+    flags: dict[str, Any] = {}
+    steps = result.extra.get("steps")
+    if algorithm == "ra" and steps is not None and len(steps) and not np.any(steps):
+        flags["converged_at_start"] = "every direction stopped at its first iteration"
+    if algorithm == "pmga" and int(result.iterations) == 0:
+        flags["converged_at_start"] = "the manifold made no update"
+    diagnose = getattr(domain, "cannot_move", None)
+    if diagnose is not None:
+        flags.update(diagnose())
+    return flags
+
+
+def _domain_notes(domain: Any, algorithm: str, result: Result) -> dict[str, Any]:
+    """Summary fields of domains that keep run state (gym: observation statistics, vertex
+    policies, setup samples) and the ``cannot_move`` flags, with a one-line warning on stderr."""
+    state = getattr(domain, "run_state", None)
+    if state is None:
+        return {}
+    notes: dict[str, Any] = {"domain_state": state()}
+    flags = cannot_move_flags(domain, algorithm, result)
+    notes["cannot_move"] = flags or None
+    if flags:
+        print(f"mopg: warning: {domain.name} {algorithm} cannot move: "
+              + "; ".join(str(v) for v in flags.values())
+              + " (try a larger sigma, obs_norm, more episodes or another theta0)",
+              file=sys.stderr)  # fmt: skip
+    return notes
 
 
 def memory_limit() -> int | None:
@@ -255,6 +318,9 @@ def run_config(config: dict[str, Any]) -> RunOutput:
         "solutions": measured["solutions"],
         "points_written": result.n_solutions,
         "wall_seconds": wall,
+        "reached_target": result.extra.get("reached_target"),
+        "iterations_to_target": result.extra.get("iterations_to_target"),
+        "samples_to_target": result.extra.get("samples_to_target"),
         "utopia": measured["utopia"],
         "antiutopia": measured["antiutopia"],
         "reference_points": measured.get("reference_points"),
@@ -263,7 +329,58 @@ def run_config(config: dict[str, Any]) -> RunOutput:
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
+    notes = _domain_notes(domain, spec.name, result)
+    summary["structure"] = result.extra.get("structure")
+    summary["hypervolume_kind"] = measured.get("hypervolume_kind")
+    summary.update({k: measured[k] for k in ("hypervolume_ref", "ref_point", "sparsity",
+                                             "expected_utility") if k in measured})  # fmt: skip
+    if notes:
+        summary["setup_samples"] = int(notes["domain_state"].get("setup_samples", 0))
+        summary["samples"] += summary["setup_samples"]  # e.g. PMGA's vertex search on gym
+    summary.update(notes)
     return RunOutput(config=config, result=result, summary=summary)
+
+
+def reevaluate_run(
+    run_dir: str | Path, *, episodes: int | None = None, seed: int = 0, deterministic: bool = False
+) -> dict[str, Any]:
+    """Evaluate again every policy of a run directory (``mopg evaluate RUN_DIR``) on the run's
+    own domain, features, policy variance and saved domain state (gym observation statistics),
+    with ``episodes`` episodes (default: the run's ``eval_episodes``) on the stream
+    ``[seed, 1]``; with ``deterministic`` the mean action (gym domains)."""
+    from mopg.plotting import load_run
+
+    run = load_run(run_dir)
+    domain, cfg = typed(run.config, build_domain(run.config))
+    state = run.summary.get("domain_state")
+    if state is not None and hasattr(domain, "load_state"):
+        domain.load_state(state)
+    changes: dict[str, Any] = {}
+    if episodes is not None:
+        if not hasattr(cfg, "eval_episodes"):
+            raise ValueError(f"{domain.name} is evaluated exactly; --episodes does not apply")
+        changes["eval_episodes"] = int(episodes)
+    if deterministic:
+        if not hasattr(cfg, "eval_deterministic"):
+            raise ValueError("--deterministic applies to runs on gym:ENV_ID domains only")
+        changes["eval_deterministic"] = True
+    if changes:
+        cfg = cfg.replace(**changes)
+    structure = run.summary.get("structure")
+    if structure is None:  # runs before the field: the LQG's gains by their size
+        d, q = run.theta.shape[1], run.q
+        structure = {q: "diagonal", q * q: "full"}.get(d, "policy") if domain.exact_structure \
+            else "policy"  # fmt: skip
+    J = np.asarray(domain.evaluate(run.theta, cfg, seed=seed, structure=structure))
+    domain.close()
+    out: dict[str, Any] = {"run": str(run_dir), "domain": run.summary["domain"],
+                           "policies": len(J), "seed": seed}  # fmt: skip
+    for key in ("eval_episodes", "eval_deterministic"):
+        if hasattr(cfg, key):
+            out[key] = getattr(cfg, key)
+    out["J"] = J.tolist()
+    out["J_saved"] = run.J.tolist()
+    return out
 
 
 def replaceable_run_directory(path: Path) -> str | None:

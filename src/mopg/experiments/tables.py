@@ -62,6 +62,8 @@ class Cell:
     seeds: int
     paper: dict[str, str]
     sets: tuple[str, ...] = ()
+    #: when set, the cell is not run and this is printed instead (e.g. an impossible setting)
+    skip: str = ""
 
 
 def _t1(alg: str, setting: str, q: int, paper: dict[str, str]) -> Cell:
@@ -73,6 +75,51 @@ def _t1(alg: str, setting: str, q: int, paper: dict[str, str]) -> Cell:
 def _t2(alg: str, q: int, loss: str, iterations: str = "-", solutions: str = "-") -> Cell:
     paper = {"loss": loss, "iterations": iterations, "solutions": solutions}
     return Cell(f"{alg.upper()} {q}-obj", f"dam{q}", alg, "sampled", 10, paper)
+
+
+#: Table III (paper §VI-C): sampled PMGA on the 2-objective LQG until the loss against the exact
+#: weighted-sum front is below 5e-4, at most 1,000 iterations; one of #t (random points per
+#: iteration), #episodes, #steps varied, the other two at 30. Preset chosen on seeds 100-102:
+#: Monte-Carlo points, constant unit steps α = 0.1 (docs/methods.md §13).
+_T3_VALUES = (1, 5, 10, 20, 30, 40, 50)
+_T3_SETS = ("integration=monte_carlo", "quadrature=", "alpha=0.1", "alpha_decay=0",
+            "target_loss=5e-4", "iterations=1000")  # fmt: skip
+_T3_PAPER = {
+    "#t": (("390.6 ± 50.0", "3.5 ± 0.5"), ("307.8 ± 37.9", "13.9 ± 1.7"),
+           ("221.3 ± 32.9", "19.9 ± 3.0"), ("158.8 ± 9.4", "28.6 ± 1.7"),
+           ("157.0 ± 20.4", "42.4 ± 5.5"), ("149.2 ± 21.9", "53.7 ± 7.9"),
+           ("111.5 ± 9.7", "50.2 ± 4.4")),
+    "#episodes": (("⊥", "⊥"),) * 4 + (("127.6 ± 11.0", "34.5 ± 3.0"), ("71.0 ± 4.5", "25.6 ± 1.6"),
+                                      ("68.4 ± 5.0", "30.8 ± 2.2")),
+    "#steps": (("⊥", "⊥"), ("155.2 ± 17.0", "7.0 ± 0.8"), ("185.9 ± 17.4", "16.7 ± 1.6"),
+               ("135.3 ± 13.0", "24.4 ± 2.3"), ("139.1 ± 6.1", "37.6 ± 1.6"),
+               ("157.2 ± 11.3", "56.6 ± 4.1"), ("162.5 ± 18.9", "73.1 ± 8.5")),
+}  # fmt: skip
+_T3_KEYS = {"#t": "n_points", "#episodes": "episodes", "#steps": "algorithm.horizon"}
+
+
+def _t3(row: str, i: int, value: int, extra: tuple[str, ...] = (), prefix: str = "") -> Cell:
+    sizes = {"n_points": 30, "episodes": 30, "algorithm.horizon": 30, _T3_KEYS[row]: value}
+    paper = _T3_PAPER[row][i] if not prefix else ("-", "-")
+    skip = "not run: the estimators need ≥ 2 episodes" if sizes["episodes"] < 2 else ""
+    return Cell(
+        f"{prefix}{row} = {value}", "lqg2", "pmga", "sampled", 10,
+        {"iterations": paper[0], "samples": paper[1]},
+        (*_T3_SETS, *extra, *(f"{k}={v}" for k, v in sizes.items())), skip,
+    )  # fmt: skip
+
+
+def _table3() -> list[Cell]:
+    cells = [_t3(row, i, v) for row in _T3_PAPER for i, v in enumerate(_T3_VALUES)]
+    reuse = ("reuse=importance", "reuse_iterations=6")
+    # (#t ≤ 20: the weights cost O(#t² · #episodes · #steps · reuse_iterations) per iteration)
+    cells += [_t3("#t", i, v, reuse, "reuse, ") for i, v in enumerate(_T3_VALUES) if v <= 20]
+    cells.append(Cell(
+        "reuse, preset (10 trapezoid nodes × 5 episodes × 50 steps)", "lqg2", "pmga", "sampled",
+        10, {"iterations": "-", "samples": "-"}, ("reuse=importance", "target_loss=5e-4",
+                                                  "iterations=1000"),
+    ))  # fmt: skip
+    return cells
 
 
 TABLES: dict[str, list[Cell]] = {
@@ -123,10 +170,13 @@ TABLES: dict[str, list[Cell]] = {
         _t2("pmga", 2, "0.0826 ± 0.0010", "401", "∞"),
         _t2("pmga", 3, "0.0216 ± 0.0005", "81", "∞"),
     ],
+    "table3": _table3(),
 }  # fmt: skip
 
 
 def cell_configs(cell: Cell, seeds: int | None = None) -> list[dict[str, Any]]:
+    if cell.skip:
+        return []
     n = cell.seeds if seeds is None or cell.setting == "exact" else seeds
     out = []
     for seed in range(n):
@@ -603,6 +653,37 @@ def format_table(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, A
     return "\n".join(lines)
 
 
+def _samples_e5(values: Sequence[float]) -> str:
+    x = np.asarray(values, dtype=float) / 1e5
+    if x.size == 0:
+        return "⊥"
+    return f"{x.mean():.2f}" if x.size == 1 else f"{x.mean():.2f} ± {x.std(ddof=1):.2f}"
+
+
+def format_table3(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, Any]]]) -> str:
+    """Markdown of Table III: iterations and samples (×10⁵) to reach the target loss, mean ±
+    sample std over the runs that reached it, beside the paper's; ``⊥`` when no run did."""
+    lines = [
+        "| cell | reached | iterations (mopg) | iterations (paper) | samples ×10⁵ (mopg) "
+        "| samples ×10⁵ (paper) | final loss (mopg) | wall s / run |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for cell, runs in zip(cells, summaries, strict=True):
+        if cell.skip:
+            lines.append(f"| {cell.label} | - | ⊥ ({cell.skip}) | {cell.paper['iterations']} "
+                         f"| ⊥ | {cell.paper['samples']} | - | - |")  # fmt: skip
+            continue
+        hit = [r for r in runs if r.get("reached_target")]
+        its = _fmt([r["iterations_to_target"] for r in hit], "n") if hit else "⊥"
+        lines.append(
+            f"| {cell.label} | {len(hit)}/{len(runs)} | {its} | {cell.paper['iterations']} "
+            f"| {_samples_e5([r['samples_to_target'] for r in hit])} | {cell.paper['samples']} "
+            f"| {_fmt([r['loss'] for r in runs], 'loss')} "
+            f"| {np.mean([r['wall_seconds'] for r in runs]) if runs else 0.0:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def reproduce(
     table: str,
     *,
@@ -638,11 +719,12 @@ def reproduce(
     for g in groups:
         summaries.append(results[i : i + len(g)])
         i += len(g)
-    text = format_table(cells, summaries)
+    text = (format_table3 if table == "table3" else format_table)(cells, summaries)
+    keys = ("seed", "loss", "iterations", "solutions", "samples", "hypervolume", "wall_seconds",
+            "reached_target", "iterations_to_target", "samples_to_target")  # fmt: skip
     slim = [
         {"cell": c.label, "paper": c.paper,
-         "runs": [{k: r[k] for k in ("seed", "loss", "iterations", "solutions", "samples",
-                                      "hypervolume", "wall_seconds")} for r in runs]}
+         "runs": [{k: r.get(k) for k in keys} for r in runs]}
         for c, runs in zip(cells, summaries, strict=True)
     ]  # fmt: skip
     write_files_atomically(out_dir, {f"{table}.md": text + "\n", f"{table}.json": to_json(slim)})

@@ -1,0 +1,215 @@
+"""Learning protocol, budget and diagnostics of gym domains (docs/methods.md §15).
+
+* :class:`GymProtocol` / :class:`GymPMGAProtocol`: the ``algorithm`` keys a run on a
+  ``gym:ENV_ID`` domain adds to its algorithm's config (``--show-config``): the gradient
+  estimator, episodes per estimate, the learning horizon, the budget ``max_steps`` in
+  environment steps, the evaluation episodes and whether evaluation takes the mean action.
+* :class:`GymOracle`: the sampled oracle of docs/methods.md §4 with that budget (once it is spent
+  every further gradient is zero, so RA, PFA and PMGA stop at their next convergence test; an
+  order-0 call, an algorithm's final ``J``, uses :data:`FINAL_EPISODES` episodes, since the run
+  measures the learned policies with the domain's evaluation) and
+  with the diagnostics behind the ``cannot_move`` flags of a run (zero gradients, gradient
+  estimates whose signal-to-noise ratio is below 1), and a progress line on stderr every
+  :data:`PROGRESS_SECONDS` of learning.
+* :class:`MeanActionPolicy`: a policy that always takes its mean action (deterministic evaluation).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mopg.config import Config, param
+from mopg.domains.base import Estimator
+from mopg.oracles import Estimate, SampledOracle
+from mopg.policies import LinearGaussianPolicy
+
+#: Seconds between two progress lines of a learning run on stderr.
+PROGRESS_SECONDS = 15.0
+#: Episodes of an order-0 call of the learning oracle (RA's last J, PMGA's discretised front):
+#: the run measures learned policies with the domain's evaluation instead (docs/methods.md §8).
+FINAL_EPISODES = 2
+#: A run is flagged ``low_snr`` when at least this share of its gradient estimates has a
+#: signal-to-noise ratio (median over the policies, smallest over the objectives) below 1.
+LOW_SNR_SHARE = 0.75
+
+
+@dataclass(frozen=True)
+class GymProtocol(Config):
+    """Sampling protocol of a gym domain: the policy is the domain's (``features``, ``variance``,
+    ``sigma``, ``tau`` are domain options), learning budgets in environment steps."""
+
+    estimator: Estimator = param("gpomdp", "gradient estimator (docs/methods.md §4)")
+    episodes: int = param(20, "episodes per gradient estimate", ge=2)
+    horizon: int | None = param(
+        None, "steps per learning episode, at most the domain's horizon (null: the domain's)", ge=1
+    )
+    max_steps: int | None = param(
+        None, "learning budget in environment steps; then the gradients are 0 (null: none)", ge=1
+    )
+    eval_episodes: int = param(100, "episodes per evaluation of a learned policy", ge=1)
+    eval_deterministic: bool = param(
+        False, "evaluate the mean action (no exploration noise) instead of the learned Gaussian"
+    )
+
+
+@dataclass(frozen=True)
+class GymPMGAProtocol(GymProtocol):
+    """PMGA on a gym domain: the manifold is pinned at single-objective optima found first
+    (``vertex_iters`` unit-gradient steps per objective from θ0) unless ``vertex_theta`` is given."""
+
+    vertex_iters: int = param(30, "single-objective gradient steps per vertex policy", ge=0)
+    vertex_alpha: float = param(0.2, "step length of the vertex search (unit gradients)", gt=0)
+    vertex_seed: int = param(0, "random stream of the vertex search", ge=0)
+
+
+@dataclass
+class Diagnostics:
+    """What learning did, for the ``cannot_move`` flags (docs/methods.md §15)."""
+
+    calls: int = 0
+    steps: int = 0
+    zero_counts: list[int] = field(default_factory=list)  # per objective: estimates exactly 0
+    low_snr_calls: int = 0
+    first_snr: list[float] = field(default_factory=list)  # per objective, call 1 (median over θ)
+    snr_median: list[float] = field(default_factory=list)  # per call
+    exhausted: bool = False
+
+    def flags(self) -> dict[str, Any]:
+        """``{flag: detail}`` of the reasons a run could not move (empty when it could)."""
+        out: dict[str, Any] = {}
+        never = [i for i, n in enumerate(self.zero_counts) if self.calls and n == self.calls]
+        if never:
+            out["zero_gradients"] = (
+                "every gradient estimate was exactly zero for objective(s) "
+                + ", ".join(str(i + 1) for i in never)
+            )
+        share = self.low_snr_calls / self.calls if self.calls else 0.0
+        if share >= LOW_SNR_SHARE:
+            snr = ", ".join(f"{x:.2g}" for x in self.first_snr)
+            out["low_snr"] = (
+                f"the gradient estimates are noise-dominated: {share:.0%} of them have a "
+                f"signal-to-noise ratio below 1 (at the start, per objective: {snr})"
+            )
+        return out
+
+
+@dataclass
+class Budget:
+    """Environment steps spent by one run's learning oracle (shared by its copies)."""
+
+    max_steps: int | None = None
+    used: int = 0
+    last_J: np.ndarray | None = None
+    started: float = field(default_factory=time.perf_counter)
+    last_print: float = field(default_factory=time.perf_counter)
+
+    @property
+    def exhausted(self) -> bool:
+        return self.max_steps is not None and self.used >= self.max_steps
+
+
+def gradient_snr(episodes: np.ndarray) -> np.ndarray:
+    """Signal-to-noise ratio ``‖ĝ_i‖ / se(ĝ_i)`` per policy and objective, ``[P, q]``, from the
+    per-episode gradient terms ``x[P, N, q, d]`` (their mean is ``ĝ``; ``se² = Σ_k var_k / N``)."""
+    N = episodes.shape[1]
+    mean = episodes.mean(1)
+    se = np.sqrt(episodes.var(1, ddof=1).sum(-1) / N)
+    norm = np.linalg.norm(mean, axis=-1)
+    return np.divide(norm, se, out=np.zeros_like(norm), where=se > 0)
+
+
+@dataclass(frozen=True)
+class GymOracle(SampledOracle):
+    """:class:`~mopg.oracles.SampledOracle` with a step budget and learning diagnostics."""
+
+    budget: Budget = field(default_factory=Budget)
+    diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    label: str = ""
+
+    def __call__(
+        self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
+    ) -> Estimate:
+        if order == 0:  # an algorithm's final J, which the run replaces by its evaluation
+            quick = SampledOracle.replace(self, episodes=min(self.episodes, FINAL_EPISODES))
+            return SampledOracle.__call__(quick, theta, order=0, rng=rng)
+        theta = self.policy.check_theta(np.atleast_2d(theta))
+        P, q, d = theta.shape[0], self.n_obj, self.policy.d
+        budget, diag = self.budget, self.diagnostics
+        if budget.exhausted:  # the budget is spent: zero gradients stop every algorithm
+            diag.exhausted = True
+            J = np.zeros((P, q)) if budget.last_J is None else np.tile(budget.last_J, (P, 1))
+            return Estimate(
+                J=J, DJ=np.zeros((P, q, d)), HJ=np.zeros((P, q, d, d)) if order >= 2 else None,
+                samples=0, J_se=np.zeros((P, q)),
+                F=np.zeros((P, d, d)) if self.fisher else None,
+                DJ_episodes=np.zeros((P, self.episodes, q, d)) if self.contributions else None,
+            )  # fmt: skip
+        inner = SampledOracle.replace(self, contributions=True)
+        est = SampledOracle.__call__(inner, theta, order=order, rng=rng)
+        budget.used += est.samples
+        budget.last_J = est.J.mean(0)
+        diag.calls += 1
+        diag.steps += est.samples
+        zero = np.all(est.DJ == 0.0, axis=-1)  # (P, q)
+        snr = gradient_snr(est.DJ_episodes)
+        if not diag.zero_counts:
+            diag.zero_counts = [0] * q
+        for i in np.flatnonzero(zero.all(0)):
+            diag.zero_counts[i] += 1
+        med = np.median(snr, axis=0)
+        diag.snr_median.append(float(np.median(med)))
+        if np.min(med) < 1.0:
+            diag.low_snr_calls += 1
+        if diag.calls == 1:
+            diag.first_snr = [float(x) for x in med]
+        self._progress()
+        if not self.contributions:
+            est = Estimate(J=est.J, DJ=est.DJ, HJ=est.HJ, samples=est.samples, J_se=est.J_se,
+                           F=est.F)  # fmt: skip
+        return est
+
+    def _progress(self) -> None:
+        now = time.perf_counter()
+        b = self.budget
+        if now - b.last_print < PROGRESS_SECONDS:
+            return
+        b.last_print = now
+        cap = "" if b.max_steps is None else f" of {b.max_steps:,}"
+        print(
+            f"mopg: {self.label} learning: {self.diagnostics.calls} estimates, "
+            f"{b.used:,}{cap} env steps, {now - b.started:.0f} s",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+@dataclass(frozen=True)
+class MeanActionPolicy:
+    """``policy`` acting with its mean action ``μ = Φ(s) θ_mean`` (no noise, no random draws);
+    for evaluation only (``rollout(..., scores=False)``)."""
+
+    policy: LinearGaussianPolicy
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "policy":  # not yet set (unpickling)
+            raise AttributeError(name)
+        return getattr(self.policy, name)
+
+    def sample(
+        self,
+        theta: np.ndarray,
+        s: np.ndarray,
+        rng: np.random.Generator,
+        *,
+        phi: np.ndarray | None = None,
+        residual: bool = False,
+        var_terms: Any = None,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        del rng, var_terms
+        mu = self.policy.action_mean(theta, self.policy.phi(s) if phi is None else phi)
+        return (mu, np.zeros_like(mu)) if residual else mu

@@ -1,0 +1,103 @@
+"""The reservoir's evaluation protocol (docs/methods.md §2): the fused simulation loop of
+``Reservoir.evaluate_policies`` and its common random numbers (CRN) option.
+
+* without CRN the fused loop gives the numbers of ``estimators.rollout`` bit for bit;
+* with CRN every policy sees the same initial storages and inflows, its own policy noise, and
+  its returns do not depend on the other policies or on the batching;
+* CRN means agree with independent draws within standard errors, and differences between two
+  nearby policies have a much smaller standard error under CRN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mopg.domains.reservoir import Reservoir
+from mopg.estimators import rollout
+
+THETA = np.array(
+    [
+        [50.0, -40.0, -10.0, 30.0, 80.0],
+        [93.8, -83.8, -8.2, 18.2, 87.0],
+        [50.0, 0.0, 0.0, 0.0, 0.0],
+        [29.6, -53.3, -2.4, 13.5, 82.1],
+    ]
+)
+
+
+def _rollout_J(dom, policy, theta, episodes, rng, max_steps):
+    """What evaluate_policies computed before the fused loop: rollouts in batches."""
+    ev = dom.evaluation()
+    chunk = max(1, max_steps // (episodes * ev.horizon))
+    out = []
+    for i in range(0, len(theta), chunk):
+        b = rollout(ev, policy, theta[i : i + chunk], episodes=episodes, horizon=ev.horizon,
+                    rng=rng, scores=False)  # fmt: skip
+        out.append(b.returns.mean(1))
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("q", [2, 3, 4])
+@pytest.mark.parametrize("features", ["paper", "alt"])
+def test_fused_loop_equals_rollout_bit_for_bit(q, features):
+    dom = Reservoir(q, features=features)
+    for policy, theta in (
+        (dom.policy(sigma=0.1), THETA),
+        (dom.policy(variance="logistic", tau=50.0), np.column_stack([THETA, [1.0, -1, 0, 2]])),
+    ):
+        for episodes, max_steps in ((300, 2_000_000), (250, 50_000)):
+            fast = dom.evaluate_policies(policy, theta, episodes=episodes, max_steps=max_steps,
+                                         rng=np.random.default_rng(4))  # fmt: skip
+            ref = _rollout_J(dom, policy, theta, episodes, np.random.default_rng(4), max_steps)
+            np.testing.assert_array_equal(fast, ref)
+
+
+def test_crn_shares_draws_and_ignores_the_batching():
+    dom = Reservoir(3)
+    pol = dom.policy(sigma=0.1)
+    kw = dict(episodes=400, crn=True)
+    full = dom.evaluate_policies(pol, THETA, rng=np.random.default_rng(1), **kw)
+    small = dom.evaluate_policies(pol, THETA, rng=np.random.default_rng(1), max_steps=40_000, **kw)
+    np.testing.assert_array_equal(full, small)  # one policy per batch: the same numbers
+    # the same policy at two positions differs only by its own noise: with σ = 0.1 the
+    # returns are almost equal (same storages and inflows), far closer than independent draws
+    twice = dom.evaluate_policies(pol, THETA[[0, 0]], rng=np.random.default_rng(1), **kw)
+    assert not np.array_equal(twice[0], twice[1])
+    np.testing.assert_allclose(twice[0], twice[1], rtol=0, atol=2e-3)
+    indep = dom.evaluate_policies(pol, THETA[[0, 0]], rng=np.random.default_rng(1), episodes=400)
+    assert np.abs(indep[0] - indep[1]).max() > 10 * np.abs(twice[0] - twice[1]).max()
+    with pytest.raises(ValueError, match="episodes"):
+        dom.evaluate_policies(pol, THETA, rng=np.random.default_rng(1), episodes=0, crn=True)
+
+
+def test_crn_means_agree_with_independent_draws_within_standard_errors():
+    dom = Reservoir(3)
+    ev = dom.evaluation()
+    pol = dom.policy(sigma=0.1)
+    N = 4000
+    theta = np.vstack([THETA, THETA[0] + [3.0, 0.0, 0.0, 0.0, 0.0]])  # the last: near the first
+    rng = np.random.default_rng(20261215)
+    noise = [np.random.default_rng([7, p]) for p in range(len(theta))]
+    R_crn = ev._simulate(pol, theta, N, rng, noise)  # (P, N, q) per-episode returns
+    R_ind = ev._simulate(pol, theta, N, np.random.default_rng(99), None)
+    m_c, m_i = R_crn.mean(1), R_ind.mean(1)
+    se = np.sqrt(R_crn.var(1, ddof=1) / N + R_ind.var(1, ddof=1) / N)
+    z = (m_c - m_i) / np.maximum(se, 1e-12)
+    assert np.abs(z).max() < 4.0, z
+    # the means evaluate_policies reports are these per-episode means
+    J = dom.evaluate_policies(pol, theta, episodes=N, rng=np.random.default_rng(99))
+    np.testing.assert_allclose(J, m_i, rtol=1e-12)
+    # the difference between two nearby policies: its standard error is far smaller under CRN
+    d_c = R_crn[0] - R_crn[-1]
+    d_i = R_ind[0] - R_ind[-1]
+    assert np.all(d_c.std(0) < 0.5 * d_i.std(0)), (d_c.std(0), d_i.std(0))
+
+
+def test_non_reservoir_policy_features_fall_back_to_the_generic_path():
+    dom = Reservoir(2)
+    other = Reservoir(2, features="alt")
+    pol = other.policy(sigma=0.1)  # alt features evaluated on a paper-feature domain
+    fast = dom.evaluate_policies(pol, THETA[:2], episodes=200, rng=np.random.default_rng(3))
+    ref = _rollout_J(dom, pol, THETA[:2], 200, np.random.default_rng(3), 2_000_000)
+    np.testing.assert_array_equal(fast, ref)
