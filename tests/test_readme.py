@@ -25,6 +25,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 SLOW = (
     "reproduce table1",
     "reproduce table2",
+    "reproduce table3",
     "reproduce figures",
     "run dam2 sdp",
     "run dam2 ra",

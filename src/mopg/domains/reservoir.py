@@ -404,13 +404,13 @@ class Reservoir(DomainBase):
 
         ``crn=False`` (default): every policy gets its own initial storages and inflows, the draws
         of :func:`mopg.estimators.rollout` (the numbers are those of ``rollout(..., scores=False)``
-        on each batch, bit for bit). ``crn=True``: common random numbers (paper §VI-B evaluates
-        every policy of a front under the same protocol): one draw of the initial storages and
-        of the inflow sequences, shared by every policy, and the policy noise of policy ``i`` from
-        its own stream, so ``J[i]`` depends on ``theta[i]``, ``i`` and ``rng`` only, not on the
-        other policies or the batching. The means are the same in expectation; differences
-        between policies have a smaller variance, and the inflows are drawn once per batch
-        instead of once per policy.
+        on each batch, bit for bit). ``crn=True``: common random numbers, as the SDP and fitted-Q
+        evaluations use (docs/fqi.md): one draw of the initial storages and of the inflow
+        sequences, shared by every policy, and the policy noise of policy ``i`` from its own
+        stream, so ``J[i]`` depends on ``theta[i]``, ``i`` and ``rng`` only, not on the other
+        policies or the batching. The means are the same in expectation
+        (``tests/test_reservoir_crn.py``); differences between policies have a smaller variance,
+        and the inflows are drawn once per batch instead of once per policy.
         """
         from mopg.estimators import rollout
 
