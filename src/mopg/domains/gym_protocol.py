@@ -201,15 +201,11 @@ class MeanActionPolicy:
         return getattr(self.policy, name)
 
     def sample(
-        self,
-        theta: np.ndarray,
-        s: np.ndarray,
-        rng: np.random.Generator,
-        *,
-        phi: np.ndarray | None = None,
-        residual: bool = False,
-        var_terms: Any = None,
+        self, theta: np.ndarray, s: np.ndarray, rng: np.random.Generator, **options: Any
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-        del rng, var_terms
+        """The mean actions; ``options`` as :meth:`LinearGaussianPolicy.sample` (``phi``,
+        ``residual``: the residual is zero; ``var_terms`` unused)."""
+        del rng
+        phi = options.get("phi")
         mu = self.policy.action_mean(theta, self.policy.phi(s) if phi is None else phi)
-        return (mu, np.zeros_like(mu)) if residual else mu
+        return (mu, np.zeros_like(mu)) if options.get("residual", False) else mu
