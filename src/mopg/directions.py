@@ -162,6 +162,10 @@ class Metric:
         h = np.linalg.solve(self.chol, flat)  # L is lower triangular; solve is exact here
         return h.transpose(0, 2, 1).reshape(shape)
 
+    def take(self, index: np.ndarray) -> Metric:
+        """The metric of the rows ``index`` of the batch."""
+        return Metric(None if self.chol is None else self.chol[index])
+
     def ascent(self, h: np.ndarray) -> np.ndarray:
         """The parameter direction ``L⁻ᵀ h[P, d]`` of a whitened direction."""
         if self.chol is None:

@@ -120,7 +120,7 @@ def correct(
             done[:] = True
         move = ~done
         if move.any():
-            sub = Metric(None if metric.chol is None else metric.chol[move])
+            sub = metric.take(move)
             delta = geometry.rule.update(
                 sub.ascent(d[move]), None, alpha_corr, norm2=(d[move] ** 2).sum(-1)
             )[0]
@@ -209,7 +209,7 @@ def pareto_following(
         parent_a, k_a = parent_a[:room], k_a[:room]
         h = front.H[parent_a, k_a]
         h = to_unit(h) if unit_step else h
-        metric = Metric(None if front.chol is None else front.chol[parent_a])
+        metric = Metric(front.chol).take(parent_a)
         step = Fixed().update(metric.ascent(h), None, alpha)[0]  # (1): α ∇J_k, or unit length
         kids = correct(
             oracle, front.theta[parent_a] + step, alpha_corr=alpha_corr, tol_corr=tol_corr,

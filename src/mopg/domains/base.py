@@ -149,20 +149,22 @@ class DomainBase:
     def reference_front(self) -> tuple[np.ndarray, np.ndarray] | None:
         return None
 
-    def _sampling_policy(self, cfg: Any) -> Any:
+    def _sampling_policy(self, cfg: Any, structure: str) -> Any:
+        """The policy the sampled setting learns with (``structure``: its parameterisation)."""
+        del structure
         return self.policy(sigma=float(cfg.sigma))
 
     def oracle(self, cfg: Any, setting: str, structure: str | None = None) -> tuple[Any, str]:
         from mopg.oracles import SampledOracle
 
+        structure = structure or self.exact_structure or "policy"
         if setting == "exact":
-            structure = structure or self.exact_structure or "policy"
             return self.exact_oracle(structure), structure
         oracle = SampledOracle(
-            self, self._sampling_policy(cfg), episodes=cfg.episodes,
+            self, self._sampling_policy(cfg, structure), episodes=cfg.episodes,
             horizon=cfg.horizon or self.horizon, estimator=cfg.estimator,
         )  # fmt: skip
-        return oracle, structure or "policy"
+        return oracle, structure
 
     def evaluate(self, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:
         if self.exact_structure is not None:
@@ -170,7 +172,7 @@ class DomainBase:
         from mopg.estimators import rollout
 
         batch = rollout(
-            self, self._sampling_policy(cfg), theta, episodes=cfg.eval_episodes,
+            self, self._sampling_policy(cfg, structure), theta, episodes=cfg.eval_episodes,
             horizon=self.horizon, rng=np.random.default_rng([seed, 1]), scores=False,
         )  # fmt: skip
         self.close()

@@ -537,22 +537,10 @@ class LQG(DomainBase):
             **_presets(self.q, algorithm, setting, self.horizon),
         }
 
-    def _sampling_policy(self, cfg: Any, structure: str = "full") -> Any:
+    def _sampling_policy(self, cfg: Any, structure: str) -> Any:
         from mopg.oracles import lqg_policy
 
         return lqg_policy(self, structure)  # type: ignore[arg-type]
-
-    def oracle(self, cfg: Any, setting: str, structure: str | None = None) -> tuple[Any, str]:
-        from mopg.oracles import SampledOracle
-
-        structure = structure or self.exact_structure
-        if setting == "exact":
-            return self.exact_oracle(structure), structure
-        oracle = SampledOracle(
-            self, self._sampling_policy(cfg, structure), episodes=cfg.episodes,
-            horizon=cfg.horizon, estimator=cfg.estimator,
-        )  # fmt: skip
-        return oracle, structure
 
     def evaluate(self, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:
         """The exact infinite-horizon returns of the learned gains (docs/methods.md §1)."""

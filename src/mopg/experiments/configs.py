@@ -300,13 +300,11 @@ def build_domain(config: Mapping[str, Any]) -> Any:
 def default_config(domain: str, algorithm: str, setting: str | None = None, seed: int = 0) -> dict:
     """The full default configuration of a run; ``setting=None`` picks the algorithm's first."""
     dom = make_domain(domain)
-    spec = algorithm_spec(algorithm)
     setting = check_setting(dom, algorithm, setting)
-    cls = config_class(dom, algorithm, setting)
-    params = cls.from_mapping(dom.algorithm_defaults(algorithm, setting), where="algorithm")
+    params = algorithm_config(dom, algorithm, setting)
     return {
         "domain": {"name": domain, **dom.options()},
-        "algorithm": {"name": spec.name, **params.to_dict()},
+        "algorithm": {"name": algorithm_spec(algorithm).name, **params.to_dict()},
         "setting": setting,
         "seed": int(seed),
     }
@@ -329,15 +327,22 @@ def validate(config: dict[str, Any]) -> dict[str, Any]:
     return {**config, "algorithm": {"name": config["algorithm"]["name"], **params.to_dict()}}
 
 
-def _field_type(config: Mapping[str, Any], section: str, key: str) -> Any:
-    if section == "algorithm":
-        domain = build_domain(config)
-        cls = config_class(domain, config["algorithm"]["name"], config["setting"])
-        return cls.field_types()[key]
-    from mopg.domains import make_domain as _make
+def _field_types(config: Mapping[str, Any]) -> Callable[[str, str], Any]:
+    """``types(section, key)``: the annotation of a config field. The domain is built once, on
+    first use, from ``config`` as given (its class and the run's algorithm and setting fix the
+    fields; changed option values do not)."""
+    cache: dict[str, Any] = {}
 
-    hints = typing.get_type_hints(type(_make(config["domain"]["name"])))
-    return hints.get(key, Any)
+    def types(section: str, key: str) -> Any:
+        if "domain" not in cache:
+            cache["domain"] = build_domain(config)
+        domain = cache["domain"]
+        if section == "algorithm":
+            cls = config_class(domain, config["algorithm"]["name"], config["setting"])
+            return cls.field_types()[key]
+        return typing.get_type_hints(type(domain)).get(key, Any)
+
+    return types
 
 
 def _resolve_key(config: Mapping[str, Any], key: str) -> tuple[str | None, str]:
@@ -367,6 +372,7 @@ def apply_sets(config: dict, assignments: list[str]) -> dict:
     Each value is parsed by the type of its field (:func:`mopg.config.parse_text`).
     """
     out = copy.deepcopy(config)
+    field_type = _field_types(config)
     for item in assignments:
         if "=" not in item:
             raise ValueError(f"malformed --set {item!r}: expected key=value")
@@ -376,7 +382,7 @@ def apply_sets(config: dict, assignments: list[str]) -> dict:
         if section is None:
             out[sub] = parse_text(text, int, key)
             continue
-        out[section][sub] = parse_text(text, _field_type(out, section, sub), key)
+        out[section][sub] = parse_text(text, field_type(section, sub), key)
     return validate(out) if assignments else out
 
 
@@ -415,6 +421,7 @@ def apply_file(config: dict, data: Mapping[str, Any]) -> dict:
     ``setting`` in the file is read by the caller before the defaults are built; names must agree.
     """
     out = copy.deepcopy(config)
+    field_type = _field_types(config)
     for key, value in data.items():
         if key in ("domain", "algorithm"):
             if not isinstance(value, dict):
@@ -428,7 +435,7 @@ def apply_file(config: dict, data: Mapping[str, Any]) -> dict:
                         )
                     continue
                 section, sub = _resolve_key(out, f"{key}.{sub}")
-                tp = _field_type(out, section, sub)
+                tp = field_type(section, sub)
                 out[section][sub] = v if tp is Any else coerce(v, tp, f"{key}.{sub}")
         elif key == "seed":
             _check_seed(value)

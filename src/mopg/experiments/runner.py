@@ -241,10 +241,6 @@ class _GuardedOracle:
             return replace
         return value
 
-    def replace(self, **changes: Any) -> _GuardedOracle:
-        """The guarded oracle with some options of the bare one changed (``fisher``, ...)."""
-        return _GuardedOracle(self._oracle.replace(**changes), self._domain, self._structure)
-
     def __call__(
         self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
     ) -> Any:
