@@ -124,3 +124,34 @@ def test_widen_variance_resets_the_variance_after_phase_one() -> None:
     assert np.array_equal(widened[0, :-1], plain[0, :-1])  # same draws, same mean parameters
     with pytest.raises(ValueError, match="variance parameters"):
         run_config(apply_sets(default_config("lqg2", "pfa", "sampled"), ["widen_variance=true"]))
+
+
+def test_direction_stop_ends_each_chain_at_its_weighted_sum_optimum() -> None:
+    """``stop_on="direction"`` (exact, vanilla, no unit scaling): chain ``λ`` stops where
+    ``Σ λ_j ∇J_j = 0``, i.e. at the weighted-sum optimum of ``λ`` (the Riccati gain)."""
+    from mopg.algorithms.radial import radial
+    from mopg.simplex import simplex_grid
+
+    dom = LQG(2)
+    oracle = ExactLQGOracle(dom, fisher=True)
+    lam = simplex_grid(2, 4)[1:-1]  # interior weights: the extremes' optima lie at the boundary
+    kw = {"alpha": 0.5, "tol": 1e-5, "max_iter": 20_000, "natural": True}
+    by_dir = radial(oracle, np.full(2, -0.5), lam, stop_on="direction", **kw)
+    gains = dom.weighted_sum_gains(lam)  # (p, 2) diagonal gains
+    assert bool(np.all(by_dir.extra["converged"]))
+    np.testing.assert_allclose(by_dir.theta, gains, atol=1e-4)
+
+
+def test_stop_patience_needs_consecutive_passes() -> None:
+    """With an exact oracle a chain that passes the test keeps passing it, so ``stop_patience=k``
+    takes exactly ``k − 1`` more steps per chain than ``k = 1``."""
+    from mopg.algorithms.radial import radial
+    from mopg.simplex import simplex_grid
+
+    dom = LQG(2)
+    oracle = ExactLQGOracle(dom, fisher=True)
+    lam = simplex_grid(2, 4)
+    kw = {"alpha": 0.5, "tol": 1e-3, "max_iter": 20_000, "stop_on": "direction", "natural": True}
+    one = radial(oracle, np.full(2, -0.5), lam, **kw)
+    three = radial(oracle, np.full(2, -0.5), lam, stop_patience=3, **kw)
+    np.testing.assert_array_equal(three.extra["steps"], one.extra["steps"] + 2)

@@ -6,7 +6,11 @@ From ``θ^(0)``, ``p`` preference vectors ``λ_i`` uniformly on the simplex; cha
 
 until ``θ_i`` is Pareto-optimal (the min-norm Pareto direction has norm < ``tol``, plus
 ``stop_z`` standard errors when the gradients are estimated) or its step is shorter than
-``step_tol``, or ``max_iter`` iterations. With natural gradients ``∇J_j`` is replaced by
+``step_tol``, or ``max_iter`` iterations. ``stop_on="direction"`` tests the chain's own direction
+``S(λ_i, θ_i)`` instead of the Pareto direction: a chain then stops where its λ-weighted
+objective is stationary (a Pareto-critical point, since ``Σ_j λ_j ∇J_j = 0``), not at the first
+Pareto-critical point of its path, which is what a noisy sampled chain needs to spread over the
+front (docs/methods.md §6). With natural gradients ``∇J_j`` is replaced by
 ``F⁻¹∇J_j`` and norms are taken in the Fisher metric. All chains advance together as one batch
 through the oracle, so the exact and the sampled setting share this code.
 """
@@ -38,6 +42,8 @@ def radial(
     fisher_reg: float = 0.0,
     step: StepRule | None = None,
     stop_z: float = 0.0,
+    stop_on: str = "pareto",
+    stop_patience: int = 1,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
@@ -51,14 +57,22 @@ def radial(
     ``tol + stop_z · se``, ``se`` its standard error from the oracle's per-episode gradient terms
     (sampled oracles built with ``contributions=True``; 0 otherwise), so that a noisy estimate
     stops a chain only where the direction is not significantly above zero.
+    ``stop_on`` is ``"pareto"`` (the paper's test) or ``"direction"`` (the same test on
+    ``S(λ, θ)``, its standard error with ``λ`` fixed). ``stop_patience``: the test must pass
+    that many consecutive iterations (a noisy estimate passes it now and then far from the end).
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
     lam = np.asarray(lam, dtype=float)
+    if stop_patience < 1:
+        raise ValueError(f"stop_patience must be >= 1, got {stop_patience}")
+    if stop_on not in ("pareto", "direction"):
+        raise ValueError(f"unknown stop_on {stop_on!r}; expected 'pareto' or 'direction'")
     rule = Fixed() if step is None else step  # θ ← θ + α S(λ, θ)
     theta = np.tile(np.asarray(theta0, dtype=float).reshape(1, -1), (len(lam), 1))
     active = np.ones(len(lam), dtype=bool)
     steps = np.zeros(len(lam), dtype=int)
+    passed = np.zeros(len(lam), dtype=int)  # consecutive passes of the stopping test
     tally = Tally()
     history: list[dict] = []
     t0 = time.perf_counter()
@@ -72,12 +86,16 @@ def radial(
         )
         d_pareto, lam_star = pareto_direction(H)
         pareto_norm = np.linalg.norm(d_pareto, axis=-1)
+        S_h = np.einsum("pi,pid->pd", lam[idx], H)  # S(λ, θ) in the step's metric
+        by_direction = stop_on == "direction"
+        test_norm = np.linalg.norm(S_h, axis=-1) if by_direction else pareto_norm
         threshold = np.full(idx.size, tol)
         if stop_z > 0 and est.DJ_episodes is not None:
-            threshold += stop_z * direction_se(est.DJ_episodes, metric, lam_star, norms)
-        S_h = np.einsum("pi,pid->pd", lam[idx], H)  # S(λ, θ) in the step's metric
+            test_lam = lam[idx] if by_direction else lam_star
+            threshold += stop_z * direction_se(est.DJ_episodes, metric, test_lam, norms)
         delta, _ = rule.update(metric.ascent(S_h), None, alpha, norm2=(S_h * S_h).sum(-1))
-        done = (pareto_norm < threshold) | (np.linalg.norm(delta, axis=-1) < step_tol)
+        passed[idx] = np.where(test_norm < threshold, passed[idx] + 1, 0)
+        done = (passed[idx] >= stop_patience) | (np.linalg.norm(delta, axis=-1) < step_tol)
         move = idx[~done]
         theta[move] += delta[~done]
         if project is not None and move.size:

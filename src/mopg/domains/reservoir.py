@@ -232,6 +232,8 @@ class Reservoir(DomainBase):
     def settings(self, algorithm: str) -> tuple[str, ...]:
         if algorithm == "sdp":
             return ("exact",)
+        if algorithm == "limit":
+            return ("sampled",)
         if algorithm in ("ra", "pfa", "pmga", "fqi", "mofqi"):
             return ("sampled",)
         return ()

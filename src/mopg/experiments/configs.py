@@ -37,6 +37,16 @@ class WSConfig(Config):
 
 
 @dataclass(frozen=True)
+class LimitConfig(Config):
+    """Policy-class limit of the reservoir's linear releases (docs/methods.md §10)."""
+
+    episodes: int = param(100, "learning episodes per objective evaluation (common draws)", ge=1)
+    horizon: int = param(100, "steps per learning episode", ge=1)
+    max_evaluations: int = param(1500, "Nelder-Mead evaluations per weight", ge=10)
+    eval_episodes: int = param(10_000, "evaluation episodes per optimised policy", ge=1)
+
+
+@dataclass(frozen=True)
 class SDPConfig(Config):
     """Stochastic dynamic programming front of the reservoir (docs/methods.md §10, docs/sdp.md)."""
 
@@ -114,6 +124,10 @@ class RAConfig(_FromTheta0):
     directions: int = param(20, "divisions of the simplex grid of preferences", ge=1)
     alpha: float = param(0.1, "step size (kl: the KL bound ε)", gt=0)
     tol: float = param(0.05, "a chain stops when its Pareto direction is shorter", ge=0)
+    stop_on: Literal["pareto", "direction"] = param(
+        "pareto", "the stopping test's direction: the Pareto direction or the chain's own S(λ, θ)"
+    )
+    stop_patience: int = param(1, "a chain stops after this many consecutive passed tests", ge=1)
     step_tol: float = param(0.0, "a chain stops when its step is shorter", ge=0)
     max_iter: int = param(100, "maximum steps per chain", ge=1)
     unit_gradients: bool = param(False, "scale every objective's gradient to unit length")
@@ -230,6 +244,8 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
                       WSConfig, _lazy(_PRESETS, "run_ws")),
         AlgorithmSpec("sdp", "stochastic dynamic programming reference front of the reservoir",
                       SDPConfig, _lazy(_PRESETS, "run_sdp")),
+        AlgorithmSpec("limit", "policy-class limit: the best linear release per SDP weight",
+                      LimitConfig, _lazy(_PRESETS, "run_limit")),
         AlgorithmSpec("ra", "Radial algorithm (paper Algorithm 1)", RAConfig,
                       _lazy(_PRESETS, "run_ra"), evaluates=True),
         AlgorithmSpec("pfa", "Pareto-following algorithm (paper Algorithm 2)", PFAConfig,

@@ -43,6 +43,14 @@ def run_sdp(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     return sdp_front(domain, **cfg.to_dict(), seed=seed)
 
 
+def run_limit(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
+    """Policy-class limit of the reservoir (docs/methods.md §10)."""
+    from mopg.algorithms.policy_limit import policy_class_front
+
+    del setting
+    return policy_class_front(domain, **cfg.to_dict(), seed=seed)
+
+
 def run_fqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """FQI, one Extra-Trees fitted-Q run per weight (docs/methods.md §11)."""
     from mopg.algorithms import fqi
@@ -95,7 +103,8 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         oracle, _theta0(cfg, oracle.dim), lam, alpha=cfg.alpha, tol=cfg.tol,
         step_tol=cfg.step_tol, max_iter=cfg.max_iter, unit_gradients=cfg.unit_gradients,
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, step=step_rule(cfg.step),
-        stop_z=cfg.stop_z, rng=np.random.default_rng(seed),
+        stop_z=cfg.stop_z, stop_on=cfg.stop_on,
+        stop_patience=cfg.stop_patience, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
