@@ -183,3 +183,40 @@ def test_online_gpomdp_equals_stored_per_step_version(structure: str) -> None:
     np.testing.assert_allclose(
         gpomdp(online), reference, rtol=1e-10, atol=1e-10 * np.abs(reference).max()
     )
+
+
+class _Hooked:
+    """LQG with a ``simulate_returns`` hook that records its calls and may decline."""
+
+    def __init__(self, domain, answer):
+        self._domain, self.answer, self.calls = domain, answer, 0
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(self._domain, name)
+
+    def simulate_returns(self, policy, theta, *, episodes, horizon, rng):
+        self.calls += 1
+        if self.answer is None:
+            return None
+        return np.full((len(theta), episodes, self._domain.n_obj), self.answer)
+
+
+def test_rollout_hands_returns_only_rollouts_to_a_domain_hook():
+    dom = LQG(2, horizon=5)
+    pol = lqg_policy(dom, "diagonal")
+    th = theta_for(2, "diagonal")
+    hooked = _Hooked(dom, 7.0)
+    b = rollout(hooked, pol, th, episodes=4, horizon=5, rng=np.random.default_rng(0), scores=False)
+    assert hooked.calls == 1 and np.all(b.returns == 7.0) and b.score_sum.shape == (1, 4, 2)
+    assert not b.score_sum.any()
+    for kw in ({"scores": True}, {"scores": False, "per_step": True}):  # the loop is needed
+        rollout(hooked, pol, th, episodes=4, horizon=5, rng=np.random.default_rng(0), **kw)
+    assert hooked.calls == 1
+    declined = _Hooked(dom, None)  # None: rollout steps the domain itself, the same numbers
+    kw = dict(episodes=4, horizon=5, scores=False)
+    b1 = rollout(declined, pol, th, rng=np.random.default_rng(3), **kw)
+    b2 = rollout(dom, pol, th, rng=np.random.default_rng(3), **kw)
+    assert declined.calls == 1
+    np.testing.assert_array_equal(b1.returns, b2.returns)

@@ -1,7 +1,9 @@
 """The reservoir's evaluation protocol (docs/methods.md §2): the fused simulation loop of
 ``Reservoir.evaluate_policies`` and its common random numbers (CRN) option.
 
-* without CRN the fused loop gives the numbers of ``estimators.rollout`` bit for bit;
+* without CRN the fused loop gives the numbers of ``estimators.rollout`` stepping the domain
+  bit for bit, and leaves the generator where the stepped rollout leaves it (the draws of
+  several steps are made in one call); ``rollout(..., scores=False)`` hands off to it;
 * with CRN every policy sees the same initial storages and inflows, its own policy noise, and
   its returns do not depend on the other policies or on the batching;
 * CRN means agree with independent draws within standard errors, and differences between two
@@ -26,14 +28,26 @@ THETA = np.array(
 )
 
 
+class Stepped:
+    """The domain without its fast path (``simulate_returns``): rollout steps it itself."""
+
+    def __init__(self, domain):
+        self._domain = domain
+
+    def __getattr__(self, name):
+        if name == "simulate_returns" or name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(self._domain, name)
+
+
 def _rollout_J(dom, policy, theta, episodes, rng, max_steps):
-    """What evaluate_policies computed before the fused loop: rollouts in batches."""
+    """What evaluate_policies computed before the fused loop: stepped rollouts in batches."""
     ev = dom.evaluation()
     chunk = max(1, max_steps // (episodes * ev.horizon))
     out = []
     for i in range(0, len(theta), chunk):
-        b = rollout(ev, policy, theta[i : i + chunk], episodes=episodes, horizon=ev.horizon,
-                    rng=rng, scores=False)  # fmt: skip
+        b = rollout(Stepped(ev), policy, theta[i : i + chunk], episodes=episodes,
+                    horizon=ev.horizon, rng=rng, scores=False)  # fmt: skip
         out.append(b.returns.mean(1))
     return np.concatenate(out)
 
@@ -101,3 +115,56 @@ def test_non_reservoir_policy_features_fall_back_to_the_generic_path():
     fast = dom.evaluate_policies(pol, THETA[:2], episodes=200, rng=np.random.default_rng(3))
     ref = _rollout_J(dom, pol, THETA[:2], 200, np.random.default_rng(3), 2_000_000)
     np.testing.assert_array_equal(fast, ref)
+
+
+@pytest.mark.parametrize("q", [2, 3, 4])
+def test_rollout_hands_off_to_the_fused_loop_bit_for_bit(q):
+    """rollout(..., scores=False) uses Reservoir.simulate_returns: the stepped loop's numbers
+    and generator state, for the evaluation protocol and learning twins (penalties, scaling,
+    a horizon other than the domain's, one that is not a multiple of the draw block)."""
+    dom = Reservoir(q)
+    pol = dom.policy(sigma=0.5)
+    cases = [
+        (dom, 100),
+        (dom.learning(horizon=10), 10),
+        (dom.learning(penalty="hinge", normalise=True, horizon=10), 7),
+        (dom.learning(penalty="printed", horizon=13), 13),
+        (Reservoir(q, S=2.0, q_mef=3.0), 9),
+    ]
+    for d, H in cases:
+        kw = dict(episodes=123, horizon=H, scores=False)
+        g1, g2 = np.random.default_rng(8), np.random.default_rng(8)
+        fast = rollout(d, pol, THETA[:3], rng=g1, **kw)
+        ref = rollout(Stepped(d), pol, THETA[:3], rng=g2, **kw)
+        np.testing.assert_array_equal(fast.returns, ref.returns)
+        np.testing.assert_array_equal(fast.score_sum, ref.score_sum)
+        assert g1.random() == g2.random()  # the same number of draws
+    assert dom.simulate_returns(_Other(pol), THETA[:1], episodes=5, horizon=5, rng=g1) is None
+
+
+class _Other:
+    """A policy that only looks like the linear-Gaussian one (e.g. a wrapper)."""
+
+    def __init__(self, policy):
+        self._policy = policy
+
+    def __getattr__(self, name):
+        return getattr(self._policy, name)
+
+
+def test_crn_draw_blocks_leave_the_numbers_unchanged(monkeypatch):
+    """The draws of DRAW_BLOCK steps per call: the same numbers for any block size."""
+    import mopg.domains.reservoir as reservoir
+
+    dom = Reservoir(3)
+    pol = dom.policy(sigma=0.1)
+    out = {}
+    for block in (1, 3, 4, 100):
+        monkeypatch.setattr(reservoir, "DRAW_BLOCK", block)
+        for crn in (False, True):
+            out[block, crn] = dom.evaluate_policies(
+                pol, THETA, episodes=150, rng=np.random.default_rng(2), crn=crn
+            )
+    for crn in (False, True):
+        for block in (3, 4, 100):
+            np.testing.assert_array_equal(out[block, crn], out[1, crn])

@@ -5,8 +5,9 @@ speed of the machine; absolute rates are printed beside them for reference. Sect
 
 * **reservoir** (dam3, docs/methods.md §2; ``10⁴`` episodes × 100 steps, one linear-Gaussian
   policy on the paper's features, ``σ = 0.1``): the evaluation protocol's sampling
-  (``Reservoir.evaluate_policies``), the generic batched rollout
-  (:func:`mopg.estimators.rollout`, with and without trajectory scores), the **RNG floor** (the
+  (``Reservoir.evaluate_policies``), the batched rollout (:func:`mopg.estimators.rollout`,
+  with trajectory scores and without; without, it hands off to the reservoir's own loop,
+  ``Reservoir.simulate_returns``, with the same numbers), the **RNG floor** (the
   two normal draws per episode-step that any simulation of this model needs, from the same kind
   of generator, and nothing else) and **MO-Gymnasium's loop** (``water-reservoir-v0`` with
   ``nO=3`` stepped one step at a time, :func:`run_mogym`; timed before and after the mopg paths,

@@ -84,6 +84,11 @@ def rollout(
     over episodes it needs (``Σ_n C r``, ``Σ_n C² r``, ``Σ_n C²``, ``Σ_n C``) — the same number as
     :func:`gpomdp` on a ``per_step`` batch, in memory ``P·N·(q + d)``; with ``contributions``
     it also keeps each episode's term ``Σ_t C_nt (ω_t r_nt − b_t)`` (memory ``P·N·q·d``).
+
+    With ``scores=False`` (and no ``per_step``, ``hessian`` or ``gpomdp``) a domain may take
+    over: ``domain.simulate_returns(policy, theta, episodes=N, horizon=H, rng=rng)`` returns
+    ``R[P, N, q]``, which must be the numbers of this loop bit for bit (the same draws from
+    ``rng`` in the same order), or ``None`` to let the loop run.
     """
     theta = policy.check_theta(theta)
     P, N, H = theta.shape[0], int(episodes), int(horizon)
@@ -101,6 +106,13 @@ def rollout(
             for i in range(0, P, group)
         ]  # fmt: skip
         return _concatenate(parts)
+    if not (scores or per_step or hessian or gpomdp):
+        # a domain's own simulation of the returns alone, with these draws and this arithmetic
+        # (e.g. Reservoir.simulate_returns): the same numbers, several times faster
+        fast = getattr(domain, "simulate_returns", None)
+        R = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng)
+        if R is not None:
+            return Batch(returns=R, score_sum=np.zeros((P, N, policy.d)))
     omega = step_weights(domain, H)
     s = domain.reset(P * N, rng)
     s = s.reshape(P, N, *s.shape[1:])
