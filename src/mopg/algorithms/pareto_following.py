@@ -47,6 +47,9 @@ class Geometry:
     rule: StepRule = field(default_factory=Fixed)
     stop_z: float = 0.0
     improve_z: float = 0.0
+    #: consecutive passes of its test that end the single-objective phase (noisy estimates pass
+    #: it now and then far from the optimum)
+    stop_patience: int = 1
 
     def frame(
         self, est: Estimate, *, unit: bool | None = None
@@ -167,13 +170,15 @@ def pareto_following(
     tally = Tally()
     # ---- phase 1: single-objective ascent on J_1
     theta = np.asarray(theta0, dtype=float).reshape(1, -1).copy()
+    passed = 0
     for _ in range(max_opt_iter):
         est = tally(oracle, theta, rng)
         metric, Hu, _ = geo.frame(est)
         threshold = tol_opt
         if geo.stop_z > 0 and est.DJ_episodes is not None:
             threshold += geo.stop_z * float(gradient_se(est.DJ_episodes, metric)[0, 0])
-        if np.linalg.norm(metric.whiten(est.DJ)[:, 0]) < threshold:
+        passed = passed + 1 if np.linalg.norm(metric.whiten(est.DJ)[:, 0]) < threshold else 0
+        if passed >= geo.stop_patience:
             break
         h = Hu[:, 0]
         theta = theta + geo.rule.update(metric.ascent(h), None, alpha_opt, norm2=(h * h).sum(-1))[0]

@@ -44,6 +44,7 @@ def radial(
     stop_z: float = 0.0,
     stop_on: str = "pareto",
     stop_patience: int = 1,
+    average: float = 0.0,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
@@ -60,10 +61,15 @@ def radial(
     ``stop_on`` is ``"pareto"`` (the paper's test) or ``"direction"`` (the same test on
     ``S(λ, θ)``, its standard error with ``λ`` fixed). ``stop_patience``: the test must pass
     that many consecutive iterations (a noisy estimate passes it now and then far from the end).
+    ``average`` ``β ∈ [0, 1)``: each chain returns the exponential average of its iterates
+    ``θ̄ ← β θ̄ + (1 − β) θ`` (bias-corrected, Polyak–Ruppert style) instead of its last iterate,
+    which removes most of the jitter constant noisy steps leave around the optimum.
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
     lam = np.asarray(lam, dtype=float)
+    if not 0.0 <= average < 1.0:
+        raise ValueError(f"average must be in [0, 1), got {average}")
     if stop_patience < 1:
         raise ValueError(f"stop_patience must be >= 1, got {stop_patience}")
     if stop_on not in ("pareto", "direction"):
@@ -73,6 +79,7 @@ def radial(
     active = np.ones(len(lam), dtype=bool)
     steps = np.zeros(len(lam), dtype=int)
     passed = np.zeros(len(lam), dtype=int)  # consecutive passes of the stopping test
+    ema = np.zeros_like(theta)  # Σ_t (1 − β) β^(n−t) θ_t over each chain's iterates
     tally = Tally()
     history: list[dict] = []
     t0 = time.perf_counter()
@@ -101,6 +108,8 @@ def radial(
         if project is not None and move.size:
             theta[move] = project(theta[move])
         steps[move] += 1
+        if average > 0 and move.size:
+            ema[move] = average * ema[move] + (1.0 - average) * theta[move]
         active[idx[done]] = False
         history.append(
             {
@@ -109,6 +118,9 @@ def radial(
                 "pareto_norm_median": float(np.median(pareto_norm)),
             }
         )
+    if average > 0:
+        moved = steps > 0
+        theta[moved] = ema[moved] / (1.0 - average ** steps[moved, None])
     return Result(
         algorithm="ra",
         theta=theta,

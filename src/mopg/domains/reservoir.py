@@ -136,8 +136,24 @@ VERTICES: dict[int, list[list[float]]] = {
 def _presets(q: int, algorithm: str) -> dict[str, Any]:
     """RA/PFA/PMGA defaults on ``damQ`` (learning protocols of docs/methods.md §2)."""
     if algorithm == "ra":
-        return {"theta0": list(THETA0), "directions": {2: 20, 3: 10}.get(q, 5), "alpha": 1.0,
-                "tol": 0.05, "step_tol": 0.0, "max_iter": 100, "unit_gradients": True}  # fmt: skip
+        # natural steps from eNAC with the estimated Fisher, KL-bounded; each chain runs to the
+        # stationary point of its own λ-weighted objective (stop_on="direction", eight consecutive
+        # estimates within 0.6 standard errors of zero), with preferences on the SDP's
+        # box-normalised objectives so that the chains are the reference front's weights; no
+        # learning penalty (the hinge slows the chains: 0.065 against 0.029 on dam2). Tuned on
+        # seeds 100-105 (docs/results.md reports seeds 0-9); the budgets stay within the
+        # previous presets' samples (dam2 1.79e7, dam3 3.56e7).
+        cfg: dict[str, Any] = {
+            "theta0": list(THETA0), "gradient": "natural", "step": "kl", "estimator": "enac",
+            "unit_gradients": False, "tol": 0.0, "stop_on": "direction", "stop_z": 0.6,
+            "stop_patience": 8, "step_tol": 0.0, "penalty": "none", "tau": 50.0,
+            "preferences": "box", "episodes": 250,
+        }  # fmt: skip
+        if q == 2:
+            cfg.update(directions=10, max_iter=650, alpha=0.3, horizon=10)
+        else:  # 20-step episodes: with 10 the hydropower trade-off is out of reach
+            cfg.update(directions=6 if q == 3 else 4, max_iter=254, alpha=0.5, horizon=20)
+        return cfg
     if algorithm == "pfa":
         return {
             "theta0": list(THETA0), "alpha_opt": 1.0, "alpha": 2.0, "alpha_corr": 1.0,

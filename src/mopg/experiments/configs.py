@@ -122,12 +122,23 @@ class RAConfig(_FromTheta0):
 
     step: Literal["fixed", "unit", "kl"] = param("fixed", "alpha·S, alpha·S/|S|, √(alpha/SᵀFS)·S")
     directions: int = param(20, "divisions of the simplex grid of preferences", ge=1)
+    preferences: Literal["uniform", "box"] = param(
+        "uniform",
+        "grid uniform on the simplex of the learning objectives, or of the objectives "
+        "normalised by utopia − antiutopia (the reference fronts' weights)",
+    )
     alpha: float = param(0.1, "step size (kl: the KL bound ε)", gt=0)
     tol: float = param(0.05, "a chain stops when its Pareto direction is shorter", ge=0)
     stop_on: Literal["pareto", "direction"] = param(
         "pareto", "the stopping test's direction: the Pareto direction or the chain's own S(λ, θ)"
     )
     stop_patience: int = param(1, "a chain stops after this many consecutive passed tests", ge=1)
+    average: float = param(
+        0.0,
+        "return each chain's exponential average of its iterates (factor β; 0: last)",
+        ge=0,
+        lt=1,
+    )
     step_tol: float = param(0.0, "a chain stops when its step is shorter", ge=0)
     max_iter: int = param(100, "maximum steps per chain", ge=1)
     unit_gradients: bool = param(False, "scale every objective's gradient to unit length")
@@ -150,6 +161,9 @@ class PFAConfig(_FromTheta0):
     require_improvement: bool = param(True, "end a branch whose point does not improve")
     improve_z: float = param(
         0.0, "sampled: 'does not improve' means more than improve_z standard errors worse", ge=0
+    )
+    stop_patience: int = param(
+        1, "the single-objective phase ends after this many consecutive passed tests", ge=1
     )
     step: Literal["fixed", "kl"] = param(
         "fixed", "step rule of the phase 1 and the correction (kl: alpha is the KL bound ε)"

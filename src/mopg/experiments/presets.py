@@ -92,19 +92,34 @@ def learning_oracle(domain: Any, cfg: Any, setting: str) -> tuple[Any, str]:
     return oracle, structure
 
 
+def preferences(domain: Any, oracle: Any, divisions: int, kind: str) -> np.ndarray:
+    """RA's preference vectors (docs/methods.md §6): ``simplex_grid(q, divisions)`` on the
+    objectives the oracle learns (``"uniform"``), or the same grid on the box-normalised objectives
+    ``J_j / (U_j − AU_j)`` (``"box"``, the normalisation of the SDP reference fronts), mapped to the
+    learning objectives ``J_j / s_j`` (``s`` the learning reward scale): ``λ'_j ∝ λ_j s_j / c_j``,
+    so that chain ``λ`` is stationary where ``Σ_j λ_j ∇J_j / c_j = 0``."""
+    lam = simplex_grid(domain.n_obj, divisions)
+    if kind == "uniform":
+        return lam
+    box = np.asarray(domain.utopia, dtype=float) - np.asarray(domain.antiutopia, dtype=float)
+    learn_scale = getattr(getattr(oracle, "domain", None), "scale", np.ones(domain.n_obj))
+    lam = lam * (np.asarray(learn_scale, dtype=float) / box)
+    return lam / lam.sum(axis=1, keepdims=True)
+
+
 def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """RA along the preferences ``simplex_grid(q, directions)`` (docs/methods.md §6)."""
     from mopg.algorithms.radial import radial
     from mopg.steps import step_rule
 
     oracle, structure = learning_oracle(domain, cfg, setting)
-    lam = simplex_grid(domain.n_obj, cfg.directions)
+    lam = preferences(domain, oracle, cfg.directions, cfg.preferences)
     res = radial(
         oracle, _theta0(cfg, oracle.dim), lam, alpha=cfg.alpha, tol=cfg.tol,
         step_tol=cfg.step_tol, max_iter=cfg.max_iter, unit_gradients=cfg.unit_gradients,
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, step=step_rule(cfg.step),
         stop_z=cfg.stop_z, stop_on=cfg.stop_on,
-        stop_patience=cfg.stop_patience, rng=np.random.default_rng(seed),
+        stop_patience=cfg.stop_patience, average=cfg.average, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
@@ -119,7 +134,7 @@ def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     theta0 = _theta0(cfg, oracle.dim)
     geometry = Geometry(
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, rule=step_rule(cfg.step),
-        stop_z=cfg.stop_z, improve_z=cfg.improve_z,
+        stop_z=cfg.stop_z, improve_z=cfg.improve_z, stop_patience=cfg.stop_patience,
     )  # fmt: skip
     res = pareto_following(
         oracle, theta0, alpha_opt=cfg.alpha_opt, alpha=cfg.alpha,
