@@ -64,6 +64,8 @@ class Cell:
     sets: tuple[str, ...] = ()
     #: when set, the cell is not run and this is printed instead (e.g. an impossible setting)
     skip: str = ""
+    #: a reference row (e.g. the policy-class limit): its ``seeds`` runs whatever ``--seeds`` says
+    reference: bool = False
 
 
 def _t1(alg: str, setting: str, q: int, paper: dict[str, str]) -> Cell:
@@ -169,6 +171,9 @@ TABLES: dict[str, list[Cell]] = {
         _t2("fqi", 3, "0.0292 ± 0.0010"),
         _t2("pmga", 2, "0.0826 ± 0.0010", "401", "∞"),
         _t2("pmga", 3, "0.0216 ± 0.0005", "81", "∞"),
+        *(Cell(f"policy-class limit {q}-obj", f"dam{q}", "limit", "sampled", 1,
+               {"loss": "-", "iterations": "-", "solutions": "-"}, reference=True)
+          for q in (2, 3)),
     ],
     "table3": _table3(),
 }  # fmt: skip
@@ -177,7 +182,7 @@ TABLES: dict[str, list[Cell]] = {
 def cell_configs(cell: Cell, seeds: int | None = None) -> list[dict[str, Any]]:
     if cell.skip:
         return []
-    n = cell.seeds if seeds is None or cell.setting == "exact" else seeds
+    n = cell.seeds if seeds is None or cell.setting == "exact" or cell.reference else seeds
     out = []
     for seed in range(n):
         cfg = default_config(cell.domain, cell.algorithm, cell.setting, seed=seed)
