@@ -168,3 +168,21 @@ def test_crn_draw_blocks_leave_the_numbers_unchanged(monkeypatch):
     for crn in (False, True):
         for block in (3, 4, 100):
             np.testing.assert_array_equal(out[block, crn], out[1, crn])
+
+
+def test_the_learned_policies_are_evaluated_with_common_random_numbers() -> None:
+    """``Reservoir.evaluate`` (what every learned front goes through) uses CRN unless the
+    config says ``eval_crn = false``: the same numbers as ``evaluate_policies(crn=True)`` on the
+    run's evaluation stream, and a point's returns do not depend on the rest of the front."""
+    from mopg.experiments.configs import apply_sets, build_domain, default_config, typed
+
+    cfg_map = apply_sets(default_config("dam2", "pmga", "sampled", seed=4), ["eval_episodes=200"])
+    dom, cfg = typed(cfg_map, build_domain(cfg_map))
+    J = dom.evaluate(THETA, cfg, seed=4, structure="policy")
+    ref = dom.evaluate_policies(
+        cfg.policy(dom), THETA, episodes=200, rng=np.random.default_rng([4, 1]), crn=True
+    )
+    np.testing.assert_array_equal(J, ref[:, :2])
+    np.testing.assert_array_equal(dom.evaluate(THETA[:2], cfg, seed=4, structure="policy"), J[:2])
+    off = typed(apply_sets(cfg_map, ["eval_crn=false"]), dom)[1]
+    assert not np.array_equal(dom.evaluate(THETA, off, seed=4, structure="policy"), J)

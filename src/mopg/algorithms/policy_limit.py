@@ -84,7 +84,7 @@ def policy_class_front(
         thetas.append(np.asarray(best.x, dtype=float))
     theta = np.array(thetas)
     J_eval = domain.evaluate_policies(
-        policy, theta, episodes=eval_episodes, rng=np.random.default_rng([seed, 1])
+        policy, theta, episodes=eval_episodes, rng=np.random.default_rng([seed, 1]), crn=True
     )
     return Result(
         algorithm="limit",

@@ -67,6 +67,9 @@ class ReservoirSampling(Config):
     episodes: int = param(1000, "learning episodes per estimate", ge=2)
     horizon: int = param(10, "steps per learning episode", ge=1)
     eval_episodes: int = param(10_000, "evaluation episodes per learned policy", ge=1)
+    eval_crn: bool = param(
+        True, "common random numbers: one draw of storages and inflows for every evaluated policy"
+    )
 
 
 @dataclass(frozen=True)
@@ -282,11 +285,14 @@ class Reservoir(DomainBase):
         return oracle, "policy"
 
     def evaluate(self, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:
-        """The evaluation protocol (docs/methods.md §2), on its own random stream ``[seed, 1]``."""
+        """The evaluation protocol (docs/methods.md §2), on its own random stream ``[seed, 1]``;
+        with ``cfg.eval_crn`` every policy sees the same initial storages and inflows (issue 15:
+        the differences between the points of a front have a smaller variance, and a
+        1001-point PMGA front costs one draw of the inflows instead of 1001)."""
         del structure
         return self.evaluate_policies(
             cfg.policy(self), theta, episodes=cfg.eval_episodes,
-            rng=np.random.default_rng([seed, 1]),
+            rng=np.random.default_rng([seed, 1]), crn=getattr(cfg, "eval_crn", False),
         )  # fmt: skip
 
     def manifold(self, cfg: Any) -> tuple[Any, str]:
