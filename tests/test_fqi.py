@@ -149,6 +149,38 @@ def test_direct_trees_are_those_of_extra_trees_regressor():
             np.testing.assert_array_equal(a.tree_.value, b.tree_.value)
 
 
+def test_prediction_does_not_depend_on_the_number_of_threads():
+    """The trees are summed in fixed groups (not one per thread): bit for bit the same sums."""
+    rng = np.random.default_rng(4)
+    X = np.column_stack([rng.uniform(0, 160, 600), rng.uniform(0, 160, 600)]).astype(np.float32)
+    y = np.sin(X[:, 0] / 25) - X[:, 1] / 80 + rng.normal(0, 0.1, 600)
+    forests = [F._fit(X, y, F._TreeOptions(7, 5, 1.0, n_jobs), 3, n_jobs) for n_jobs in (1, 2, 3)]
+    Z = rng.uniform(0, 160, size=(400, 2))
+    ref = F._predict(forests[0], Z, 1)
+    for forest in forests:
+        for n_jobs in (1, 2, 3):
+            np.testing.assert_array_equal(F._predict(forest, Z, n_jobs), ref)
+
+
+def test_fqi_and_mofqi_do_not_depend_on_n_jobs():
+    dom = Reservoir(q=2)
+    kw = dict(TINY, n_samples=400, n_iterations=3, n_estimators=5, eval_episodes=50)
+    for algo, extra in ((F.fqi, {}), (F.mofqi, {"n_tuples": 800})):
+        one, two = (
+            algo(
+                dom,
+                weights=F.weight_grid(2, 2),
+                release_grid=_grid(),
+                rng=np.random.default_rng(5),
+                **{**kw, "n_jobs": n},
+                **extra,
+            )
+            for n in (1, 2)
+        )
+        np.testing.assert_array_equal(one.theta, two.theta)
+        np.testing.assert_array_equal(one.J, two.J)
+
+
 def test_deduplicated_prediction_is_bit_identical():
     rng = np.random.default_rng(5)
     X = np.column_stack([rng.uniform(0, 160, 2000), rng.choice(np.arange(0, 170, 10), 2000)])
@@ -254,6 +286,14 @@ def test_defaults_hold_every_size(q):
     assert "n_tuples" in m and "n_tuples" not in f
     assert set(f) < set(m)
     assert m["n_jobs"] <= 2
+
+
+def test_dam3_fqi_defaults_are_the_faster_ones():
+    # docs/fqi.md "Faster dam3 FQI": 10 iterations of 30 trees on dam3; dam2 and MOFQI unchanged
+    assert (F.defaults(3, "fqi")["n_iterations"], F.defaults(3, "fqi")["n_estimators"]) == (10, 30)
+    for q, algo in ((2, "fqi"), (2, "mofqi"), (3, "mofqi")):
+        cfg = F.defaults(q, algo)
+        assert (cfg["n_iterations"], cfg["n_estimators"], cfg["min_samples_leaf"]) == (20, 50, 50)
 
 
 def test_run_rejects_unknown_keys_and_bad_input():

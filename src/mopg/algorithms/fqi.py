@@ -41,9 +41,10 @@ criterion is the 100-step average, ``γ = 1``, which FQI cannot iterate to a fix
 an effective horizon of 100 steps). ``A(s)`` is the candidate set above. The
 regressor is scikit-learn's ``ExtraTreesRegressor`` (Extra-Trees, Geurts et al. 2006) with all
 inputs tried at every split (``max_features=1.0``, Ernst's ``K`` = number of inputs), no bootstrap,
-50 trees and ``min_samples_leaf=50`` by default (fully grown trees fit the inflow noise; their loss
+50 trees (30 for dam3 FQI, whose default is also 10 iterations: docs/fqi.md, "Faster dam3
+FQI") and ``min_samples_leaf=50`` by default (fully grown trees fit the inflow noise; their loss
 is 10–30 times larger, measured in docs/fqi.md); its ``random_state`` is drawn from the generator for every fit. Forest predictions are summed tree
-by tree in a fixed order (scikit-learn's threaded ``predict`` adds the trees in thread-completion
+by tree in a fixed order, whatever ``n_jobs`` is (scikit-learn's threaded ``predict`` adds the trees in thread-completion
 order, which changes the last bits and can flip a near-tied ``max``).
 
 **MOFQI tuples**: the paper's "10,000 samples with a dataset of 50,000 tuples" (2-obj) and
@@ -367,8 +368,19 @@ def _fit(X: np.ndarray, y: np.ndarray, opts: _TreeOptions, seed: int, n_jobs: in
             return tree.fit(X, y, check_input=False)
 
     trees = _map(build, _tree_seeds(seed, opts.n_estimators), n_jobs)
-    groups = [g for g in np.array_split(np.arange(len(trees)), max(1, opts.n_jobs)) if g.size]
-    return _Forest(trees, groups)
+    return _Forest(trees, _sum_groups(len(trees)))
+
+
+#: Fixed groups of trees whose predictions are summed separately, then added in order
+#: (:func:`_predict`). A constant, not ``n_jobs``, so that the sums, and with them every
+#: ``max`` and every result, are the same whatever the number of threads. (2 equals the earlier
+#: grouping by ``n_jobs = 2``, the default, so default runs are unchanged bit for bit.)
+_SUM_GROUPS = 2
+
+
+def _sum_groups(n_trees: int) -> list[np.ndarray]:
+    """The :data:`_SUM_GROUPS` consecutive groups of tree indices (empty ones dropped)."""
+    return [g for g in np.array_split(np.arange(n_trees), _SUM_GROUPS) if g.size]
 
 
 def _as_forest(forest: Any, n_jobs: int) -> _Forest:
@@ -376,9 +388,7 @@ def _as_forest(forest: Any, n_jobs: int) -> _Forest:
     if isinstance(forest, _Forest):
         return forest
     trees = list(forest.estimators_)
-    return _Forest(
-        trees, [g for g in np.array_split(np.arange(len(trees)), max(1, n_jobs)) if g.size]
-    )
+    return _Forest(trees, _sum_groups(len(trees)))
 
 
 def _predict(
@@ -386,8 +396,9 @@ def _predict(
 ) -> np.ndarray:
     """Mean of the trees' predictions, summed in a fixed order.
 
-    The trees are split into ``n_jobs`` fixed groups (:func:`_fit`); each group is summed tree by
-    tree, then the group sums are added in order and divided by the number of trees. (The order
+    The trees are split into :data:`_SUM_GROUPS` fixed groups (:func:`_sum_groups`); each
+    group is summed tree by tree, then the group sums are added in order and divided by the
+    number of trees, whatever ``n_jobs`` and ``threads`` are. (The order
     matters: scikit-learn's threaded ``predict`` adds trees in completion order, which changes
     the last bits and can flip a near-tied ``max``.) The groups run on ``threads`` threads
     (default ``n_jobs``); the result does not depend on ``threads``. With ``dedupe``, rows that
@@ -819,6 +830,10 @@ def defaults(q: int, algorithm: str = "fqi") -> dict[str, Any]:
         "eval_episodes": 10_000,
         "n_jobs": 2,
     }
+    if algorithm == "fqi" and q >= 3:
+        # 10 iterations of 30 trees instead of 20 of 50: 3.3 times less work, the same loss within
+        # its noise (tuned on seeds 100+, docs/fqi.md "Faster dam3 FQI")
+        cfg.update(n_iterations=10, n_estimators=30)
     if algorithm == "mofqi":
         cfg["n_tuples"] = 50_000 if q == 2 else 500_000
         cfg["tuple_weights"] = "random"
