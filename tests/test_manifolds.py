@@ -282,3 +282,23 @@ def test_simplex_sample_is_uniform_on_the_triangle() -> None:
     np.testing.assert_allclose(w.sum(), 0.5)
     # mean of t1 under the uniform law is 1/3 (std of the mean ≈ 0.0017)
     assert abs(t[:, 0].mean() - 1 / 3) < 0.01
+
+
+def test_pmga_degree_reaches_the_pinned_manifolds_and_is_refused_where_it_has_no_effect():
+    """``degree`` (PMGA config) builds higher-degree pinned reservoir manifolds that still pass
+    through the vertex policies; the LQG's fixed families refuse it instead of ignoring it."""
+    import pytest
+
+    from mopg.experiments.configs import apply_sets, build_domain, default_config, typed
+
+    cfg_map = apply_sets(default_config("dam2", "pmga", "sampled"), ["degree=3"])
+    dom, cfg = typed(cfg_map, build_domain(cfg_map))
+    manifold, _ = dom.manifold(cfg)
+    assert manifold.degree == 3 and manifold.n_params == 10
+    rho = np.random.default_rng(0).normal(size=manifold.n_params)
+    ends = manifold.phi(rho, np.array([[0.0], [1.0]]))
+    np.testing.assert_allclose(ends, np.asarray(cfg.vertex_theta), atol=1e-9)
+    lqg_map = apply_sets(default_config("lqg2", "pmga", "exact"), ["degree=3"])
+    lqg, lqg_cfg = typed(lqg_map, build_domain(lqg_map))
+    with pytest.raises(ValueError, match="degree has no effect"):
+        lqg.manifold(lqg_cfg)

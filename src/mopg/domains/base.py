@@ -188,9 +188,11 @@ class DomainBase:
             )
         V = np.asarray(cfg.vertex_theta, dtype=float)
         structure = self.exact_structure or "policy"
-        return PolynomialManifold(b=self.n_obj - 1, degree=2, dim=V.shape[1], vertex_theta=V), (
-            structure
+        degree = int(getattr(cfg, "degree", 2))
+        manifold = PolynomialManifold(
+            b=self.n_obj - 1, degree=degree, dim=V.shape[1], vertex_theta=V
         )
+        return manifold, structure
 
     def policy_oracle(
         self, n_params: int, *, exact: bool, episodes: int, horizon: int | None

@@ -765,7 +765,8 @@ class GymDomain(DomainBase):
                 f"vertex_theta must be {self.n_obj} policies of {d} values, got shape {V.shape}"
             )
         object.__setattr__(self, "_vertices", V)
-        return PolynomialManifold(b=self.n_obj - 1, degree=2, dim=d, vertex_theta=V), "policy"
+        degree = int(getattr(cfg, "degree", 2))
+        return PolynomialManifold(b=self.n_obj - 1, degree=degree, dim=d, vertex_theta=V), "policy"
 
     def find_vertices(self, cfg: Any) -> np.ndarray:
         """One single-objective policy-gradient ascent per objective (see :meth:`manifold`)."""

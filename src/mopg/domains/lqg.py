@@ -558,6 +558,11 @@ class LQG(DomainBase):
 
         if self.q not in (2, 3):
             raise ValueError(f"PMGA manifolds exist for lqg2 and lqg3, not lqg{self.q}")
+        if getattr(cfg, "degree", 2) != 2:
+            raise ValueError(
+                f"degree has no effect on {self.name}: its manifolds are the paper's pinned "
+                "sigmoid families (degree 2); leave degree = 2"
+            )
         V = None if cfg.vertex_theta is None else np.asarray(cfg.vertex_theta, dtype=float)
         make = manifolds.lqg2_pinned if self.q == 2 else manifolds.lqg3_pinned
         return make(V), "diagonal"

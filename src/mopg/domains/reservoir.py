@@ -300,7 +300,8 @@ class Reservoir(DomainBase):
         from mopg import manifolds
 
         V = None if cfg.vertex_theta is None else np.asarray(cfg.vertex_theta, dtype=float)
-        return manifolds.reservoir(self.q, V), "policy"
+        degree = int(getattr(cfg, "degree", 2)) if V is not None else None
+        return manifolds.reservoir(self.q, V, degree=degree), "policy"
 
     def policy_oracle(
         self, n_params: int, *, exact: bool, episodes: int, horizon: int | None

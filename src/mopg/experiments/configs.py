@@ -192,6 +192,9 @@ class PMGAConfig(Config):
         None, "policies pinned at the manifold's vertices, one per objective (null: the domain's)"
     )
     rho0: tuple[float, ...] | None = param(None, "initial manifold parameters (null: zeros)")
+    degree: int = param(
+        2, "polynomial degree of the pinned manifolds (reservoir, registered and gym domains)", ge=2
+    )
     alpha: float = param(1.0, "step size", gt=0)
     iterations: int = param(100, "maximum accepted updates of rho", ge=0)
     integration: Literal["quadrature", "monte_carlo"] = param(
