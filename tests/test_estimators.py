@@ -220,3 +220,53 @@ def test_rollout_hands_returns_only_rollouts_to_a_domain_hook():
     b2 = rollout(dom, pol, th, rng=np.random.default_rng(3), **kw)
     assert declined.calls == 1
     np.testing.assert_array_equal(b1.returns, b2.returns)
+
+
+class _Untransposed:
+    """A domain without ``step_transposed``: :func:`rollout` runs its generic per-step loop."""
+
+    def __init__(self, domain):
+        self._domain = domain
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name == "step_transposed":
+            raise AttributeError(name)
+        return getattr(self._domain, name)
+
+
+@pytest.mark.parametrize(
+    ("q", "mean", "variance", "P", "N"),
+    [
+        (2, "diagonal", "fixed", 1, 1),
+        (3, "full", "fixed", 5, 40),
+        (3, "full", "sigma", 2, 7),
+        (3, "diagonal", "logistic", 3, 9),
+        (5, "full", "logistic", 1, 3),
+        (9, "full", "fixed", 2, 5),
+    ],
+)
+def test_component_major_rollout_equals_the_generic_loop_bit_for_bit(q, mean, variance, P, N):
+    """The LQG's fast path (``step_transposed``, component-major arrays) gives the numbers of the
+    generic loop exactly: returns, score sums, the online G(PO)MDP estimate and its per-episode
+    terms, for every mean structure and variance kind, one policy or several."""
+    from mopg.policies import LinearGaussianPolicy
+
+    dom = LQG(q, sigma=0.7)
+    pol = LinearGaussianPolicy(q, q, mean=mean, variance=variance, sigma=0.7, tau=2.0)
+    rng = np.random.default_rng([q, P, N])
+    K = -0.5 * np.eye(q) + 0.1 * rng.standard_normal((P, q, q))
+    tm = K.transpose(0, 2, 1).reshape(P, -1) if mean == "full" else np.diagonal(K, 0, 1, 2)
+    tv = {"fixed": np.zeros((P, 0)), "sigma": 0.5 + rng.random((P, q))}.get(
+        variance, rng.standard_normal((P, q))
+    )
+    th = np.concatenate([tm, tv], 1)
+    for kw in ({}, {"gpomdp": True}, {"gpomdp": True, "contributions": True}):
+        fast = rollout(dom, pol, th, episodes=N, horizon=6, rng=np.random.default_rng(1), **kw)
+        loop = rollout(
+            _Untransposed(dom), pol, th, episodes=N, horizon=6, rng=np.random.default_rng(1), **kw
+        )
+        for name in ("returns", "score_sum", "gpomdp_grad", "gpomdp_episodes"):
+            a, b = getattr(fast, name), getattr(loop, name)
+            assert (a is None) == (b is None), name
+            if a is not None:
+                assert a.shape == b.shape and a.tobytes() == b.tobytes(), name

@@ -159,3 +159,15 @@ def test_paper_utopia_antiutopia() -> None:
     dom = LQG(5)
     ext = dom.extreme_points()
     assert np.all(ext <= dom.utopia) and np.all(ext >= dom.antiutopia)
+
+
+@pytest.mark.parametrize("q", [2, 3, 9])
+def test_step_transposed_equals_step_bit_for_bit(q: int) -> None:
+    dom = LQG(q)
+    rng = np.random.default_rng(q)
+    s = rng.standard_normal((3, 7, q)) * 10.0
+    a = rng.standard_normal((3, 7, q)) * 10.0
+    s1, r = dom.step(s.reshape(-1, q), a.reshape(-1, q), rng)
+    s1t, rt = dom.step_transposed(s.transpose(0, 2, 1).copy(), a.transpose(0, 2, 1).copy())
+    assert s1t.transpose(0, 2, 1).reshape(-1, q).tobytes() == s1.tobytes()
+    assert np.ascontiguousarray(rt.transpose(0, 2, 1)).reshape(-1, q).tobytes() == r.tobytes()

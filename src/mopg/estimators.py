@@ -114,6 +114,10 @@ def rollout(
         if R is not None:
             return Batch(returns=R, score_sum=np.zeros((P, N, policy.d)))
     omega = step_weights(domain, H)
+    if scores and not (per_step or hessian) and _transposable(domain, policy):
+        return _rollout_transposed(
+            domain, policy, theta, N, H, rng, omega, gpomdp=gpomdp, contributions=contributions
+        )
     s = domain.reset(P * N, rng)
     s = s.reshape(P, N, *s.shape[1:])
     q, d = domain.n_obj, policy.d
@@ -177,6 +181,88 @@ def rollout(
         returns=R, score_sum=G, step_rewards=rw, cum_score=C, hess_sum=Hs, gpomdp_grad=g_online,
         gpomdp_episodes=g_episodes, steps=None if alive is None else steps,
     )  # fmt: skip
+
+
+def _transposable(domain: Domain, policy: LinearGaussianPolicy) -> bool:
+    """Whether :func:`rollout` may run in the component-major layout: a domain whose episodes
+    never end early and that steps such batches (``step_transposed``, e.g. the LQG), and a
+    policy on the raw state."""
+    return hasattr(domain, "step_transposed") and policy.features is None
+
+
+def _rollout_transposed(
+    domain: Domain,
+    policy: LinearGaussianPolicy,
+    theta: np.ndarray,
+    N: int,
+    H: int,
+    rng: np.random.Generator,
+    omega: np.ndarray,
+    *,
+    gpomdp: bool,
+    contributions: bool,
+) -> Batch:
+    """:func:`rollout` with scores (no ``per_step``, no ``hessian``), the same numbers bit for bit,
+    in a component-major layout: every per-step array is ``[P, component, N]``, so that each
+    elementwise operation is one contiguous loop over the episodes, however small the state,
+    action and parameter dimensions are.
+
+    The draws are those of the loop (``standard_normal((P, N, m))`` per step, used transposed);
+    the products and the sums are the loop's: the same operations on the same operands, and
+    the four G(PO)MDP sums over the episodes are accumulated in episode order, as the loop's
+    ``einsum`` and ``sum`` do (both add ``n = 0, 1, …`` in turn), from an episode-major copy of
+    ``[C, C²]``, one ``einsum`` for both products with the rewards. Buffers are reused between
+    steps; the per-episode G(PO)MDP terms are accumulated as ``[P, q, d, N]``.
+    """
+    P, q, d, m = theta.shape[0], domain.n_obj, policy.d, policy.n_actions
+    s0 = domain.reset(P * N, rng)
+    s = np.ascontiguousarray(s0.reshape(P, N, -1).transpose(0, 2, 1))
+    vt = policy.variance_terms(theta)
+    sd = np.sqrt(vt[0])[:, :, None]
+    R = np.zeros((P, q, N))
+    # C and C² stacked, component-major (C is the first d rows) and episode-major
+    CC = np.zeros((P, 2 * d, N))
+    C, C2 = CC[:, :d], CC[:, d:]
+    CCn = np.empty((N, P, 2 * d)) if gpomdp else None
+    rn = np.empty((N, P, q)) if gpomdp else None
+    g = np.empty((P, d, N))
+    z = np.empty((P, N, m))
+    e = np.empty((P, m, N))
+    g_online = np.zeros((P, q, d)) if gpomdp else None
+    g_episodes = np.zeros((P, q, d, N)) if gpomdp and contributions else None
+    tmp = np.empty((P, d, N)) if g_episodes is not None else None
+    for t in range(H):
+        mu = policy.action_mean_transposed(theta, s)
+        rng.standard_normal(out=z)
+        np.multiply(sd, z.transpose(0, 2, 1), out=e)
+        a = mu + e
+        C += policy.score_transposed(s, e, vt, out=g)
+        s, r = domain.step_transposed(s, a)
+        r *= omega[t]
+        R += r
+        if gpomdp:
+            np.multiply(C, C, out=C2)
+            CCn[...] = CC.transpose(2, 0, 1)
+            rn[...] = r.transpose(2, 0, 1)
+            # Σ_n C_k r_i and Σ_n C_k² r_i (P, q, 2d); Σ_n C_k and Σ_n C_k² (P, 2d)
+            A = np.einsum("npk,npi->pik", CCn, rn)
+            S = CCn.sum(0)
+            b = _safe_ratio(A[:, :, d:], S[:, None, d:])
+            g_online += A[:, :, :d] - S[:, None, :d] * b
+            if g_episodes is not None:
+                for i in range(q):  # one objective at a time: the temporaries stay in cache
+                    np.subtract(r[:, i, None, :], b[:, i, :, None], out=tmp)
+                    g_episodes[:, i] += np.multiply(C, tmp, out=tmp)
+    if g_online is not None:
+        g_online /= N
+    return Batch(
+        returns=np.ascontiguousarray(R.transpose(0, 2, 1)),
+        score_sum=np.ascontiguousarray(C.transpose(0, 2, 1)),
+        gpomdp_grad=g_online,
+        gpomdp_episodes=None
+        if g_episodes is None
+        else np.ascontiguousarray(g_episodes.transpose(0, 3, 1, 2)),
+    )
 
 
 def _concatenate(parts: list[Batch]) -> Batch:

@@ -107,6 +107,43 @@ class LinearGaussianPolicy:
         Mm = tm.reshape(-1, self.n_features, self.n_actions)  # Mm[p, j, a] = M[a, j]
         return np.matmul(phi, Mm)
 
+    def action_mean_transposed(self, theta: np.ndarray, phi_t: np.ndarray) -> np.ndarray:
+        """:meth:`action_mean` in the component-major layout: ``μᵀ[P, m, N]`` for
+        ``phi_t[P, f, N]``, the same numbers bit for bit (the full mean multiplies in
+        :meth:`action_mean`'s layout, so that it is the same matrix product)."""
+        if self.mean == "diagonal":
+            return phi_t * theta[:, : self.d_mean, None]
+        phi = np.ascontiguousarray(phi_t.swapaxes(-1, -2))
+        return self.action_mean(theta, phi).swapaxes(-1, -2)
+
+    def score_transposed(
+        self,
+        phi_t: np.ndarray,
+        e_t: np.ndarray,
+        var_terms: tuple[np.ndarray, np.ndarray, np.ndarray],
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The score of :meth:`score_and_hessian` in the component-major layout: ``gᵀ[P, d, N]``
+        for features ``phi_t[P, f, N]`` and residuals ``e_t[P, m, N]``, the same numbers bit for
+        bit (the same operations on the same operands; each is a contiguous loop over the ``N``
+        episodes). ``out`` (``[P, d, N]``) receives it."""
+        P, N = e_t.shape[0], e_t.shape[-1]
+        v, dv = (np.asarray(x)[:, :, None] for x in var_terms[:2])
+        g = np.empty((P, self.d, N)) if out is None else out
+        dm = self.d_mean
+        if self.mean == "full":  # g[a + m·j] = φ_j e_a / v_a (column-major vec of e φᵀ / v)
+            ev = e_t / v
+            np.multiply(
+                phi_t[:, :, None, :], ev[:, None, :, :],
+                out=g[:, :dm].reshape(P, self.n_features, self.n_actions, N),
+            )  # fmt: skip
+        else:
+            np.divide(np.multiply(phi_t, e_t, out=g[:, :dm]), v, out=g[:, :dm])
+        if self.d_var:
+            u = 0.5 * e_t * e_t / (v * v) - 0.5 / v
+            np.multiply(u, dv, out=g[:, dm:])
+        return g
+
     def variance_terms(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(v, v', v'')`` per policy and action dimension, each ``(P, m)``."""
         P, m = theta.shape[0], self.n_actions

@@ -246,6 +246,27 @@ class LQG(DomainBase):
         )
         return s + a, r
 
+    def step_transposed(self, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` for component-major batches ``s[..., q, n], a[..., q, n]`` (the layout of
+        the fast path of :func:`mopg.estimators.rollout`), the same numbers bit for bit: the same
+        elementwise operations in the same order, and the two sums over the ``q`` components
+        add them as :meth:`step`'s contiguous sums do (left to right for ``q < 8``; numpy adds
+        eight or more items pairwise, so those are summed in :meth:`step`'s layout)."""
+        ss = s * s
+        aa = a * a
+        if self.q < 8:
+            sum_ss = ss.sum(-2, keepdims=True)
+            sum_aa = aa.sum(-2, keepdims=True)
+        else:
+            sum_ss = np.ascontiguousarray(ss.swapaxes(-1, -2)).sum(-1)[..., None, :]
+            sum_aa = np.ascontiguousarray(aa.swapaxes(-1, -2)).sum(-1)[..., None, :]
+        # r = −(((ξ Σs² + (1 − 2ξ) s²) + (1 − ξ) Σa²) + (2ξ − 1) a²), as in step, in place
+        r = np.multiply(1.0 - 2.0 * self.xi, ss, out=ss)
+        np.add(np.multiply(self.xi, sum_ss, out=sum_ss), r, out=r)
+        r += np.multiply(1.0 - self.xi, sum_aa, out=sum_aa)
+        r += np.multiply(2.0 * self.xi - 1.0, aa, out=aa)
+        return s + a, np.negative(r, out=r)
+
     # ----------------------------------------------------------------------------- parameters
     def gain(self, theta: np.ndarray, structure: Structure) -> np.ndarray:
         """The gain matrices ``K[P, q, q]`` of a batch ``theta[P, d]``."""
