@@ -154,3 +154,17 @@ def test_ray_two_node_cluster_gives_the_local_numbers(
         assert (tmp_path / "ray" / key / "front.csv").read_bytes() == (
             tmp_path / "local" / key / "front.csv"
         ).read_bytes()
+
+
+def test_only_selects_by_substring_or_by_whole_label() -> None:
+    """``--only``: a substring selects every cell containing it; a whole label selects that cell
+    alone, so "FQI 3-obj" does not also run "MOFQI 3-obj" (an hour of runs)."""
+    from mopg.experiments.tables import TABLES, _selects
+
+    def chosen(text: str) -> list[str]:
+        return [c.label for c in TABLES["table2"] if _selects(text, c, "table2")]
+
+    assert chosen("FQI 3-obj") == ["FQI 3-obj"]
+    assert chosen("fqi 3-obj") == ["FQI 3-obj"]
+    assert set(chosen("FQI 3")) == {"FQI 3-obj", "MOFQI 3-obj"}
+    assert set(chosen("RA")) >= {"RA 2-obj", "RA 3-obj"}

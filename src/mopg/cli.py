@@ -221,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", metavar="DIR", type=_directory, default="runs",
                      help="output directory (default runs)")  # fmt: skip
     rep.add_argument("--only", nargs="+", default=[], metavar="TEXT",
-                     help="only the cells whose label contains TEXT (e.g. 'RA ex.')")  # fmt: skip
+                     help="only the cells whose label contains TEXT (e.g. 'RA ex.'); a whole label selects that cell alone")  # fmt: skip
     rep.add_argument("--backend", choices=("local", "ray"), default="local",
                      help="local processes (default) or Ray; the numbers do not depend on it")  # fmt: skip
     rep.add_argument("--address", metavar="ADDR",

@@ -179,6 +179,15 @@ TABLES: dict[str, list[Cell]] = {
 }  # fmt: skip
 
 
+def _selects(text: str, cell: Cell, table: str) -> bool:
+    """``--only TEXT``: the cells whose label contains ``TEXT`` (any case); a ``TEXT`` that is a
+    whole label of the table selects that cell alone ("FQI 3-obj" is not "MOFQI 3-obj")."""
+    t = text.lower()
+    if any(t == c.label.lower() for c in TABLES[table]):
+        return t == cell.label.lower()
+    return t in cell.label.lower()
+
+
 def cell_configs(cell: Cell, seeds: int | None = None) -> list[dict[str, Any]]:
     if cell.skip:
         return []
@@ -707,9 +716,7 @@ def reproduce(
     is refused with one line)."""
     if table not in TABLES:
         raise ValueError(f"unknown table {table!r}; valid tables: {', '.join(TABLES)}")
-    cells = [
-        c for c in TABLES[table] if not only or any(o.lower() in c.label.lower() for o in only)
-    ]
+    cells = [c for c in TABLES[table] if not only or any(_selects(o, c, table) for o in only)]
     if not cells:
         labels = "; ".join(c.label for c in TABLES[table])
         raise ValueError(f"--only matches no cell of {table}; cells: {labels}")
