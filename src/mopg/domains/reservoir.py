@@ -172,7 +172,10 @@ def _presets(q: int, algorithm: str) -> dict[str, Any]:
             "rho0": [-20.0] * 5 if q == 2 else [0.0] * 15,  # paper VI-B
             # σ = 0.1 makes the estimated ∇L very noisy (cos ≈ 0.1–0.2 between one estimate and
             # the mean of 20 at ρ0); with α = 1 the estimated L drifts down on dam2, α = 0.1 rises
-            "alpha": 0.1, "iterations": 401 if q == 2 else 81,  # Table II
+            # updates: measured on seeds 100-101 (CRN evaluation, full fronts), the loss is flat
+            # beyond them: dam2 250 → 0.0456, 401 → 0.0457; dam3 50 → 0.0218, 81 → 0.0220,
+            # 150 → 0.0221 (the paper printed 401 and 81)
+            "alpha": 0.1, "iterations": 250 if q == 2 else 50,
             "integration": "monte_carlo", "n_points": 5, "quadrature": "", "step": "unit",
             "tuning": "none", "episodes": 100, "horizon": 100,  # PMGA: 100 episodes x 100 steps
         }  # fmt: skip
