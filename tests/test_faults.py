@@ -164,7 +164,8 @@ def test_kill9_of_the_driver_kills_its_workers_and_a_rerun_resumes(tmp_path: Pat
 def test_ctrl_c_and_sigterm_print_one_line_and_stop_the_workers(
     tmp_path: Path, sig, status
 ) -> None:
-    argv = ["reproduce", "table1", "--only", "RA apx. 2-obj", "--seeds", "2", "--workers", "2",
+    # a slow cell (≈ a minute a run), so that the signal always lands before a run can finish
+    argv = ["reproduce", "table1", "--only", "RA apx. 3-obj", "--seeds", "2", "--workers", "2",
             "--out", str(tmp_path), "--quiet"]  # fmt: skip
     proc = subprocess.Popen(
         [sys.executable, "-m", "mopg.cli", *argv], stdout=subprocess.PIPE,
