@@ -18,7 +18,7 @@ from mopg.domains.lqg import LQG
 from mopg.experiments.configs import apply_sets, default_config
 from mopg.experiments.runner import run_config
 from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
-from mopg.steps import KL
+from mopg.steps import KL, Unit
 
 
 def _kl(dom: LQG, theta: np.ndarray, delta: np.ndarray, weights: np.ndarray) -> float:
@@ -155,3 +155,23 @@ def test_stop_patience_needs_consecutive_passes() -> None:
     one = radial(oracle, np.full(2, -0.5), lam, **kw)
     three = radial(oracle, np.full(2, -0.5), lam, stop_patience=3, **kw)
     np.testing.assert_array_equal(three.extra["steps"], one.extra["steps"] + 2)
+
+
+def test_shared_sample_budget_is_never_exceeded_and_is_used() -> None:
+    """``max_samples``: the chains together spend at most the budget, and stop only when one
+    more iteration of the active chains would not fit."""
+    from mopg.algorithms.radial import radial
+    from mopg.simplex import simplex_grid
+
+    dom = LQG(2)
+    oracle = SampledOracle(dom, lqg_policy(dom, "diagonal"), episodes=20, horizon=10)
+    lam = simplex_grid(2, 3)
+    per_iteration = 20 * 10  # environment steps of one chain's estimate
+    budget = 37 * per_iteration + 50
+    res = radial(
+        oracle, np.full(2, -0.5), lam, alpha=0.005, tol=0.0, max_iter=10_000, step=Unit(),
+        max_samples=budget, rng=np.random.default_rng(0),
+    )  # fmt: skip
+    assert res.samples <= budget
+    assert budget - res.samples < len(lam) * per_iteration
+    assert int(res.extra["steps"].sum()) == res.iterations

@@ -45,6 +45,7 @@ def radial(
     stop_on: str = "pareto",
     stop_patience: int = 1,
     average: float = 0.0,
+    max_samples: int = 0,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
@@ -64,6 +65,10 @@ def radial(
     ``average`` ``β ∈ [0, 1)``: each chain returns the exponential average of its iterates
     ``θ̄ ← β θ̄ + (1 − β) θ`` (bias-corrected, Polyak–Ruppert style) instead of its last iterate,
     which removes most of the jitter constant noisy steps leave around the optimum.
+    ``max_samples > 0``: a budget of environment steps shared by all chains — an iteration runs
+    only if its expected cost (the last iteration's cost per chain times the active chains) fits
+    in what is left, so the chains the stopping test ends leave their budget to the others
+    (instead of a fixed step budget per chain).
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
@@ -83,11 +88,16 @@ def radial(
     tally = Tally()
     history: list[dict] = []
     t0 = time.perf_counter()
+    per_chain = 0.0  # environment steps of one chain's estimate, from the last iteration
     for _ in range(max_iter):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
+        if max_samples > 0 and tally.samples + per_chain * idx.size > max_samples:
+            break
+        before = tally.samples
         est = tally(oracle, theta[idx], rng)
+        per_chain = (tally.samples - before) / idx.size
         metric, H, norms = gradient_frame(
             est.DJ, est.F, natural=natural, reg=fisher_reg, unit=unit_gradients
         )

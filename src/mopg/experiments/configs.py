@@ -141,6 +141,9 @@ class RAConfig(_FromTheta0):
     )
     step_tol: float = param(0.0, "a chain stops when its step is shorter", ge=0)
     max_iter: int = param(100, "maximum steps per chain", ge=1)
+    max_samples: int = param(
+        0, "sampled: environment steps shared by all chains (0: no shared budget)", ge=0
+    )
     unit_gradients: bool = param(False, "scale every objective's gradient to unit length")
 
 

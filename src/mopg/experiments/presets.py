@@ -119,7 +119,8 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         step_tol=cfg.step_tol, max_iter=cfg.max_iter, unit_gradients=cfg.unit_gradients,
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, step=step_rule(cfg.step),
         stop_z=cfg.stop_z, stop_on=cfg.stop_on,
-        stop_patience=cfg.stop_patience, average=cfg.average, rng=np.random.default_rng(seed),
+        stop_patience=cfg.stop_patience, average=cfg.average,
+        max_samples=cfg.max_samples, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
