@@ -160,6 +160,13 @@ def test_kill9_of_the_driver_kills_its_workers_and_a_rerun_resumes(tmp_path: Pat
     assert temporaries(tmp_path) == []
 
 
+def _default_sigint() -> None:
+    """The child reacts to SIGINT whatever the test runner inherited: a shell without job
+    control starts background commands (``.ci/run &``) with SIGINT ignored, and Python then keeps
+    it ignored, as ``nohup``-style background runs of mopg should."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_ctrl_c_and_sigterm_print_one_line_and_stop_the_workers(
     tmp_path: Path, sig, status
@@ -169,7 +176,7 @@ def test_ctrl_c_and_sigterm_print_one_line_and_stop_the_workers(
             "--out", str(tmp_path), "--quiet"]  # fmt: skip
     proc = subprocess.Popen(
         [sys.executable, "-m", "mopg.cli", *argv], stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, start_new_session=True,
+        stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_default_sigint,
     )  # fmt: skip
     try:
         wait_for(lambda: len(group_alive(proc.pid)) >= 3, 60, "the workers")  # driver + 2
