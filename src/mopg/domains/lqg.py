@@ -87,6 +87,8 @@ def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, An
                 stop_z=0.7, improve_z=3.0, max_corr_iter=5, max_points=400 if q == 2 else 2_000,
                 episodes=400 if q == 2 else 550, horizon=horizon,
             )  # fmt: skip
+            if q == 3:  # retuned on seeds 100-101: 3.71e-4 (1.40e8 samples) → 3.22e-4 (1.43e8)
+                cfg.update(stop_z=0.6, max_points=1_700, episodes=500)
         return cfg
     if algorithm == "pmga":
         if q not in (2, 3):
