@@ -218,6 +218,23 @@ def direction_se(
     return np.sqrt(d_n.var(axis=1, ddof=1).sum(-1) / N)
 
 
+def stop_threshold(
+    tol: float,
+    z: float,
+    episodes: np.ndarray | None,
+    metric: Metric,
+    lam: np.ndarray,
+    norms: np.ndarray,
+) -> np.ndarray:
+    """``tol + z·se[P]``: below it the direction ``Σ_i λ_i h_i`` counts as zero (the statistical
+    stopping test of RA and of PFA's correction, docs/methods.md §6–§7); ``tol`` alone when
+    ``z = 0`` or without per-episode terms (an exact oracle)."""
+    threshold = np.full(len(lam), float(tol))
+    if z > 0 and episodes is not None:
+        threshold += z * direction_se(episodes, metric, lam, norms)
+    return threshold
+
+
 def gradient_se(episodes: np.ndarray, metric: Metric) -> np.ndarray:
     """Standard errors ``se[P, q]`` of each objective's gradient, in the metric (as
     :func:`direction_se` with ``λ = e_i``)."""

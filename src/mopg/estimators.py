@@ -163,8 +163,7 @@ def rollout(
             C[:, :, t] = G
         if gpomdp:
             Gc = np.ascontiguousarray(G)
-            G2 = Gc * Gc
-            b = _safe_ratio(np.einsum("pnk,pni->pik", G2, r), G2.sum(1)[:, None, :])
+            b = _optimal_baseline(Gc, r)
             g_online += np.einsum("pnk,pni->pik", Gc, r) - Gc.sum(1)[:, None, :] * b
             if g_episodes is not None:
                 g_episodes += Gc[:, :, None, :] * (r[:, :, :, None] - b[:, None, :, :])
@@ -281,6 +280,13 @@ def _concatenate(parts: list[Batch]) -> Batch:
     )  # fmt: skip
 
 
+def _optimal_baseline(G: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The component-wise optimal baseline ``b[P, q, d] = Σ_n G_nk² R_ni / Σ_n G_nk²`` of scores
+    ``G[P, N, d]`` and returns ``R[P, N, q]`` (REINFORCE; G(PO)MDP step by step)."""
+    G2 = G * G
+    return _safe_ratio(np.einsum("pnk,pni->pik", G2, R), G2.sum(1)[:, None, :])
+
+
 def _safe_ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     """``num / den`` with 0 where ``den == 0`` (a score component that never varies)."""
     return np.divide(
@@ -294,8 +300,7 @@ def reinforce(batch: Batch) -> np.ndarray:
     ``ĝ_ik = (1/N) Σ_n G_nk (R_ni − b_ik)``. Returns ``DJ[P, q, d]``.
     """
     G, R = batch.score_sum, batch.returns
-    G2 = G * G
-    b = _safe_ratio(np.einsum("pnk,pni->pik", G2, R), G2.sum(1)[:, None, :])
+    b = _optimal_baseline(G, R)
     N = batch.episodes
     return (np.einsum("pnk,pni->pik", G, R) - G.sum(1)[:, None, :] * b) / N
 
@@ -336,8 +341,7 @@ def episode_terms(batch: Batch, estimator: str) -> np.ndarray:
             raise ValueError("per-episode G(PO)MDP terms need a rollout with contributions=True")
         return batch.gpomdp_episodes
     if estimator == "reinforce":
-        G2 = G * G
-        b = _safe_ratio(np.einsum("pnk,pni->pik", G2, R), G2.sum(1)[:, None, :])
+        b = _optimal_baseline(G, R)
         return G[:, :, None, :] * (R[:, :, :, None] - b[:, None])
     if estimator == "enac":
         Gc = G - G.mean(1, keepdims=True)

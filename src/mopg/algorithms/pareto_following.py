@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mopg.directions import Metric, direction_se, gradient_frame, gradient_se, pareto_direction
+from mopg.directions import Metric, gradient_frame, gradient_se, pareto_direction, stop_threshold
 from mopg.directions import unit_gradients as to_unit
 from mopg.oracles import Estimate, Oracle, Tally
 from mopg.results import Result
@@ -115,9 +115,7 @@ def correct(
         if geometry.stop_z > 0 and est.DJ_episodes is not None:
             H_se[idx] = gradient_se(est.DJ_episodes, metric)
         d, lam = pareto_direction(Hu)
-        threshold = np.full(idx.size, tol_corr)
-        if geometry.stop_z > 0 and est.DJ_episodes is not None:
-            threshold += geometry.stop_z * direction_se(est.DJ_episodes, metric, lam, norms)
+        threshold = stop_threshold(tol_corr, geometry.stop_z, est.DJ_episodes, metric, lam, norms)
         done = np.linalg.norm(d, axis=-1) < threshold
         if it == max_corr_iter:
             done[:] = True

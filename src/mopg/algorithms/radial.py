@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mopg.directions import direction_se, gradient_frame, pareto_direction
+from mopg.directions import gradient_frame, pareto_direction, stop_threshold
 from mopg.oracles import Oracle, Tally
 from mopg.results import Result
 from mopg.steps import Fixed, StepRule
@@ -80,6 +80,7 @@ def radial(
     if stop_on not in ("pareto", "direction"):
         raise ValueError(f"unknown stop_on {stop_on!r}; expected 'pareto' or 'direction'")
     rule = Fixed() if step is None else step  # θ ← θ + α S(λ, θ)
+    by_direction = stop_on == "direction"
     theta = np.tile(np.asarray(theta0, dtype=float).reshape(1, -1), (len(lam), 1))
     active = np.ones(len(lam), dtype=bool)
     steps = np.zeros(len(lam), dtype=int)
@@ -104,12 +105,9 @@ def radial(
         d_pareto, lam_star = pareto_direction(H)
         pareto_norm = np.linalg.norm(d_pareto, axis=-1)
         S_h = np.einsum("pi,pid->pd", lam[idx], H)  # S(λ, θ) in the step's metric
-        by_direction = stop_on == "direction"
         test_norm = np.linalg.norm(S_h, axis=-1) if by_direction else pareto_norm
-        threshold = np.full(idx.size, tol)
-        if stop_z > 0 and est.DJ_episodes is not None:
-            test_lam = lam[idx] if by_direction else lam_star
-            threshold += stop_z * direction_se(est.DJ_episodes, metric, test_lam, norms)
+        test_lam = lam[idx] if by_direction else lam_star
+        threshold = stop_threshold(tol, stop_z, est.DJ_episodes, metric, test_lam, norms)
         delta, _ = rule.update(metric.ascent(S_h), None, alpha, norm2=(S_h * S_h).sum(-1))
         passed[idx] = np.where(test_norm < threshold, passed[idx] + 1, 0)
         done = (passed[idx] >= stop_patience) | (np.linalg.norm(delta, axis=-1) < step_tol)

@@ -188,7 +188,7 @@ class DomainBase:
             )
         V = np.asarray(cfg.vertex_theta, dtype=float)
         structure = self.exact_structure or "policy"
-        degree = int(getattr(cfg, "degree", 2))
+        degree = cfg.degree
         manifold = PolynomialManifold(
             b=self.n_obj - 1, degree=degree, dim=V.shape[1], vertex_theta=V
         )

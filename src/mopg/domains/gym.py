@@ -765,7 +765,7 @@ class GymDomain(DomainBase):
                 f"vertex_theta must be {self.n_obj} policies of {d} values, got shape {V.shape}"
             )
         object.__setattr__(self, "_vertices", V)
-        degree = int(getattr(cfg, "degree", 2))
+        degree = cfg.degree
         return PolynomialManifold(b=self.n_obj - 1, degree=degree, dim=d, vertex_theta=V), "policy"
 
     def find_vertices(self, cfg: Any) -> np.ndarray:

@@ -581,7 +581,7 @@ class LQG(DomainBase):
 
         if self.q not in (2, 3):
             raise ValueError(f"PMGA manifolds exist for lqg2 and lqg3, not lqg{self.q}")
-        if getattr(cfg, "degree", 2) != 2:
+        if cfg.degree != 2:
             raise ValueError(
                 f"degree has no effect on {self.name}: its manifolds are the paper's pinned "
                 "sigmoid families (degree 2); leave degree = 2"

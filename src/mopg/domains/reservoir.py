@@ -254,9 +254,7 @@ class Reservoir(DomainBase):
     def settings(self, algorithm: str) -> tuple[str, ...]:
         if algorithm == "sdp":
             return ("exact",)
-        if algorithm == "limit":
-            return ("sampled",)
-        if algorithm in ("ra", "pfa", "pmga", "fqi", "mofqi"):
+        if algorithm in ("ra", "pfa", "pmga", "fqi", "mofqi", "limit"):
             return ("sampled",)
         return ()
 
@@ -295,7 +293,7 @@ class Reservoir(DomainBase):
         del structure
         return self.evaluate_policies(
             cfg.policy(self), theta, episodes=cfg.eval_episodes,
-            rng=np.random.default_rng([seed, 1]), crn=getattr(cfg, "eval_crn", False),
+            rng=np.random.default_rng([seed, 1]), crn=cfg.eval_crn,
         )  # fmt: skip
 
     def manifold(self, cfg: Any) -> tuple[Any, str]:
@@ -303,7 +301,7 @@ class Reservoir(DomainBase):
         from mopg import manifolds
 
         V = None if cfg.vertex_theta is None else np.asarray(cfg.vertex_theta, dtype=float)
-        degree = int(getattr(cfg, "degree", 2)) if V is not None else None
+        degree = cfg.degree if V is not None else None
         return manifolds.reservoir(self.q, V, degree=degree), "policy"
 
     def policy_oracle(
@@ -382,26 +380,15 @@ class Reservoir(DomainBase):
         x = np.asarray(s, dtype=float)[..., 0]
         out = np.empty((5, *x.shape))
         out[0] = 1.0
-        self._rbf_into(x, out[1:])
-        return out.transpose(*range(1, out.ndim), 0)
-
-    def _rbf_into(self, x: np.ndarray, rbf: np.ndarray, nonneg: bool = False) -> None:
-        """The four radial features of storages ``x[...]`` into ``rbf[4, ...]`` (:meth:`phi`).
-
-        ``nonneg``: the caller guarantees ``x >= 0`` (or ``-0.0``), so a centre at 0 needs no
-        subtraction and no absolute value (``exp(±0/w)`` is 1 either way: the same values).
-        """
         c, neg_w = _RBF[self.features]
-        k = 1 if nonneg and c[0] == 0.0 else 0
-        if k:
-            np.divide(x, neg_w[0], out=rbf[0])
-        shape = (4 - k,) + (1,) * x.ndim
-        part = rbf[k:]
-        np.subtract(x, c[k:].reshape(shape), out=part)
-        np.abs(part, out=part)
+        rbf = out[1:]
+        shape = (4,) + (1,) * x.ndim
+        np.subtract(x, c.reshape(shape), out=rbf)
+        np.abs(rbf, out=rbf)
         # |s − c|/(−w) is exactly −(|s − c|/w): IEEE division is sign-symmetric
-        np.divide(part, neg_w[k:].reshape(shape), out=part)
+        np.divide(rbf, neg_w.reshape(shape), out=rbf)
         np.exp(rbf, out=rbf)
+        return out.transpose(*range(1, out.ndim), 0)
 
     def policy(
         self,
