@@ -365,7 +365,10 @@ def enac(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
     N = batch.episodes
     F = np.einsum("pnk,pnl->pkl", Gc, Gc) / N
     g = np.einsum("pnk,pni->pki", Gc, Rc) / N
-    w = np.linalg.pinv(F, hermitian=True) @ g  # (P, d, q)
+    # a diverged policy (non-finite scores) gets nan, which the runner reports in one line
+    ok = np.isfinite(F).all(axis=(1, 2)) & np.isfinite(g).all(axis=(1, 2))
+    w = np.full(g.shape, np.nan)
+    w[ok] = np.linalg.pinv(F[ok], hermitian=True) @ g[ok]  # (P, d, q)
     return w.transpose(0, 2, 1), F
 
 

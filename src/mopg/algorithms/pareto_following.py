@@ -50,6 +50,12 @@ class Geometry:
     #: consecutive passes of its test that end the single-objective phase (noisy estimates pass
     #: it now and then far from the optimum)
     stop_patience: int = 1
+    #: maps parameters back to a feasible set after every step of phase 1 and of the correction
+    #: (e.g. a floor under the policy's variance)
+    project: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def keep(self, theta: np.ndarray) -> np.ndarray:
+        return theta if self.project is None else self.project(theta)
 
     def frame(
         self, est: Estimate, *, unit: bool | None = None
@@ -79,6 +85,35 @@ class Points:
         )  # fmt: skip
 
 
+@dataclass(frozen=True)
+class _Reordered:
+    """``oracle`` with its objectives in the order ``perm`` (PFA's ``first``)."""
+
+    oracle: Oracle
+    perm: np.ndarray
+
+    @property
+    def n_obj(self) -> int:
+        return self.oracle.n_obj
+
+    @property
+    def dim(self) -> int:
+        return self.oracle.dim
+
+    def __call__(
+        self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
+    ) -> Estimate:
+        est = self.oracle(theta, order=order, rng=rng)
+        p = self.perm
+        return replace(
+            est, J=est.J[:, p],
+            DJ=None if est.DJ is None else est.DJ[:, p],
+            HJ=None if est.HJ is None else est.HJ[:, p],
+            J_se=None if est.J_se is None else est.J_se[:, p],
+            DJ_episodes=None if est.DJ_episodes is None else est.DJ_episodes[:, :, p],
+        )  # fmt: skip
+
+
 def correct(
     oracle: Oracle,
     theta: np.ndarray,
@@ -89,9 +124,16 @@ def correct(
     geometry: Geometry,
     rng: np.random.Generator | None,
     tally: Tally,
+    lam: np.ndarray | None = None,
+    patience: int = 1,
 ) -> Points:
     """``Γ``: follow the min-norm Pareto direction from each row of ``theta[n, d]`` to the front.
 
+    With ``lam[n, q]`` (the weighted correction, docs/methods.md §7) row ``i`` follows
+    ``S(λ_i, θ) = Σ_j λ_ij ∇J_j`` instead, until that direction is within ``tol_corr + stop_z``
+    standard errors of zero on ``patience`` consecutive estimates: the correction then ends at
+    the stationary point of its own weighted objective, where the min-norm direction of a noisy
+    estimate would end at whatever Pareto-critical point it meets first.
     Returns the corrected points with their last estimates (reused by the caller, so no point is
     evaluated twice); ``tally`` counts the evaluations.
     """
@@ -101,6 +143,7 @@ def correct(
     H_se = np.zeros((n, q))
     chol = np.empty((n, dim, dim)) if geometry.natural else None
     active = np.ones(n, dtype=bool)
+    passed = np.zeros(n, dtype=int)
     for it in range(max_corr_iter + 1):
         idx = np.flatnonzero(active)
         if idx.size == 0:
@@ -114,9 +157,14 @@ def correct(
             chol[idx] = metric.chol
         if geometry.stop_z > 0 and est.DJ_episodes is not None:
             H_se[idx] = gradient_se(est.DJ_episodes, metric)
-        d, lam = pareto_direction(Hu)
-        threshold = stop_threshold(tol_corr, geometry.stop_z, est.DJ_episodes, metric, lam, norms)
-        done = np.linalg.norm(d, axis=-1) < threshold
+        if lam is None:
+            d, w = pareto_direction(Hu)
+        else:
+            w = lam[idx]
+            d = np.einsum("pi,pid->pd", w, Hu)
+        threshold = stop_threshold(tol_corr, geometry.stop_z, est.DJ_episodes, metric, w, norms)
+        passed[idx] = np.where(np.linalg.norm(d, axis=-1) < threshold, passed[idx] + 1, 0)
+        done = passed[idx] >= patience
         if it == max_corr_iter:
             done[:] = True
         move = ~done
@@ -125,7 +173,7 @@ def correct(
             delta = geometry.rule.update(
                 sub.ascent(d[move]), None, alpha_corr, norm2=(d[move] ** 2).sum(-1)
             )[0]
-            theta[idx[move]] += delta
+            theta[idx[move]] = geometry.keep(theta[idx[move]] + delta)
         active[idx[done]] = False
     return Points(theta, J, J_se, H, chol, H_se)
 
@@ -147,6 +195,10 @@ def pareto_following(
     require_improvement: bool = True,
     geometry: Geometry | None = None,
     widen: Callable[[np.ndarray], np.ndarray] | None = None,
+    divisions: int = 0,
+    weights: Callable[[np.ndarray], np.ndarray] | None = None,
+    first: int = 0,
+    widen_every: bool = False,
     rng: np.random.Generator | None = None,
 ) -> Result:
     """Run PFA from ``theta0[d]``; see the module docstring.
@@ -161,9 +213,25 @@ def pareto_following(
     vanilla or natural gradients, the step rule and the statistical tests. ``widen`` maps the
     point reached by the single-objective phase before the front is followed (the paper's
     variance widening, IV-B: e.g. reset the policy's variance parameters).
+
+    ``divisions > 0`` selects the weighted correction (docs/methods.md §7): every point carries a
+    weight ``λ`` of the grid ``simplex_grid(q, divisions)``, the end of phase 1 ``e_1``; the child
+    that follows objective ``k`` moves ``1/divisions`` of the weight from objective 1 to ``k`` and
+    is corrected along ``S(λ, θ)`` (``geometry.stop_patience`` consecutive passes end it). The
+    recursion then visits every grid weight exactly once — ``λ_2`` steps along objective 2, then
+    ``λ_3`` along 3, … — and a branch ends where objective 1's weight is spent. ``weights`` maps
+    grid weights ``[n, q]`` to the weights of the objectives learned (e.g. the box-normalised
+    preferences of RA); identity when ``None``. ``first`` is the objective of phase 1 (the paper's
+    is objective 1, index 0); the others are followed in their order after it.
     """
     t0 = time.perf_counter()
     q = oracle.n_obj
+    if not 0 <= first < q:
+        raise ValueError(f"first must be an objective index in [0, {q - 1}], got {first}")
+    perm = np.array([first] + [j for j in range(q) if j != first])
+    inv = np.argsort(perm)
+    if first:  # run in the order (first, the others): objective `first` becomes index 0
+        oracle = _Reordered(oracle, perm)
     geo = replace(geometry or Geometry(), unit_gradients=unit_gradients)
     tally = Tally()
     # ---- phase 1: single-objective ascent on J_1
@@ -179,14 +247,27 @@ def pareto_following(
         if passed >= geo.stop_patience:
             break
         h = Hu[:, 0]
-        theta = theta + geo.rule.update(metric.ascent(h), None, alpha_opt, norm2=(h * h).sum(-1))[0]
+        step = geo.rule.update(metric.ascent(h), None, alpha_opt, norm2=(h * h).sum(-1))[0]
+        theta = geo.keep(theta + step)
     if widen is not None:
         theta = widen(theta)
+    weighted = divisions > 0
+    to_lam = weights if weights is not None else (lambda w: w)
+    # the weighted correction's grid weights, as integer counts of 1/divisions
+    counts = np.zeros((1, q), dtype=int)
+    counts[0, 0] = divisions
+
+    def lam_of(c: np.ndarray) -> np.ndarray | None:
+        if not weighted:
+            return None
+        return np.asarray(to_lam(c[:, inv] / divisions), dtype=float)[:, perm]
+
+    patience = geo.stop_patience if weighted else 1
     pts = correct(
         oracle, theta, alpha_corr=alpha_corr, tol_corr=tol_corr, max_corr_iter=max_corr_iter,
-        geometry=geo, rng=rng, tally=tally,
+        geometry=geo, rng=rng, tally=tally, lam=lam_of(counts), patience=patience,
     )  # fmt: skip
-    points_theta, points_J = [pts.theta], [pts.J]
+    points_theta, points_J, points_counts = [pts.theta], [pts.J], [counts]
     # frontier: points with the index of the last objective followed and their estimates
     front = pts
     front_i = np.zeros(1, dtype=int)
@@ -200,6 +281,9 @@ def pareto_following(
         if generations == 1:
             optimal[:] = True  # the end of phase 1 is the optimum of objective 1 by construction
         start = front_i + optimal
+        if weighted:  # the grid decides: continue along k and branch to k+1..q while λ_1 > 0
+            start = np.maximum(front_i, 1)
+            start[counts[:, 0] == 0] = q
         parent, objective = [], []
         for n_idx in range(len(front_i)):
             for k in range(start[n_idx], q):
@@ -214,9 +298,16 @@ def pareto_following(
         h = to_unit(h) if unit_step else h
         metric = Metric(front.chol).take(parent_a)
         step = Fixed().update(metric.ascent(h), None, alpha)[0]  # (1): α ∇J_k, or unit length
+        kid_counts = counts[parent_a].copy()
+        kid_counts[:, 0] -= 1
+        kid_counts[np.arange(len(k_a)), k_a] += 1
+        start_theta = front.theta[parent_a] + step
+        if widen_every and widen is not None:
+            start_theta = widen(start_theta)
         kids = correct(
-            oracle, front.theta[parent_a] + step, alpha_corr=alpha_corr, tol_corr=tol_corr,
+            oracle, start_theta, alpha_corr=alpha_corr, tol_corr=tol_corr,
             max_corr_iter=max_corr_iter, geometry=geo, rng=rng, tally=tally,
+            lam=lam_of(kid_counts), patience=patience,
         )  # fmt: skip
         # a child that does not improve the objective it followed ends its branch
         rows = np.arange(len(k_a))
@@ -226,17 +317,21 @@ def pareto_following(
         keep = improved if require_improvement else np.ones(len(k_a), dtype=bool)
         points_theta.append(kids.theta[keep])
         points_J.append(kids.J[keep])
+        points_counts.append(kid_counts[keep])
         n_points += int(keep.sum())
         history.append({"generation": generations, "expanded": len(k_a), "kept": int(keep.sum())})
-        front, front_i = kids.take(np.flatnonzero(keep)), k_a[keep]
+        front, front_i, counts = kids.take(np.flatnonzero(keep)), k_a[keep], kid_counts[keep]
     theta_all = np.concatenate(points_theta)
+    extra: dict = {"generations": generations}
+    if weighted:
+        extra["lam"] = np.concatenate(points_counts)[:, inv] / divisions
     return Result(
         algorithm="pfa",
         theta=theta_all,
-        J=np.concatenate(points_J),
+        J=np.concatenate(points_J)[:, inv],
         iterations=tally.iterations,
         samples=tally.samples,
         wall_seconds=time.perf_counter() - t0,
         history=tuple(history),
-        extra={"generations": generations},
+        extra=extra,
     )

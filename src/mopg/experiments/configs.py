@@ -177,6 +177,20 @@ class PFAConfig(_FromTheta0):
     max_opt_iter: int = param(10_000, "maximum steps of the single-objective phase", ge=0)
     max_corr_iter: int = param(100, "maximum steps of one correction", ge=0)
     max_points: int = param(20_000, "maximum points in all", ge=1)
+    correction: Literal["pareto", "weighted"] = param(
+        "pareto", "Γ follows the min-norm Pareto direction (paper) or a grid weight's direction"
+    )
+    divisions: int = param(
+        10, "weighted correction: grid divisions; a child moves 1/divisions of the weight", ge=1
+    )
+    preferences: Literal["uniform", "box"] = param(
+        "uniform", "weighted correction: the grid on the learned or the box-normalised objectives"
+    )
+    sigma_min: float = param(
+        0.0, "logistic variance: keep sigma >= sigma_min during learning (0: no floor)", ge=0
+    )
+    widen_every: bool = param(False, "widen_variance before every correction, not only phase 1's")
+    first: int = param(1, "the objective of the single-objective phase (1 = the paper's)", ge=1)
 
 
 @dataclass(frozen=True)

@@ -95,16 +95,27 @@ def learning_oracle(domain: Any, cfg: Any, setting: str) -> tuple[Any, str]:
 def preferences(domain: Any, oracle: Any, divisions: int, kind: str) -> np.ndarray:
     """RA's preference vectors (docs/methods.md §6): ``simplex_grid(q, divisions)`` on the
     objectives the oracle learns (``"uniform"``), or the same grid on the box-normalised objectives
-    ``J_j / (U_j − AU_j)`` (``"box"``, the normalisation of the SDP reference fronts), mapped to the
-    learning objectives ``J_j / s_j`` (``s`` the learning reward scale): ``λ'_j ∝ λ_j s_j / c_j``,
-    so that chain ``λ`` is stationary where ``Σ_j λ_j ∇J_j / c_j = 0``."""
-    lam = simplex_grid(domain.n_obj, divisions)
+    (``"box"``, see :func:`learning_weights`)."""
+    return learning_weights(domain, oracle, kind)(simplex_grid(domain.n_obj, divisions))
+
+
+def learning_weights(domain: Any, oracle: Any, kind: str) -> Any:
+    """The map from weights ``λ[n, q]`` to the weights of the objectives the oracle learns:
+    the identity (``"uniform"``), or for weights on the box-normalised objectives
+    ``J_j / (U_j − AU_j)`` (``"box"``, the normalisation of the SDP reference fronts) the weights
+    of the learning objectives ``J_j / s_j`` (``s`` the learning reward scale):
+    ``λ'_j ∝ λ_j s_j / c_j``, so that ``λ'`` is stationary where ``Σ_j λ_j ∇J_j / c_j = 0``."""
     if kind == "uniform":
-        return lam
+        return lambda lam: np.asarray(lam, dtype=float)
     box = np.asarray(domain.utopia, dtype=float) - np.asarray(domain.antiutopia, dtype=float)
     learn_scale = getattr(getattr(oracle, "domain", None), "scale", np.ones(domain.n_obj))
-    lam = lam * (np.asarray(learn_scale, dtype=float) / box)
-    return lam / lam.sum(axis=1, keepdims=True)
+    factor = np.asarray(learn_scale, dtype=float) / box
+
+    def to_learning(lam: np.ndarray) -> np.ndarray:
+        out = np.asarray(lam, dtype=float) * factor
+        return out / out.sum(axis=1, keepdims=True)
+
+    return to_learning
 
 
 def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
@@ -131,11 +142,17 @@ def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     from mopg.algorithms.pareto_following import Geometry, pareto_following
     from mopg.steps import step_rule
 
+    if cfg.widen_every and not cfg.widen_variance:
+        raise ValueError("widen_every has no effect without widen_variance=true")
+    if cfg.first > domain.n_obj:
+        raise ValueError(f"first must be an objective of {domain.name}, 1 to {domain.n_obj}; "
+                         f"got {cfg.first}")  # fmt: skip
     oracle, structure = learning_oracle(domain, cfg, setting)
     theta0 = _theta0(cfg, oracle.dim)
     geometry = Geometry(
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, rule=step_rule(cfg.step),
         stop_z=cfg.stop_z, improve_z=cfg.improve_z, stop_patience=cfg.stop_patience,
+        project=_variance_floor(oracle, cfg.sigma_min) if cfg.sigma_min > 0 else None,
     )  # fmt: skip
     res = pareto_following(
         oracle, theta0, alpha_opt=cfg.alpha_opt, alpha=cfg.alpha,
@@ -144,10 +161,35 @@ def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         max_points=cfg.max_points, unit_gradients=cfg.unit_gradients, unit_step=cfg.unit_step,
         require_improvement=cfg.require_improvement, geometry=geometry,
         widen=_widen(oracle, theta0) if cfg.widen_variance else None,
-        rng=np.random.default_rng(seed),
+        divisions=cfg.divisions if cfg.correction == "weighted" else 0,
+        weights=learning_weights(domain, oracle, cfg.preferences), first=cfg.first - 1,
+        widen_every=cfg.widen_every, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
+
+
+def _variance_floor(oracle: Any, sigma_min: float) -> Any:
+    """Keep a logistic variance ``v = τ/(1 + e^{−w})`` at ``v ≥ sigma_min²``: ``w ≥
+    log(v_min / (τ − v_min))``. A single-objective optimum is deterministic, so without a floor
+    ``w`` drifts to −∞ under KL-bounded steps (whose length in ``w`` does not shrink) until the
+    scores ``∝ 1/v`` overflow."""
+    policy = getattr(oracle, "policy", None)
+    if policy is None or policy.variance != "logistic":
+        raise ValueError("sigma_min needs a policy with a logistic variance (e.g. the reservoir's)")
+    v_min = sigma_min**2
+    if not v_min < policy.tau:
+        raise ValueError(f"sigma_min must be below the maximum sigma sqrt(tau) = "
+                         f"{np.sqrt(policy.tau):g}, got {sigma_min:g}")  # fmt: skip
+    w_min = float(np.log(v_min / (policy.tau - v_min)))
+    var = slice(policy.d_mean, policy.d)
+
+    def floor(theta: np.ndarray) -> np.ndarray:
+        out = np.array(theta, dtype=float, copy=True)
+        out[:, var] = np.maximum(out[:, var], w_min)
+        return out
+
+    return floor
 
 
 def _widen(oracle: Any, theta0: np.ndarray) -> Any:
