@@ -115,8 +115,9 @@ def test_statistical_stop_rarely_fires_off_the_front_and_mostly_on_it() -> None:
 
 def test_widen_variance_resets_the_variance_after_phase_one() -> None:
     base = default_config("dam2", "pfa", "sampled", seed=100)
-    sets = ["max_opt_iter=3", "max_points=2", "max_corr_iter=0", "episodes=50", "eval_episodes=10"]
-    plain = run_config(apply_sets(base, sets)).result.theta
+    sets = ["max_opt_iter=3", "max_points=2", "max_corr_iter=0", "episodes=50", "eval_episodes=10",
+            "widen_every=false"]  # fmt: skip
+    plain = run_config(apply_sets(base, [*sets, "widen_variance=false"])).result.theta
     widened = run_config(apply_sets(base, [*sets, "widen_variance=true"])).result.theta
     theta0 = np.array(base["algorithm"]["theta0"])
     assert plain[0, -1] != theta0[-1]  # the phase 1 moved the logistic-variance parameter

@@ -75,9 +75,43 @@ def test_widen_every_starts_every_correction_at_theta0s_variance() -> None:
 
 @pytest.mark.parametrize(
     ("sets", "message"),
-    [(["widen_every=true"], "widen_every has no effect"), (["first=3"], "first must be")],
+    [
+        (["widen_variance=false", "widen_every=true"], "widen_every has no effect"),
+        (["first=3"], "first must be"),
+    ],
 )
 def test_pfa_options_without_effect_or_out_of_range_are_refused(sets, message) -> None:
     base = default_config("dam2", "pfa", "sampled", seed=0)
     with pytest.raises(ValueError, match=message):
         run_config(apply_sets(base, [*sets, "max_opt_iter=1", "episodes=5"]))
+
+
+@pytest.mark.parametrize("algorithm", ["ra", "pfa"])
+def test_sigma_min_keeps_the_logistic_variance_above_its_floor(algorithm: str) -> None:
+    """A floor of σ = 3 on dam2 (θ0 starts at σ² = 36.6): every learned policy keeps
+    ``v = τ/(1 + e^{−w}) ≥ 9``, and the floor binds (without it the variance falls below)."""
+    base = default_config("dam2", algorithm, "sampled", seed=100)
+    sets = ["episodes=20", "eval_episodes=10"]
+    if algorithm == "ra":
+        sets += ["alpha=0.5", "max_iter=20"]
+    else:
+        sets += [
+            "alpha_opt=1",
+            "max_opt_iter=20",
+            "max_corr_iter=10",
+            "widen_variance=false",
+            "widen_every=false",
+        ]
+    tau = base["algorithm"]["tau"]
+
+    def variances(extra: list[str]) -> np.ndarray:
+        w = run_config(apply_sets(base, sets + extra)).result.theta[:, -1]
+        return tau / (1.0 + np.exp(-w))
+
+    assert variances([]).min() < 9.0
+    assert variances(["sigma_min=3"]).min() >= 9.0 * (1 - 1e-12)
+
+
+def test_sigma_min_needs_a_logistic_variance() -> None:
+    with pytest.raises(ValueError, match="logistic variance"):
+        run_config(apply_sets(default_config("lqg2", "ra", "sampled"), ["sigma_min=0.1"]))

@@ -158,12 +158,28 @@ def _presets(q: int, algorithm: str) -> dict[str, Any]:
             cfg.update(directions=6 if q == 3 else 4, max_iter=254, alpha=0.5, horizon=20)
         return cfg
     if algorithm == "pfa":
-        return {
-            "theta0": list(THETA0), "alpha_opt": 1.0, "alpha": 2.0, "alpha_corr": 1.0,
-            "tol_opt": 0.01, "tol_corr": 0.05, "unit_step": True, "unit_gradients": True,
-            "require_improvement": False, "max_opt_iter": 200, "max_corr_iter": 10,
-            "max_points": 100 if q == 2 else 1_000,
+        # the weighted correction (docs/methods.md §7): a walk over the SDP's box-normalised
+        # weight grid from the irrigation (dam2) / hydropower (dam3) optimum — from the flooding
+        # optimum every release is clipped and nothing moves — each point a warm-started,
+        # eNAC/KL natural chain on its own weight, the variance reset to θ0's before every
+        # correction (the policy phase 1 leaves is nearly deterministic, so KL steps would not
+        # move its mean). Tuned on seeds 100-109 (dam2) / 100-103 (dam3); budgets within the
+        # previous presets' samples (dam2 9.9e6, dam3 6.59e7).
+        cfg = {
+            "theta0": list(THETA0), "correction": "weighted", "preferences": "box",
+            "gradient": "natural", "estimator": "enac", "step": "kl", "unit_gradients": False,
+            "unit_step": True, "alpha": 0.1, "tol_opt": 0.0, "tol_corr": 0.0, "stop_z": 0.6,
+            "stop_patience": 8, "require_improvement": False, "widen_variance": True,
+            "widen_every": True, "sigma_min": 0.01, "penalty": "none", "tau": 50.0,
+            "episodes": 250, "max_opt_iter": 300, "max_points": 100 if q == 2 else 1_000,
         }  # fmt: skip
+        if q == 2:
+            cfg.update(first=2, divisions=10, alpha_opt=0.3, alpha_corr=0.5, max_corr_iter=330,
+                       horizon=10)  # fmt: skip
+        else:
+            cfg.update(first=3, divisions=7, alpha_opt=0.5, alpha_corr=0.5, max_corr_iter=356,
+                       horizon=20)  # fmt: skip
+        return cfg
     if algorithm == "pmga":
         if q not in VERTICES:
             raise ValueError(f"PMGA presets exist for dam2 and dam3, not dam{q}")

@@ -145,6 +145,9 @@ class RAConfig(_FromTheta0):
         0, "sampled: environment steps shared by all chains (0: no shared budget)", ge=0
     )
     unit_gradients: bool = param(False, "scale every objective's gradient to unit length")
+    sigma_min: float = param(
+        0.0, "logistic variance: keep sigma >= sigma_min during learning (0: no floor)", ge=0
+    )
 
 
 @dataclass(frozen=True)

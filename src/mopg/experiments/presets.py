@@ -132,6 +132,7 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         stop_z=cfg.stop_z, stop_on=cfg.stop_on,
         stop_patience=cfg.stop_patience, average=cfg.average,
         max_samples=cfg.max_samples, rng=np.random.default_rng(seed),
+        project=_variance_floor(oracle, cfg.sigma_min) if cfg.sigma_min > 0 else None,
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
