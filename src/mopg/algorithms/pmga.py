@@ -47,6 +47,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from mopg.directions import Metric, fisher_metric
 from mopg.estimators import step_weights as _step_weights
 from mopg.indicators import describe_indicator
 from mopg.manifolds import ManifoldJet, describe_manifold, simplex_points, simplex_sample
@@ -130,6 +131,9 @@ class PMGAInfo:
     vol: np.ndarray  # [N] Vol(T)
     grad_nodes: np.ndarray  # [N, k] integrand of ∂L/∂ρ
     samples: int  # environment steps spent by the oracle
+    #: ``F_ρ = (1/N) Σ_n D_ρφ(t_n)ᵀ F(θ_n) D_ρφ(t_n)`` [k, k], the Fisher information of the
+    #: manifold's policies pulled back to ρ (averaged over the nodes), when the oracle gives F
+    F_rho: np.ndarray | None = None
 
 
 def equation2(
@@ -209,9 +213,12 @@ def objective_and_gradient(
     I, vol, f, g = equation2(jet, est, indicator)
     L = float(weights @ f)
     dL = weights @ g
+    F_rho = None
+    if est.F is not None:
+        F_rho = np.einsum("ndk,nde,nel->kl", jet.D_rho, est.F, jet.D_rho) / len(t)
     info = PMGAInfo(
         t=t, weights=weights, theta=jet.theta, J=est.J, I=I, vol=vol, grad_nodes=g,
-        samples=int(est.samples),
+        samples=int(est.samples), F_rho=F_rho,
     )  # fmt: skip
     return L, dL, info
 
@@ -418,6 +425,8 @@ def pmga(
     monitor: Callable[[np.ndarray], float] | None = None,
     target_loss: float = 0.0,
     front_t: np.ndarray | None = None,
+    natural: bool = False,
+    fisher_reg: float = 1e-6,
     rng: np.random.Generator | None = None,
 ) -> Result:
     """Run PMGA from ``rho0`` for ``iterations`` updates of ``ρ`` (docs/methods.md §9).
@@ -439,6 +448,11 @@ def pmga(
     ``α g``, ``"adam"``); a rejected trial keeps the rule's previous state. Update ``k``
     (0-based) uses ``α_k = α / (1 + alpha_decay·k)``: large steps first, small ones once the
     noise of sampled estimates dominates (``alpha_decay = 0``: a constant ``α``).
+    ``natural``: the direction is ``F_ρ⁻¹ ∇L`` with ``F_ρ`` the Fisher information of the
+    manifold's policies pulled back to ``ρ`` (:class:`PMGAInfo`; the oracle must give ``F``,
+    regularised by ``fisher_reg`` as in RA), and the rules measure it in that metric: ``kl`` takes
+    ``√(ε / ∇LᵀF_ρ⁻¹∇L) F_ρ⁻¹∇L``, the step whose mean KL divergence over the manifold's
+    policies is ``ε/2`` (docs/methods.md §9).
 
     ``tuning="revert_halve"`` (the reference's in-learning tuning, exact PMGA): after a step, if
     ``L`` at the new ``ρ`` is lower than at the previous one, the step is rejected (``ρ`` reverts),
@@ -489,7 +503,8 @@ def pmga(
     learn_rng, front_rng = rng, np.random.default_rng(rng.integers(2**63 - 1))
     samples = evaluations = rejected = 0
 
-    def evaluate(r: np.ndarray) -> tuple[float, np.ndarray]:
+    def evaluate(r: np.ndarray) -> tuple[float, np.ndarray, Metric | None]:
+        """``L``, ``∇L`` at ``r`` and, for natural steps, the Fisher metric of ``F_ρ`` there."""
         nonlocal samples, evaluations
         t, w = nodes()
         L, g, info = objective_and_gradient(manifold, r, t, w, oracle, indicator, rng=learn_rng)
@@ -497,7 +512,19 @@ def pmga(
         evaluations += 1
         if not (np.isfinite(L) and np.all(np.isfinite(g))):
             raise FloatingPointError(f"PMGA: non-finite L or gradient at rho = {r.tolist()}")
-        return L, g
+        if not natural:
+            return L, g, None
+        F = None if info.F_rho is None else info.F_rho[None]
+        return L, g, fisher_metric(F, fisher_reg)
+
+    def update(
+        g: np.ndarray, metric: Metric | None, state: Any, a: float
+    ) -> tuple[np.ndarray, Any]:
+        """The step rule on ``∇L``, or on ``F_ρ⁻¹∇L`` with its norm in the Fisher metric."""
+        if metric is None:
+            return rule.update(g, state, a)
+        h = metric.whiten(g[None])  # L⁻¹ ∇L
+        return rule.update(metric.ascent(h)[0], state, a, norm2=np.array([float(np.sum(h * h))]))
 
     t0 = time.perf_counter()
     rho = np.asarray(rho0, dtype=float).copy()
@@ -516,15 +543,16 @@ def pmga(
     history: list[dict[str, Any]] = []
     L: float | None = None
     g: np.ndarray | None = None
+    m: Metric | None = None
     if not hit(loss):
-        L, g = evaluate(rho)
+        L, g, m = evaluate(rho)
     state = rule.init(rho)
     while g is not None and done < iterations:
         g_norm = float(np.linalg.norm(g))
         if g_norm < tol or alpha < min_alpha or g_norm == 0.0:
             break
         alpha_k = alpha / (1.0 + alpha_decay * done)
-        delta, new_state = rule.update(g, state, alpha_k)
+        delta, new_state = update(g, m, state, alpha_k)
         rho_new = rho + delta
         entry = {"L": L, "grad_norm": g_norm, "alpha": alpha_k, "samples": samples,
                  "rho": rho.tolist(), "loss": loss}  # fmt: skip
@@ -536,14 +564,14 @@ def pmga(
                 done += 1
                 hit(loss)
                 break
-        L_new, g_new = evaluate(rho_new)
+        L_new, g_new, m_new = evaluate(rho_new)
         if tuning == "revert_halve" and L_new < L:
             rejected += 1
             alpha *= 0.5  # reject: keep ρ and its gradient, retry with half the step
             continue
         history.append(entry)
         improvement = L_new - L
-        rho, L, g, state = rho_new, L_new, g_new, new_state
+        rho, L, g, m, state = rho_new, L_new, g_new, m_new, new_state
         done += 1
         if monitor is not None:
             loss = loss_new if tuning == "none" else monitor(rho)

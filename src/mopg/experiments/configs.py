@@ -224,7 +224,13 @@ class PMGAConfig(Config):
     quadrature: Literal["", "trapezoid", "grid", "gauss", "sobol"] = param(
         "", "quadrature rule ('' = the default for the dimension)"
     )
-    step: Literal["unit", "fixed", "adam"] = param("unit", "step rule of the rho update")
+    step: Literal["unit", "fixed", "adam", "kl"] = param(
+        "unit", "step rule of the rho update (kl: alpha is the KL bound ε; natural only)"
+    )
+    gradient: Literal["vanilla", "natural"] = param(
+        "vanilla", "natural: F_rho⁻¹∇L, F_rho the Fisher information pulled back to rho"
+    )
+    fisher_reg: float = param(1e-6, "natural: Fisher regulariser, F + fisher_reg·(tr F/d)·I", ge=0)
     tuning: Literal["revert_halve", "none"] = param(
         "revert_halve", "reject a step that lowers L and halve alpha"
     )

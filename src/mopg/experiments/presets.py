@@ -263,6 +263,14 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
     manifold, structure = domain.manifold(cfg)
     oracle, _ = domain.oracle(cfg, setting, structure)
+    natural = cfg.gradient == "natural"
+    if cfg.step == "kl" and not natural:
+        raise ValueError("step=kl measures the step in the Fisher metric: use gradient=natural")
+    if natural:
+        if not hasattr(oracle, "replace"):
+            raise ValueError(f"the {setting} oracle of {domain.name} gives no Fisher information; "
+                             "use gradient=vanilla")  # fmt: skip
+        oracle = oracle.replace(fisher=True)
     if cfg.reuse == "importance":
         if setting != "sampled":
             raise ValueError("reuse=importance applies to the sampled setting only")
@@ -281,7 +289,7 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         integration=cfg.integration, n_points=cfg.n_points, quadrature=cfg.quadrature or None,
         step=step_rule(cfg.step), tuning=cfg.tuning, tol=cfg.tol, min_alpha=cfg.min_alpha,
         rel_tol=cfg.rel_tol, alpha_decay=cfg.alpha_decay, monitor=monitor, target_loss=cfg.target_loss,
-        rng=np.random.default_rng(seed),
+        natural=natural, fisher_reg=cfg.fisher_reg, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
