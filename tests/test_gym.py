@@ -521,11 +521,12 @@ def test_logistic_variance_and_theta0(mo_gym):
     assert dom.policy().d == 3
     mc = __import__("mopg.domains.gym", fromlist=["x"]).make_gym_domain(
         "mo-mountaincarcontinuous-v0"
-    )  # the preset: learnable σ = 1 with τ = 2
+    )  # the preset: learnable σ = 0.7 with τ = 0.98
     pol = mc.policy()
-    assert (pol.variance, pol.d, mc.sigma, mc.tau) == ("logistic", 4, 1.0, 2.0)
+    assert (pol.variance, pol.d, mc.tau) == ("logistic", 4, 0.98)
+    assert np.isclose(mc.sigma, 0.7)
     v = pol.variance_terms(mc.theta0()[None])[0]
-    assert np.allclose(v, 1.0)
+    assert np.allclose(v, 0.49)
     custom = _mountaincar(sigma=0.3)
     assert custom.policy().sigma == 0.3 and custom.describe()["theta_length"] == 3
 

@@ -214,8 +214,11 @@ def _presets(q: int, algorithm: str) -> dict[str, Any]:
 #: Options of particular environments, used where the option is not given (module docstring).
 ENV_PRESETS: dict[str, dict[str, Any]] = {
     # the time reward is -1 per step until the goal: with σ = 0.1 no episode of θ = 0 reaches it
-    # and its gradient is exactly 0; σ = 1 (learnable) reaches it in about 2 % of the episodes
-    "mo-mountaincarcontinuous-v0": {"variance": "logistic", "tau": 2.0},
+    # and its gradient is exactly 0, with σ = 0.5 none of RA's chains found the goal (seed 100);
+    # σ = 0.7 (learnable, τ = 2σ²) still explores to the goal, and its fuel chain goes to the
+    # do-nothing end of the front (seed 100, the README's long command: fuel −3.7 as learned,
+    # −0.15 as its mean action), where from σ = 1 every fuel chain pumped to the goal (−41 to −89)
+    "mo-mountaincarcontinuous-v0": {"variance": "logistic", "tau": 0.98},
 }
 #: Reference points of the hypervolume in MORL-Baselines' examples (episode sums).
 REF_POINTS: dict[str, tuple[float, ...]] = {

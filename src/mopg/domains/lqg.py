@@ -73,15 +73,17 @@ def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, An
             # a chain stops when its Pareto direction is within 0.5 standard errors of zero
             cfg.update(stop_z=0.5, max_iter=30, episodes=400, horizon=horizon)
             if q == 3:
-                # retuned on seeds 100-109 (issue 10): 7.10e-4 → 2.3e-4 with 1.19e8 samples. No
-                # stopping test (tol = stop_z = 0): the Pareto test stopped ~30% of the chains at
-                # θ0, far from their λ-optimum, so every chain makes max_iter steps and returns
-                # the average of its iterates (the end-point noise, mostly off-diagonal gains,
-                # moves points inside the front). 20-step episodes buy 2.5× the episodes per
-                # sample: the truncation moves the weighted-sum optima by ~1e-6 regret
+                # retuned on seeds 100-109 (issue 10): 7.10e-4 → 2.3e-4 with 1.19e8 samples. The
+                # Pareto test stopped ~30% of the chains at θ0, far from their λ-optimum; each
+                # chain now tests its own direction (stop_on="direction": three consecutive
+                # estimates within 0.5 standard errors of zero; on seeds 100-101 it does not fire
+                # within max_iter) and returns the average of its iterates (the end-point noise,
+                # mostly off-diagonal gains, moves points inside the front). 20-step episodes buy
+                # 2.5× the episodes per sample: the truncation moves the weighted-sum optima by
+                # ~1e-6 regret
                 cfg.update(
-                    directions=43, tol=0.0, stop_z=0.0, max_iter=20, episodes=300,
-                    average=0.97, horizon=min(horizon, 20),
+                    directions=43, tol=0.0, stop_on="direction", stop_z=0.5, stop_patience=3,
+                    max_iter=20, episodes=300, average=0.97, horizon=min(horizon, 20),
                 )  # fmt: skip
             elif q > 3:
                 cfg.update(directions=43, episodes=250)

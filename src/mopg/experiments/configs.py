@@ -114,6 +114,9 @@ class _FromTheta0(Config):
     stop_z: float = param(
         0.0, "sampled: a Pareto direction counts as zero below tol + stop_z standard errors", ge=0
     )
+    sigma_min: float = param(
+        0.0, "logistic variance: keep sigma >= sigma_min during learning (0: no floor)", ge=0
+    )
 
 
 @dataclass(frozen=True)
@@ -145,9 +148,6 @@ class RAConfig(_FromTheta0):
         0, "sampled: environment steps shared by all chains (0: no shared budget)", ge=0
     )
     unit_gradients: bool = param(False, "scale every objective's gradient to unit length")
-    sigma_min: float = param(
-        0.0, "logistic variance: keep sigma >= sigma_min during learning (0: no floor)", ge=0
-    )
 
 
 @dataclass(frozen=True)
@@ -188,9 +188,6 @@ class PFAConfig(_FromTheta0):
     )
     preferences: Literal["uniform", "box"] = param(
         "uniform", "weighted correction: the grid on the learned or the box-normalised objectives"
-    )
-    sigma_min: float = param(
-        0.0, "logistic variance: keep sigma >= sigma_min during learning (0: no floor)", ge=0
     )
     widen_every: bool = param(False, "widen_variance before every correction, not only phase 1's")
     first: int = param(1, "the objective of the single-objective phase (1 = the paper's)", ge=1)
