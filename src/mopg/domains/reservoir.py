@@ -154,8 +154,11 @@ def _presets(q: int, algorithm: str) -> dict[str, Any]:
         }  # fmt: skip
         if q == 2:
             cfg.update(directions=10, max_iter=650, alpha=0.3, horizon=10)
-        else:  # 20-step episodes: with 10 the hydropower trade-off is out of reach
-            cfg.update(directions=6 if q == 3 else 4, max_iter=254, alpha=0.5, horizon=20)
+        else:  # longer episodes: with 10 steps the hydropower trade-off is out of reach
+            # dam3 retuned on seeds 100-109 (third session): 15-step episodes, 300 of them and a
+            # wider start (τ = 100) against 20 × 250 and τ = 50: 0.0159 -> 0.0142 at 3.55e7
+            cfg.update(directions=6 if q == 3 else 4, max_iter=282, alpha=0.5, horizon=15,
+                       episodes=300, tau=100.0)  # fmt: skip
         return cfg
     if algorithm == "pfa":
         # the weighted correction (docs/methods.md §7): a walk over the SDP's box-normalised
