@@ -55,6 +55,7 @@ class Geometry:
     project: Callable[[np.ndarray], np.ndarray] | None = None
 
     def keep(self, theta: np.ndarray) -> np.ndarray:
+        """``theta`` mapped by ``project`` (unchanged without one)."""
         return theta if self.project is None else self.project(theta)
 
     def frame(
@@ -222,7 +223,8 @@ def pareto_following(
     ``λ_3`` along 3, … — and a branch ends where objective 1's weight is spent. ``weights`` maps
     grid weights ``[n, q]`` to the weights of the objectives learned (e.g. the box-normalised
     preferences of RA); identity when ``None``. ``first`` is the objective of phase 1 (the paper's
-    is objective 1, index 0); the others are followed in their order after it.
+    is objective 1, index 0); the others are followed in their order after it. ``widen_every``
+    applies ``widen`` to every child's start, before its correction, as well.
     """
     t0 = time.perf_counter()
     q = oracle.n_obj
