@@ -76,20 +76,25 @@ def learning_oracle(domain: Any, cfg: Any, setting: str) -> tuple[Any, str]:
         changes["fisher"] = True
     if cfg.stop_z > 0 and setting == "sampled":
         changes["contributions"] = True
-    if changes:
-        if not hasattr(oracle, "replace"):
-            raise ValueError(
-                f"the {setting} oracle of {domain.name} takes no options; natural gradients and "
-                "stop_z need an oracle that gives the Fisher information and per-episode terms"
-            )
-        try:
-            oracle = oracle.replace(**changes)
-        except TypeError:
-            raise ValueError(
-                f"the {setting} oracle of {domain.name} cannot give {', '.join(changes)}; "
-                "use gradient=vanilla and stop_z=0 there"
-            ) from None
-    return oracle, structure
+    hint = "use gradient=vanilla and stop_z=0 there"
+    return oracle_with(oracle, domain, setting, changes, hint), structure
+
+
+def oracle_with(oracle: Any, domain: Any, setting: str, changes: dict[str, bool], hint: str) -> Any:
+    """``oracle.replace(**changes)`` (e.g. ``fisher=True``), or a one-line error naming what the
+    oracle cannot give and ``hint``; ``oracle`` itself when nothing is asked."""
+    if not changes:
+        return oracle
+    what = ", ".join(changes)
+    if not hasattr(oracle, "replace"):
+        raise ValueError(f"the {setting} oracle of {domain.name} takes no options and cannot "
+                         f"give {what}; {hint}")  # fmt: skip
+    try:
+        return oracle.replace(**changes)
+    except TypeError:
+        raise ValueError(
+            f"the {setting} oracle of {domain.name} cannot give {what}; {hint}"
+        ) from None
 
 
 def preferences(domain: Any, oracle: Any, divisions: int, kind: str) -> np.ndarray:
@@ -266,11 +271,8 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     natural = cfg.gradient == "natural"
     if cfg.step == "kl" and not natural:
         raise ValueError("step=kl measures the step in the Fisher metric: use gradient=natural")
-    if natural:
-        if not hasattr(oracle, "replace"):
-            raise ValueError(f"the {setting} oracle of {domain.name} gives no Fisher information; "
-                             "use gradient=vanilla")  # fmt: skip
-        oracle = oracle.replace(fisher=True)
+    oracle = oracle_with(oracle, domain, setting, {"fisher": True} if natural else {},
+                         "use gradient=vanilla")  # fmt: skip
     if cfg.reuse == "importance":
         if setting != "sampled":
             raise ValueError("reuse=importance applies to the sampled setting only")
