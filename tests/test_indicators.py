@@ -14,6 +14,7 @@ from mopg.domains.lqg import LQG
 from mopg.indicators import (
     Antiutopia,
     AntiutopiaUtopia,
+    Hypervolume,
     Mixed,
     ParetoNorm,
     Utopia,
@@ -232,3 +233,55 @@ def test_pareto_norm_with_an_injected_solver_on_lqg3() -> None:
         return ind.value_and_partials(Jx, DJx)[0]
 
     close(g, central_diff(value, theta, 1e-6), rtol=1e-6)
+
+
+# ------------------------------------------------------------------------- hypervolume (a set indicator)
+def test_hypervolume_by_hand() -> None:
+    h = Hypervolume((-0.5, -9.0), (-2.5, -11.0), margin=0.0)
+    # normalised: (0.75, 0.25), (0.25, 0.75), (0.5, 0.5) and (0.45, 0.4), dominated by the third
+    J = np.array([[-1.0, -10.5], [-2.0, -9.5], [-1.5, -10.0], [-1.6, -10.2]])
+    value, grad = h.value_and_grad(J)
+    assert value == pytest.approx(0.1875 + 0.125 + 0.0625)
+    # ∂HV/∂z of a staircase point: the width / height of its own step; ÷ the box width 2
+    np.testing.assert_allclose(grad, [[0.125, 0.125], [0.125, 0.125], [0.125, 0.125], [0, 0]],
+                               atol=1e-8)  # fmt: skip
+    np.testing.assert_allclose(h.contributions(J), [0.0625, 0.0625, 0.0325, 0.0], atol=1e-12)
+    # the margin moves the reference point beyond the antiutopia: a point on its edge counts
+    edge = np.array([[-2.5, -9.5]])
+    assert h.value(edge) == 0.0
+    assert Hypervolume((-0.5, -9.0), (-2.5, -11.0), margin=0.1).value(edge) > 0.0
+
+
+@pytest.mark.parametrize("q", [2, 3])
+def test_hypervolume_gradient_matches_differences_of_the_value(q: int) -> None:
+    rng = np.random.default_rng(q)
+    p_U, p_AU = (P_U, P_AU) if q == 2 else (P_U3, P_AU3)
+    h = Hypervolume(p_U, p_AU)
+    J = p_AU + rng.uniform(0.05, 0.95, size=(12, q)) * (p_U - p_AU)
+    value, grad = h.value_and_grad(J)
+    fd = np.zeros_like(J)
+    for n, i in itertools.product(range(J.shape[0]), range(q)):
+        e = np.zeros_like(J)
+        e[n, i] = 1e-4
+        fd[n, i] = (h.value(J + e) - h.value(J - e)) / 2e-4
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9)
+    assert value == pytest.approx(h.value(J)) and np.all(grad >= 0.0)
+    assert np.any(grad == 0.0) or q == 2  # 12 random 3-D points: some are dominated
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.tuples(st.floats(0.01, 0.99), st.floats(0.01, 0.99)), min_size=1, max_size=8),
+    st.floats(0.05, 0.95),
+)
+def test_property_hypervolume_ignores_dominated_points(points, shrink) -> None:
+    """A point dominated by one of the set changes neither the value nor the others' gradient,
+    and gets no gradient itself."""
+    h = Hypervolume(tuple(P_U), tuple(P_AU))
+    J = P_AU + np.array(points) * (P_U - P_AU)
+    worse = P_AU + shrink * (J[:1] - P_AU)  # strictly dominated by the first point
+    v, g = h.value_and_grad(J)
+    v2, g2 = h.value_and_grad(np.vstack([J, worse]))
+    assert v2 == pytest.approx(v, abs=1e-12)
+    np.testing.assert_allclose(g2[:-1], g, atol=1e-7)
+    assert np.all(g2[-1] == 0.0) and np.all(g >= 0.0)

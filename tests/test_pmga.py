@@ -451,3 +451,34 @@ def test_reservoir_run_smoke() -> None:
     rows = [0, 500, 1000]
     J = _evaluate(dom, cfg, replace(res, theta=res.theta[rows], J=res.J[rows]), 0)
     assert J.shape == (3, 2) and np.all(J <= 0)
+
+
+# ------------------------------------------------------------------------- hypervolume indicator
+@pytest.mark.parametrize("q", [2, 3])
+def test_hypervolume_gradient_matches_finite_differences(q: int) -> None:
+    """With a set indicator ``L(ρ) = HV({J(φ_ρ(t_n))})`` and ``∂L/∂ρ = Σ_n ∂HV/∂J_n DJ_n D_ρφ_n``."""
+    dom, oracle, m, t, w, rho = _setup(q, seed=q)
+    indicator = ind.Hypervolume(dom.utopia, dom.antiutopia)
+    L, dL, info = objective_and_gradient(m, rho, t, w, oracle, indicator)
+    assert L == pytest.approx(indicator.value(info.J)) and np.all(info.vol == 1.0)
+    fd = _fd(lambda r: objective_and_gradient(m, r, t, w, oracle, indicator)[0], rho, 1e-5)
+    err = np.abs(dL - fd).max() / np.abs(dL).max()
+    assert err < 1e-5, f"q={q}: relative error {err:.2e}\nexact {dL}\nfd    {fd}"
+
+
+@pytest.mark.parametrize(("q", "sets", "bound"), [
+    (2, {"n_points": 21}, 2.0e-5),  # measured 1.69e-5 (the mixed indicator: 4.25e-4 bound)
+    (3, {"n_points": 66, "quadrature": "grid", "iterations": 100, "rel_tol": 0.0}, 4.5e-4),
+])  # fmt: skip
+def test_exact_hypervolume_pmga(q: int, sets: dict, bound: float) -> None:
+    """The hypervolume of the manifold's nodes, maximised by exact PMGA: 2-obj 1.69e-5 (25
+    times under the paper's 4.25e-4), 3-obj 3.83e-4 with no fold (docs/methods.md §9)."""
+    dom = LQG(q)
+    cfg = algorithm_config(dom, "pmga", "exact").replace(indicator="hypervolume", **sets)
+    res = run_pmga(dom, cfg, setting="exact", seed=0)
+    assert _loss(dom, res.J) <= bound
+    L = [h["L"] for h in res.history]
+    assert all(b >= a for a, b in itertools.pairwise(L)) and L[-1] > L[0]
+    desc = json.loads(json.dumps(res.extra["indicator"]))
+    again = indicator_from_description(desc)
+    assert again == ind.Hypervolume(dom.utopia, dom.antiutopia)

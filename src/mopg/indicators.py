@@ -20,7 +20,10 @@ paper's tables (the gradient changes sign with ``J``). Reference points must be 
   ``J = p_U``, which a reachable front never hits when ``p_U`` is a true utopia point);
 * :class:`AntiutopiaUtopia` ``I_AU (1 − β D_{p_U})`` (reference code ``mix3``);
 * :class:`ParetoNorm` ``I_AU (1 − β I_P)`` with ``I_P`` the norm of the min-norm Pareto-ascent
-  direction (reference code ``mix1``).
+  direction (reference code ``mix1``);
+* :class:`Hypervolume` — not a pointwise indicator but a *set* indicator (``set_valued``): the
+  hypervolume of the images ``J(φ_ρ(t_n))`` of the integration nodes, which PMGA then maximises
+  in place of the integral ``∫ I Vol dt`` (docs/methods.md §9).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import numpy as np
 __all__ = [
     "Antiutopia",
     "AntiutopiaUtopia",
+    "Hypervolume",
     "Indicator",
     "Mixed",
     "ParetoNorm",
@@ -283,11 +287,94 @@ class ParetoNorm:
 
 
 # --------------------------------------------------------------------------------- descriptions
+@dataclass(frozen=True)
+class Hypervolume:
+    """The hypervolume of a finite set of points ``J[N, q]`` in the box ``[p_ref, p_U]``,
+    normalised to ``[0, 1]^q`` (as :func:`mopg.metrics.hypervolume`): a *set* indicator, ``value_and_grad(J) -> (HV, ∂HV/∂J[N, q])``.
+
+    Why (docs/methods.md §9): PMGA's integral ``∫ I(J) Vol(T) dt`` of a pointwise indicator
+    grows with the length of the image curve, so it rewards a manifold that folds or oscillates
+    (on the reservoir its maximiser is a wiggly, partly dominated front); the hypervolume of the
+    manifold's points does not grow with dominated or repeated points and is maximal on the
+    Pareto front, spread out. Its gradient needs ``DJ`` only, no Hessian.
+
+    The reference point lies ``margin`` box widths beyond the antiutopia,
+    ``p_AU − margin·(p_U − p_AU)`` (the usual choice of a reference point a little worse than
+    the nadir): a point near the antiutopia, such as an extreme of the front, then still
+    contributes and still has a gradient — on the box's edge the value is flat and an estimate
+    of ``J`` that crosses it sees no gradient at all.
+
+    ``∂HV/∂J`` is exact: in one coordinate of one point the hypervolume is piecewise linear,
+    with kinks only where that coordinate crosses another point's, so a central difference of
+    step ``h`` (normalised units) inside a linear piece is the derivative up to rounding
+    (``~1e-16 / h``). Dominated points, and coordinates clipped to the box, get zero.
+    """
+
+    p_U: tuple[float, ...]
+    p_AU: tuple[float, ...]
+    margin: float = 0.1
+    h: float = 1e-7
+
+    set_valued: ClassVar[bool] = True
+    uses_jacobian: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        _set_points(self)
+        if len(self.p_U) != len(self.p_AU):
+            raise ValueError("p_U and p_AU must have the same length")
+        if not all(u > a for u, a in zip(self.p_U, self.p_AU, strict=True)):
+            raise ValueError("the hypervolume indicator needs p_U > p_AU in every objective")
+        if not 0.0 < self.h < 1e-3:
+            raise ValueError(f"h must be in (0, 1e-3), got {self.h}")
+        if not self.margin >= 0.0:
+            raise ValueError(f"margin must be >= 0, got {self.margin}")
+
+    def _normalised(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        hi = np.asarray(self.p_U, dtype=float)
+        lo = np.asarray(self.p_AU, dtype=float) - self.margin * (hi - np.asarray(self.p_AU))
+        return (_check_J(J, len(self.p_U)) - lo) / (hi - lo), hi - lo
+
+    @staticmethod
+    def _hv(z: np.ndarray) -> float:
+        import moocore
+
+        z = np.clip(z, 0.0, 1.0)
+        z = z[np.all(z > 0.0, axis=1)]
+        if z.shape[0] == 0:
+            return 0.0
+        return float(moocore.hypervolume(z, ref=np.zeros(z.shape[1]), maximise=True))
+
+    def value(self, J: np.ndarray) -> float:
+        """The hypervolume of the points ``J[N, q]``."""
+        return self._hv(self._normalised(J)[0])
+
+    def value_and_grad(self, J: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(HV, ∂HV/∂J[N, q])`` (class docstring)."""
+        z, width = self._normalised(J)
+        hv = self._hv(z)
+        grad = np.zeros_like(z)
+        inside = (z > 0.0) & (z < 1.0)
+        h = self.h
+        for n, i in zip(*np.nonzero(inside), strict=True):
+            up, down = z.copy(), z.copy()
+            up[n, i] += h
+            down[n, i] -= h
+            grad[n, i] = (self._hv(up) - self._hv(down)) / (2.0 * h)
+        return hv, grad / width
+
+    def contributions(self, J: np.ndarray) -> np.ndarray:
+        """Each point's exclusive contribution ``HV(J) − HV(J without it)`` [N]."""
+        z = self._normalised(J)[0]
+        total = self._hv(z)
+        return np.array([total - self._hv(np.delete(z, n, axis=0)) for n in range(len(z))])
+
+
 _INDICATORS = {
     "Utopia": Utopia,
     "Antiutopia": Antiutopia,
     "Mixed": Mixed,
     "AntiutopiaUtopia": AntiutopiaUtopia,
+    "Hypervolume": Hypervolume,
     "ParetoNorm": ParetoNorm,
 }
 

@@ -199,6 +199,11 @@ def objective_and_gradient(
 ) -> tuple[float, np.ndarray, PMGAInfo]:
     """``L(ρ) ≈ Σ_n w_n I(J(φ_ρ(t_n))) Vol(T_n)`` and ``∂L/∂ρ`` from equation (2).
 
+    With a set indicator (``indicator.set_valued``, e.g. :class:`mopg.indicators.Hypervolume`)
+    ``L(ρ) = I({J(φ_ρ(t_n))}_n)`` and ``∂L/∂ρ = Σ_n ∂I/∂J_n · DJ(θ_n) · D_ρφ(t_n)``: the
+    weights are unused, the oracle is asked for ``J`` and ``DJ`` only (``order=1``),
+    ``info.I`` holds each node's exclusive contribution and ``info.vol`` ones.
+
     ``t[N, b]`` and ``weights[N]`` are integration nodes (a quadrature, or random points with
     Monte-Carlo weights ``vol(T)/N``); the oracle is asked for ``J``, ``DJ`` and ``HJ`` at
     ``θ_n = φ_ρ(t_n)`` in one batch (``order=2``). Returns ``(L, dL/dρ[k], info)``.
@@ -209,10 +214,19 @@ def objective_and_gradient(
     if weights.shape != (t.shape[0],):
         raise ValueError(f"weights must have shape ({t.shape[0]},), got {weights.shape}")
     jet = manifold.jet(rho, t)
-    est = oracle(jet.theta, order=2, rng=rng)
-    I, vol, f, g = equation2(jet, est, indicator)
-    L = float(weights @ f)
-    dL = weights @ g
+    if getattr(indicator, "set_valued", False):
+        # a set indicator (the hypervolume): L is a function of the nodes' images, not an
+        # integral, so the weights and the volume play no part and no Hessian is needed
+        est = oracle(jet.theta, order=1, rng=rng)
+        L, dL_dJ = indicator.value_and_grad(est.J)
+        g = np.einsum("nq,nqd,ndk->nk", dL_dJ, est.DJ, jet.D_rho)
+        I, vol, dL = indicator.contributions(est.J), np.ones(len(t)), g.sum(axis=0)
+        L = float(L)
+    else:
+        est = oracle(jet.theta, order=2, rng=rng)
+        I, vol, f, g = equation2(jet, est, indicator)
+        L = float(weights @ f)
+        dL = weights @ g
     F_rho = None
     if est.F is not None:
         F_rho = np.einsum("ndk,nde,nel->kl", jet.D_rho, est.F, jet.D_rho) / len(t)

@@ -197,8 +197,12 @@ class PFAConfig(_FromTheta0):
 class PMGAConfig(Config):
     """Policy-manifold gradient algorithm, paper V, equation (2) (docs/methods.md §9)."""
 
-    indicator: Literal["mixed", "utopia", "antiutopia", "antiutopia_utopia", "pareto"] = param(
-        "mixed", "Pareto-optimality indicator I maximised over the manifold"
+    indicator: Literal[
+        "mixed", "utopia", "antiutopia", "antiutopia_utopia", "pareto", "hypervolume"
+    ] = param(
+        "mixed",
+        "Pareto-optimality indicator I maximised over the manifold (hypervolume: of the nodes' "
+        "images, a set indicator)",
     )
     p_U: tuple[float, ...] | None = param(None, "utopia point of the indicators")
     p_AU: tuple[float, ...] | None = param(None, "antiutopia point of the indicators")

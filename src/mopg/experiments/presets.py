@@ -235,6 +235,8 @@ def make_indicator(cfg: Any, q: int) -> Any:
         return ind.Antiutopia(point("p_AU"))
     if cfg.indicator == "antiutopia_utopia":
         return ind.AntiutopiaUtopia(point("p_U"), point("p_AU"), beta=cfg.beta)
+    if cfg.indicator == "hypervolume":
+        return ind.Hypervolume(point("p_U"), point("p_AU"))
     return ind.ParetoNorm(
         point("p_AU"), beta=cfg.beta, min_norm_weights=None if q == 2 else ind.min_norm_solver
     )
