@@ -482,3 +482,48 @@ def test_exact_hypervolume_pmga(q: int, sets: dict, bound: float) -> None:
     desc = json.loads(json.dumps(res.extra["indicator"]))
     again = indicator_from_description(desc)
     assert again == ind.Hypervolume(dom.utopia, dom.antiutopia)
+
+
+def test_reservoir_learn_sigma_explores_and_evaluates_with_sigma() -> None:
+    """``learn_sigma``: the oracle explores with it, the written front is evaluated with ``sigma``."""
+    dom = Reservoir(2)
+    cfg = algorithm_config(dom, "pmga", "sampled").replace(learn_sigma=3.0)
+    oracle, _ = dom.oracle(cfg, "sampled")
+    assert oracle.policy.sigma == 3.0 and cfg.policy(dom).sigma == cfg.sigma == 0.1
+    assert dom.oracle(cfg.replace(learn_sigma=0.0), "sampled")[0].policy.sigma == 0.1
+    cfg = cfg.replace(iterations=1, episodes=4, horizon=10, eval_episodes=3)
+    res = run_pmga(dom, cfg, setting="sampled", seed=0)
+    rows = [0, 500, 1000]
+    J = _evaluate(dom, cfg, replace(res, theta=res.theta[rows], J=res.J[rows]), 0)
+    want = dom.evaluate(res.theta[rows], cfg, seed=0, structure="policy")
+    np.testing.assert_array_equal(J, want)
+    with pytest.raises(ValueError, match="learn_sigma"):
+        cfg.replace(learn_sigma=-1.0)
+
+
+def test_reservoir_hypervolume_gradient_is_estimated_at_sigma_3() -> None:
+    """On dam2 at ρ0 the G(PO)MDP estimate of ``∇HV`` (21 nodes × 1,000 episodes × 100 steps)
+    exploring with σ = 3 points where the common-random-number finite difference of the same
+    objective points (measured cos 0.97–1.0 at seeds 0–7; at σ = 0.1 the sign is random,
+    docs/methods.md §9)."""
+    dom = Reservoir(2)
+    cfg = algorithm_config(dom, "pmga", "sampled").replace(indicator="hypervolume",
+                                                           learn_sigma=3.0, episodes=1000)  # fmt: skip
+    m, _ = dom.manifold(cfg)
+    oracle, _ = dom.oracle(cfg, "sampled")
+    indicator = ind.Hypervolume(tuple(cfg.p_U), tuple(cfg.p_AU))
+    rho = np.asarray(cfg.rho0, dtype=float)
+    t = np.linspace(0.0, 1.0, 21)[:, None]
+    sim, policy = cfg.learning_domain(dom), oracle.policy
+
+    def hv(r: np.ndarray) -> float:
+        shared = np.random.default_rng(5)
+        noise = [np.random.default_rng(6) for _ in range(len(t))]
+        return indicator.value(sim._simulate(policy, m.phi(r, t), 2000, shared, noise).mean(1))
+
+    fd = _fd(hv, rho, 0.5)
+    for seed in (0, 1):
+        _, g, _ = objective_and_gradient(m, rho, t, np.ones(len(t)), oracle, indicator,
+                                         rng=np.random.default_rng(seed))  # fmt: skip
+        cos = float(g @ fd / np.linalg.norm(g) / np.linalg.norm(fd))
+        assert cos > 0.9, f"seed {seed}: cos {cos:.3f}"

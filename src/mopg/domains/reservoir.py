@@ -98,9 +98,22 @@ class ReservoirPMGALearning(ReservoirSampling):
     """PMGA on the reservoir: fixed-σ policy, raw unpenalised learning rewards, 100 steps."""
 
     sigma: float = param(0.1, "standard deviation of the release policy", gt=0)
+    learn_sigma: float = param(
+        0.0,
+        "standard deviation of the releases while learning (0: sigma); evaluation uses sigma",
+        ge=0,
+    )
 
     def policy(self, domain: Reservoir) -> LinearGaussianPolicy:
         return domain.policy(sigma=self.sigma)
+
+    def learning_policy(self, domain: Reservoir) -> LinearGaussianPolicy:
+        """The policy the oracle explores with: the same mean weights with ``σ = learn_sigma``.
+
+        The likelihood-ratio gradient's noise grows as ``1/σ``; at the paper's σ = 0.1 the
+        estimate of PMGA's ``∇L`` on the reservoir is pure noise (docs/methods.md §9), while
+        the gradient of the slightly smoothed objective at σ = 3 is estimated well."""
+        return domain.policy(sigma=self.learn_sigma or self.sigma)
 
     def learning_domain(self, domain: Reservoir) -> Reservoir:
         return domain.learning(penalty="none", normalise=False, horizon=self.horizon)
@@ -186,18 +199,28 @@ def _presets(q: int, algorithm: str) -> dict[str, Any]:
     if algorithm == "pmga":
         if q not in VERTICES:
             raise ValueError(f"PMGA presets exist for dam2 and dam3, not dam{q}")
-        return {
+        # the hypervolume of the manifold's nodes (docs/methods.md §9): the integral of the
+        # paper's indicators rewards a folded, oscillating front here, and at the paper's
+        # σ = 0.1 the likelihood-ratio estimate of ∇L is pure noise (its sign is random at 1,000
+        # episodes a node), so the updates did not move the loss (0.0456 after 250 updates,
+        # 0.0456 with none). Exploring with σ = 3 while learning (evaluation keeps σ = 0.1) the
+        # estimate agrees with the finite difference (cos 0.97-1.0), and natural KL steps follow
+        # the ill-conditioned radial features. Tuned on seeds 100-109 (full evaluation):
+        # dam2 0.0192 ± 0.0037 and dam3 0.0132 ± 0.0028, against 0.0456 / 0.0218 for the
+        # mixed-indicator preset. The paper's ρ0, vertex policies and σ = 0.1 are kept.
+        cfg = {
             "vertex_theta": [list(r) for r in VERTICES[q]],
             "rho0": [-20.0] * 5 if q == 2 else [0.0] * 15,  # paper VI-B
-            # σ = 0.1 makes the estimated ∇L very noisy (cos ≈ 0.1–0.2 between one estimate and
-            # the mean of 20 at ρ0); with α = 1 the estimated L drifts down on dam2, α = 0.1 rises
-            # updates: measured on seeds 100-101 (CRN evaluation, full fronts), the loss is flat
-            # beyond them: dam2 250 → 0.0456, 401 → 0.0457; dam3 50 → 0.0218, 81 → 0.0220,
-            # 150 → 0.0221 (the paper printed 401 and 81)
-            "alpha": 0.1, "iterations": 250 if q == 2 else 50,
-            "integration": "monte_carlo", "n_points": 5, "quadrature": "", "step": "unit",
-            "tuning": "none", "episodes": 100, "horizon": 100,  # PMGA: 100 episodes x 100 steps
+            "indicator": "hypervolume", "integration": "quadrature", "gradient": "natural",
+            "step": "kl", "tuning": "none", "learn_sigma": 3.0, "horizon": 100,
         }  # fmt: skip
+        if q == 2:  # 21 trapezoid nodes x 500 episodes x 100 steps, 30 updates: 3.26e7 steps
+            cfg.update(quadrature="trapezoid", n_points=21, episodes=500, iterations=30,
+                       alpha=0.2)  # fmt: skip
+        else:  # the 28-node grid of step 1/6 x 1,000 episodes, 60 updates: 1.71e8 steps
+            cfg.update(quadrature="grid", n_points=28, episodes=1000, iterations=60, alpha=0.3,
+                       alpha_decay=0.05)  # fmt: skip
+        return cfg
     if algorithm == "sdp":
         from mopg.algorithms import sdp
 
@@ -299,7 +322,8 @@ class Reservoir(DomainBase):
         if setting == "exact":
             raise ValueError(f"{self.name} has no exact oracle; use --setting sampled")
         oracle = SampledOracle(
-            cfg.learning_domain(self), cfg.policy(self), episodes=cfg.episodes,
+            cfg.learning_domain(self), getattr(cfg, "learning_policy", cfg.policy)(self),
+            episodes=cfg.episodes,
             horizon=cfg.horizon, estimator=cfg.estimator,
         )  # fmt: skip
         return oracle, "policy"
