@@ -319,7 +319,12 @@ class Hypervolume:
     uses_jacobian: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
-        _set_points(self)
+        # unlike the distance indicators (J ⊘ p), a zero coordinate is fine here
+        for name in ("p_U", "p_AU"):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.ndim != 1 or arr.size < 1 or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} must be a finite 1-D point (q,), got {arr.tolist()}")
+            object.__setattr__(self, name, tuple(float(v) for v in arr))
         if len(self.p_U) != len(self.p_AU):
             raise ValueError("p_U and p_AU must have the same length")
         if not all(u > a for u, a in zip(self.p_U, self.p_AU, strict=True)):
