@@ -246,12 +246,12 @@ def test_hypervolume_by_hand() -> None:
     np.testing.assert_allclose(grad, [[0.125, 0.125], [0.125, 0.125], [0.125, 0.125], [0, 0]],
                                atol=1e-8)  # fmt: skip
     np.testing.assert_allclose(h.contributions(J), [0.0625, 0.0625, 0.0325, 0.0], atol=1e-12)
-    # the margin moves the reference point beyond the antiutopia: a point on its edge counts
     # a zero coordinate is a valid utopia here (J ⊘ p is not taken); bad points are refused
     assert Hypervolume((0.0, 0.0), (-1.0, -1.0), margin=0.0).value(np.array([[-0.5, -0.5]])) == 0.25
     for bad in (((0.0, 0.0), (0.0, -1.0)), ((0.0, np.nan), (-1.0, -1.0)), ((0.0,), (-1.0, -1.0))):
         with pytest.raises(ValueError):
             Hypervolume(*bad)
+    # the margin moves the reference point beyond the antiutopia: a point on its edge counts
     edge = np.array([[-2.5, -9.5]])
     assert h.value(edge) == 0.0
     assert Hypervolume((-0.5, -9.0), (-2.5, -11.0), margin=0.1).value(edge) > 0.0

@@ -290,7 +290,8 @@ class ParetoNorm:
 @dataclass(frozen=True)
 class Hypervolume:
     """The hypervolume of a finite set of points ``J[N, q]`` in the box ``[p_ref, p_U]``,
-    normalised to ``[0, 1]^q`` (as :func:`mopg.metrics.hypervolume`): a *set* indicator, ``value_and_grad(J) -> (HV, ∂HV/∂J[N, q])``.
+    normalised to ``[0, 1]^q`` (the kernel of :func:`mopg.metrics.hypervolume`): a *set*
+    indicator, ``value_and_grad(J) -> (HV, ∂HV/∂J[N, q])``.
 
     Why (docs/methods.md §9): PMGA's integral ``∫ I(J) Vol(T) dt`` of a pointwise indicator
     grows with the length of the image curve, so it rewards a manifold that folds or oscillates
@@ -341,13 +342,9 @@ class Hypervolume:
 
     @staticmethod
     def _hv(z: np.ndarray) -> float:
-        import moocore
+        from mopg.metrics import unit_box_hypervolume
 
-        z = np.clip(z, 0.0, 1.0)
-        z = z[np.all(z > 0.0, axis=1)]
-        if z.shape[0] == 0:
-            return 0.0
-        return float(moocore.hypervolume(z, ref=np.zeros(z.shape[1]), maximise=True))
+        return unit_box_hypervolume(z)
 
     def value(self, J: np.ndarray) -> float:
         """The hypervolume of the points ``J[N, q]``."""

@@ -224,7 +224,17 @@ def hypervolume(
     p_au = _as_point(antiutopia, "antiutopia", q)
     if np.any(p_u <= p_au):
         raise ValueError("utopia must be strictly greater than antiutopia in every objective")
-    pts = np.clip((F - p_au) / (p_u - p_au), 0.0, 1.0)
+    return unit_box_hypervolume((F - p_au) / (p_u - p_au), exact=exact)
+
+
+def unit_box_hypervolume(z: np.ndarray, *, exact: bool | None = None) -> float:
+    """The kernel of :func:`hypervolume`: the volume dominated by points ``z[n, q]`` already
+    mapped to box coordinates (antiutopia ``0``, utopia ``1``), clipped to ``[0, 1]^q``; points
+    with a coordinate ``<= 0`` add nothing. ``exact`` as in :func:`hypervolume`. No input
+    checks: the callers have made ``z`` (also PMGA's hypervolume indicator, which calls it
+    many times per step)."""
+    q = z.shape[1]
+    pts = np.clip(z, 0.0, 1.0)
     pts = pts[np.all(pts > 0.0, axis=1)]  # points on/below the antiutopia add no volume
     if pts.shape[0] == 0:
         return 0.0

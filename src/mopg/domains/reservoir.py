@@ -71,6 +71,11 @@ class ReservoirSampling(Config):
         True, "common random numbers: one draw of storages and inflows for every evaluated policy"
     )
 
+    def learning_policy(self, domain: Reservoir) -> LinearGaussianPolicy:
+        """The policy the oracle explores with: the evaluated ``policy`` unless a protocol
+        says otherwise (PMGA's ``learn_sigma``)."""
+        return self.policy(domain)  # type: ignore[attr-defined]
+
 
 @dataclass(frozen=True)
 class ReservoirLearning(ReservoirSampling):
@@ -322,8 +327,7 @@ class Reservoir(DomainBase):
         if setting == "exact":
             raise ValueError(f"{self.name} has no exact oracle; use --setting sampled")
         oracle = SampledOracle(
-            cfg.learning_domain(self), getattr(cfg, "learning_policy", cfg.policy)(self),
-            episodes=cfg.episodes,
+            cfg.learning_domain(self), cfg.learning_policy(self), episodes=cfg.episodes,
             horizon=cfg.horizon, estimator=cfg.estimator,
         )  # fmt: skip
         return oracle, "policy"
