@@ -142,6 +142,21 @@ def test_rollout_hands_off_to_the_fused_loop_bit_for_bit(q):
     assert dom.simulate_returns(_Other(pol), THETA[:1], episodes=5, horizon=5, rng=g1) is None
 
 
+def test_the_compiled_step_with_foreign_features_and_nan_bit_for_bit():
+    """The compiled step with a release mean computed in numpy (the policy's features are not
+    the domain's: paper features on the ``alt`` domain), and a NaN policy: NaN returns, as the
+    stepped loop gives (numpy's maximum and minimum propagate it)."""
+    dom = Reservoir(3, features="alt")
+    pol = Reservoir(3).policy(sigma=0.3)
+    theta = np.vstack([THETA[:2], np.full(5, np.nan)])
+    for d, H in ((dom, 100), (dom.learning(penalty="printed", normalise=True, horizon=12), 12)):
+        kw = dict(episodes=77, horizon=H, scores=False)
+        fast = rollout(d, pol, theta, rng=np.random.default_rng(5), **kw).returns
+        ref = rollout(Stepped(d), pol, theta, rng=np.random.default_rng(5), **kw).returns
+        np.testing.assert_array_equal(fast, ref)
+        assert np.isnan(fast[2]).all() and np.isfinite(fast[:2]).all()
+
+
 class _Other:
     """A policy that only looks like the linear-Gaussian one (e.g. a wrapper)."""
 

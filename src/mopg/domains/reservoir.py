@@ -539,14 +539,16 @@ class Reservoir(DomainBase):
         and per step the inflows ``[N]`` from ``rng``, shared by all policies, and the policy
         noise of policy ``p`` from ``noise[p]``.
 
-        One Python loop over the steps, every array allocated once. The normal draws of
-        :data:`DRAW_BLOCK` steps come from one call per generator (a generator's stream does
-        not depend on how its draws are split into calls, so the numbers are those of one call
-        per step), and their scaling (``σ z``, ``std·z + mean``) runs once per block; per step
-        there remain about 20 array operations (:meth:`_advance`). Buffers dead after their
-        use are reused (the radial features hold the rewards, the policy noise the lower
-        release bound), which keeps the working set small.
+        One Python loop over the steps. The normal draws of :data:`DRAW_BLOCK` steps come from
+        one call per generator (a generator's stream does not depend on how its draws are split
+        into calls, so the numbers are those of one call per step), and their scaling (``σ z``,
+        ``std·z + mean``) runs once per block. Per step there remain numpy's exponential of the
+        radial features and one call of the compiled kernel
+        (:func:`mopg.domains._reservoir_kernel.step_kernel`), which does the rest element by element
+        with the same operations in the same order.
         """
+        from mopg.domains import _reservoir_kernel as kernel
+
         P, N, H, q = theta.shape[0], int(episodes), self.horizon, self.q
         shared = noise is not None
         s0 = self.reset(N if shared else P * N, rng)[:, 0]
@@ -555,112 +557,55 @@ class Reservoir(DomainBase):
             and getattr(policy.features.__self__, "features", None) == self.features
         )
         c, neg_w = _RBF[self.features]
-        # the storages are >= 0: a centre at 0 needs neither the subtraction nor |.|, and the
-        # storage itself is the first row divided by -w (D[0] = x, D[1:] = |x - c|)
-        lead = own_phi and c[0] == 0.0
+        x = np.empty((P, N))
+        x[...] = s0.reshape(1 if shared else P, N)
         if own_phi:
             feat = np.empty((policy.n_features, P, N))
             feat[0] = 1.0
             phi = feat.transpose(1, 2, 0)  # (P, N, 5) view of the feature-major buffer
-            rbf = feat[1:]
-            r = feat[1 : 1 + q]  # the features are dead once μ is computed: they hold r
+            D = np.empty((len(c), P, N))  # the radial features' exponents
+            kernel.exponents(x, c, neg_w, D)
         else:
-            r = np.empty((q, P, N))
-        if lead:
-            D = np.empty((4, P, N))
-            x, part = D[0], D[1:]
-            cs, ws = c[1:].reshape(3, 1, 1), neg_w.reshape(4, 1, 1)
-        else:
-            x = np.empty((P, N))
-            part = rbf if own_phi else None
-            cs, ws = c.reshape(4, 1, 1), neg_w.reshape(4, 1, 1)
-        x[...] = s0.reshape(1 if shared else P, N)
-        x_next = np.empty((P, N)) if self.penalty == "printed" else x  # s is still needed
+            D = np.empty((0, 1, 1))
         Mm = theta[:, : policy.d_mean].reshape(P, -1, 1)
         sd = np.sqrt(policy.variance_terms(theta)[0][:, 0])  # e = sqrt(v) z, as policy.sample
-        mu = np.empty((P, N, 1))
-        a = mu[..., 0]
+        mu3 = np.empty((P, N, 1))
+        mu = mu3[..., 0]
         K = max(1, min(DRAW_BLOCK, H, DRAW_VALUES // (2 * P * N)))
         if shared:
             Z = np.empty((P, K, N))  # policy p's noise, K steps
-            E = np.empty((K, N))  # the shared inflows
-            tmp = np.empty((P, N))
+            E = np.empty((K, 1, N))  # the shared inflows
         else:
             ZE = np.empty((K, 2, P, N))  # per step: the noise [P, N], then the inflows [P·N]
-        buf = _StepBuffers.empty((P, N), q, r)
         R = np.zeros((q, P, N))
-        omega = 1.0 / H  # estimators.step_weights of a per-step-average domain
-        std, mean = self.inflow_std, self.inflow_mean
+        consts = np.array(
+            [self.s_min_rel, self.S, self.h_flo, self.w_irr, self.eta * self.g * self.gamma_h2o,
+             self.q_mef, self.w_hyd, self.q_flo_d, 1.0 / H,  # ω: estimators.step_weights
+             self.inflow_std, self.inflow_mean]
+        )  # fmt: skip
+        scale = np.ascontiguousarray(self.scale, dtype=float)
+        penalty = {"none": kernel.NONE, "printed": kernel.PRINTED, "hinge": kernel.HINGE}
+        step = kernel.step_kernel(
+            q, penalty[self.penalty], bool(self.normalise), self.S != 1.0, bool(self.q_mef)
+        )
         for t in range(H):
             j = t % K
-            if j == 0:  # draw (and scale) the normals of the next n steps
+            if j == 0:  # draw the normals of the next n steps
                 n = min(K, H - t)
                 if shared:
                     for p, g in enumerate(noise):
                         g.standard_normal(out=Z[p, :n])
-                    rng.standard_normal(out=E[:n])
-                    np.multiply(sd[:, None, None], Z[:, :n], out=Z[:, :n])
-                    e_in = E[:n]
+                    rng.standard_normal(out=E[:n, 0])
                 else:
                     rng.standard_normal(out=ZE[:n])
-                    z_n = ZE[:n, 0]
-                    np.multiply(sd[None, :, None], z_n, out=z_n)
-                    e_in = ZE[:n, 1]
-                # = rng.normal(mean, std): mean + std·z, bit for bit
-                np.multiply(e_in, std, out=e_in)
-                np.add(e_in, mean, out=e_in)
-            if shared:
-                z, eps = Z[:, j], E[j]
-            else:
-                z, eps = ZE[j, 0], ZE[j, 1]
-                tmp = eps  # dead once s + eps is formed
+            z, eps = (Z[:, j], E[j]) if shared else (ZE[j, 0], ZE[j, 1])
             if own_phi:
-                np.subtract(x, cs, out=part)
-                np.abs(part, out=part)
-                # |s − c|/(−w) is exactly −(|s − c|/w): IEEE division is sign-symmetric
-                np.divide(D if lead else part, ws, out=rbf)
-                np.exp(rbf, out=rbf)
-                np.matmul(phi, Mm, out=mu)
+                np.exp(D, out=feat[1:])
+                np.matmul(phi, Mm, out=mu3)
             else:
-                mu[...] = policy.action_mean(theta, policy.phi(x[..., None]))
-            np.add(a, z, out=a)  # a = μ + e
-            buf.a_lo = z  # the noise is dead
-            buf.tmp = tmp
-            self._advance(x, a, eps, buf, x_next)
-            np.multiply(r, omega, out=r)
-            np.add(R, r, out=R)
-            if x_next is not x:
-                x[...] = x_next
+                mu3[...] = policy.action_mean(theta, policy.phi(x[..., None]))
+            step(mu, own_phi, x, z, sd, eps, R, D, c, neg_w, consts, scale)
         return np.ascontiguousarray(R.transpose(1, 2, 0))
-
-    def _advance(
-        self, s: np.ndarray, a: np.ndarray, eps: np.ndarray, b: _StepBuffers, s_next: np.ndarray
-    ) -> None:
-        """One step of :meth:`transition` into preallocated buffers for storages ``s >= 0``:
-        ``s_next[...]`` (which may be ``s`` itself unless the penalty is ``"printed"``) and the
-        rewards ``b.r[q, ...]`` (objective-major), the same values. ``b.tmp`` may be ``eps``
-        (read before it is written); ``eps`` may be of a shape that broadcasts to ``s``."""
-        zero = b.zero
-        a_lo = b.a_lo
-        np.subtract(s, self.s_min_rel, out=a_lo)
-        np.maximum(a_lo, zero, out=a_lo)
-        rel = b.rel
-        np.maximum(a, a_lo, out=rel)
-        np.minimum(rel, s, out=rel)  # = clip(a, a_lo, a_hi), a_hi = s
-        tmp = b.tmp
-        np.add(s, eps, out=tmp)
-        np.subtract(tmp, rel, out=tmp)
-        if self.penalty == "printed":
-            p = -np.maximum(a - s, a_lo - a)
-        np.maximum(tmp, zero, out=s_next)  # s is overwritten here when s_next is s
-        h = s_next if self.S == 1.0 else np.divide(s_next, self.S, out=b.h)
-        self._rewards_into(h, rel, b.r, b.tmp2, nonneg=True)
-        if self.penalty == "printed":
-            b.r += p
-        elif self.penalty == "hinge":
-            b.r += -np.abs(rel - a)
-        if self.normalise:
-            b.r /= self.scale.reshape((-1,) + (1,) * s.ndim)
 
     def _rewards_into(
         self, h: np.ndarray, rel: np.ndarray, r: Any, tmp: np.ndarray, nonneg: bool = False
@@ -741,25 +686,3 @@ class Reservoir(DomainBase):
 #: a block would hold more than ``DRAW_VALUES`` numbers (8 MB)
 DRAW_BLOCK = 4
 DRAW_VALUES = 2**20
-
-
-@dataclass
-class _StepBuffers:
-    """Arrays reused at every step of :meth:`Reservoir._simulate` (state-shaped, rewards
-    objective-major ``r[q, ...]``); ``a_lo`` and ``tmp`` may be replaced by dead buffers of
-    the caller before each step. ``zero`` is an array of zeros: ``np.maximum`` with an array
-    operand runs faster than with the scalar, for the same values."""
-
-    a_lo: np.ndarray
-    rel: np.ndarray
-    tmp: np.ndarray
-    tmp2: np.ndarray
-    h: np.ndarray
-    zero: np.ndarray
-    r: np.ndarray
-
-    @classmethod
-    def empty(cls, shape: tuple[int, ...], q: int, r: np.ndarray | None = None) -> _StepBuffers:
-        bufs = [np.empty(shape) for _ in range(5)]
-        r = np.empty((q, *shape)) if r is None else r
-        return cls(*bufs, np.zeros(shape[-1:]), r)

@@ -1,0 +1,128 @@
+"""Compiled per-step kernel of :meth:`mopg.domains.reservoir.Reservoir._simulate` (numba).
+
+One call per simulated step does, element by element, what the numpy loop did in about twenty
+array operations: the transition and the raw rewards of docs/methods.md §2 (with the learning
+protocol's penalties and scaling), their accumulation into the per-step-average returns, and the
+exponents of the next step's radial features. Three things stay in numpy: the normal draws, the
+exponential (``np.exp`` is vectorised; a scalar ``exp`` per element costs more than the whole
+kernel) and the release mean (``np.matmul``, whose summation order a loop would not reproduce). Every operation is the numpy loop's,
+on the same operands and in the same order, with no fused multiply-add (numba does not contract
+without ``fastmath``), so the returns are the same bit for bit (``tests/test_reservoir_crn.py``).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+#: penalty codes of :func:`step_kernel`
+NONE, PRINTED, HINGE = 0, 1, 2
+
+
+@njit(cache=True, nogil=True)
+def exponents(x: np.ndarray, centres: np.ndarray, neg_widths: np.ndarray, D: np.ndarray) -> None:
+    """``D[i, p, n] = |x[p, n] − c_i| / (−w_i)``: the exponents of the radial features."""
+    P, N = x.shape
+    for i in range(centres.shape[0]):
+        c, w = centres[i], neg_widths[i]
+        for p in range(P):
+            for n in range(N):
+                D[i, p, n] = abs(x[p, n] - c) / w
+
+
+@functools.cache
+def step_kernel(
+    q: int, penalty: int, normalise: bool, divide_S: bool, mef: bool
+) -> Callable[..., None]:
+    """The compiled step for one configuration of the domain: the flags are constants of the
+    compiled code, so its loop has no branches on them and vectorises (a division by a neutral
+    ``S = 1`` or scale costs as much as the rest of the step). Cached on disk per configuration.
+
+    ``step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale)`` advances
+    every episode ``(p, n)`` in place. ``mu[p, n]``: the release mean at the storages
+    ``x[p, n]``; ``z[p, n]``: standard normal policy noise, scaled by ``sd[p]``; ``eps``:
+    standard normal draws of the inflows, ``[p, n]`` or ``[0, n]`` shared by the policies
+    (``mean + std·ε``, as ``rng.normal`` computes it). ``R[k, p, n] += r_k · ω``; ``x`` becomes
+    the next storages and, with ``own_phi``, ``D`` their features' exponents
+    (:func:`exponents`). ``consts`` = ``(s_min_rel, S, h_flo, w_irr, η g γ, q_mef, w_hyd,
+    q_flo_d, ω, std, mean)``. Each ``max``/``min`` is numpy's, NaN included (a NaN release
+    mean gives NaN returns).
+    """
+    printed, hinge, pens = penalty == PRINTED, penalty == HINGE, penalty != NONE
+    k2, k3 = min(2, q - 1), q - 1
+
+    @njit(cache=True, nogil=True)
+    def step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale):
+        s_min_rel, S, h_flo, w_irr, c_pow = consts[0], consts[1], consts[2], consts[3], consts[4]
+        q_mef, w_hyd, q_flo_d, omega = consts[5], consts[6], consts[7], consts[8]
+        std, mean = consts[9], consts[10]
+        P, N = x.shape
+        shared = eps.shape[0] == 1
+        s0, s1, s2, s3 = scale[0], scale[1], scale[k2], scale[k3]
+        for p in range(P):  # one contiguous row at a time, so that the loop over n vectorises
+            xr, mur, zr, er, sdp = x[p], mu[p], z[p], eps[0 if shared else p], sd[p]
+            R0, R1, R2, R3 = R[0, p], R[1, p], R[k2, p], R[k3, p]
+            for n in range(N):
+                s = xr[n]
+                a = mur[n] + sdp * zr[n]
+                inflow = er[n] * std
+                inflow = inflow + mean
+                # numpy's maximum(u, w) is u unless u < w, its minimum(u, w) u unless u > w
+                a_lo = s - s_min_rel
+                a_lo = a_lo if not a_lo < 0.0 else 0.0
+                rel = a if not a < a_lo else a_lo
+                rel = rel if not rel > s else s
+                t = (s + inflow) - rel
+                s_next = t if not t < 0.0 else 0.0
+                h = s_next / S if divide_S else s_next
+                pen = 0.0
+                if printed:
+                    u, w = a - s, a_lo - a
+                    pen = -(u if not u < w else w)
+                elif hinge:
+                    pen = -abs(rel - a)
+                v = h_flo - h
+                v = v if not v > 0.0 else 0.0
+                if pens:
+                    v = v + pen
+                if normalise:
+                    v = v / s0
+                R0[n] = R0[n] + v * omega
+                v = rel - w_irr
+                v = v if not v > 0.0 else 0.0
+                if pens:
+                    v = v + pen
+                if normalise:
+                    v = v / s1
+                R1[n] = R1[n] + v * omega
+                if q >= 3:
+                    power = c_pow * h
+                    if mef:
+                        g = rel - q_mef
+                        power = power * (g if not g < 0.0 else 0.0)
+                    else:
+                        power = power * rel
+                    power = power / 3.6e6
+                    v = power - w_hyd
+                    v = v if not v > 0.0 else 0.0
+                    if pens:
+                        v = v + pen
+                    if normalise:
+                        v = v / s2
+                    R2[n] = R2[n] + v * omega
+                if q >= 4:
+                    v = q_flo_d - rel
+                    v = v if not v > 0.0 else 0.0
+                    if pens:
+                        v = v + pen
+                    if normalise:
+                        v = v / s3
+                    R3[n] = R3[n] + v * omega
+                xr[n] = s_next
+        if own_phi:
+            exponents(x, centres, neg_widths, D)
+
+    return step
