@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from mopg._gpomdp_kernel import gpomdp_step
 from mopg.domains.base import Simulator as Domain
 from mopg.policies import LinearGaussianPolicy
 
@@ -209,9 +210,9 @@ def _rollout_transposed(
     The draws are those of the loop (``standard_normal((P, N, m))`` per step, used transposed);
     the products and the sums are the loop's: the same operations on the same operands, and
     the four G(PO)MDP sums over the episodes are accumulated in episode order, as the loop's
-    ``einsum`` and ``sum`` do (both add ``n = 0, 1, …`` in turn), from an episode-major copy of
-    ``[C, C²]``, one ``einsum`` for both products with the rewards. Buffers are reused between
-    steps; the per-episode G(PO)MDP terms are accumulated as ``[P, q, d, N]``.
+    ``einsum`` and ``sum`` do (both add ``n = 0, 1, …`` in turn), by the compiled
+    :func:`mopg._gpomdp_kernel.gpomdp_step`, which also accumulates the per-episode G(PO)MDP
+    terms (``[P, q, d, N]``). Buffers are reused between steps.
     """
     P, q, d, m = theta.shape[0], domain.n_obj, policy.d, policy.n_actions
     s0 = domain.reset(P * N, rng)
@@ -219,17 +220,12 @@ def _rollout_transposed(
     vt = policy.variance_terms(theta)
     sd = np.sqrt(vt[0])[:, :, None]
     R = np.zeros((P, q, N))
-    # C and C² stacked, component-major (C is the first d rows) and episode-major
-    CC = np.zeros((P, 2 * d, N))
-    C, C2 = CC[:, :d], CC[:, d:]
-    CCn = np.empty((N, P, 2 * d)) if gpomdp else None
-    rn = np.empty((N, P, q)) if gpomdp else None
+    C = np.zeros((P, d, N))
     g = np.empty((P, d, N))
     z = np.empty((P, N, m))
     e = np.empty((P, m, N))
     g_online = np.zeros((P, q, d)) if gpomdp else None
-    g_episodes = np.zeros((P, q, d, N)) if gpomdp and contributions else None
-    tmp = np.empty((P, d, N)) if g_episodes is not None else None
+    g_episodes = np.zeros((P, q, d, N)) if gpomdp and contributions else np.empty((0, 0, 0, 0))
     for t in range(H):
         mu = policy.action_mean_transposed(theta, s)
         rng.standard_normal(out=z)
@@ -240,27 +236,16 @@ def _rollout_transposed(
         r *= omega[t]
         R += r
         if gpomdp:
-            np.multiply(C, C, out=C2)
-            CCn[...] = CC.transpose(2, 0, 1)
-            rn[...] = r.transpose(2, 0, 1)
-            # Σ_n C_k r_i and Σ_n C_k² r_i (P, q, 2d); Σ_n C_k and Σ_n C_k² (P, 2d)
-            A = np.einsum("npk,npi->pik", CCn, rn)
-            S = CCn.sum(0)
-            b = _safe_ratio(A[:, :, d:], S[:, None, d:])
-            g_online += A[:, :, :d] - S[:, None, :d] * b
-            if g_episodes is not None:
-                for i in range(q):  # one objective at a time: the temporaries stay in cache
-                    np.subtract(r[:, i, None, :], b[:, i, :, None], out=tmp)
-                    g_episodes[:, i] += np.multiply(C, tmp, out=tmp)
+            gpomdp_step(C, r, g_online, g_episodes, contributions)
     if g_online is not None:
         g_online /= N
     return Batch(
         returns=np.ascontiguousarray(R.transpose(0, 2, 1)),
         score_sum=np.ascontiguousarray(C.transpose(0, 2, 1)),
         gpomdp_grad=g_online,
-        gpomdp_episodes=None
-        if g_episodes is None
-        else np.ascontiguousarray(g_episodes.transpose(0, 3, 1, 2)),
+        gpomdp_episodes=np.ascontiguousarray(g_episodes.transpose(0, 3, 1, 2))
+        if gpomdp and contributions
+        else None,
     )
 
 
