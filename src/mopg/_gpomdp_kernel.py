@@ -23,36 +23,43 @@ def gpomdp_step(
     ``C[P, d, N]``: the cumulative scores up to ``t``; ``r[P, q, N]``: the weighted rewards
     ``ω_t r_t``. With the time-wise optimal baseline ``b[p, i, k] = Σ_n C²_k r_i / Σ_n C²_k``
     (0 where ``Σ_n C²_k = 0``), ``g_online[p, i, k] += Σ_n C_k r_i − (Σ_n C_k) b`` and, with
-    ``episodes``, ``g_episodes[p, i, k, n] += C_k (r_i − b)`` (``[P, q, d, N]``).
+    ``episodes``, ``g_episodes[p, n, i, k] += C_k (r_i − b)`` (``[P, N, q, d]``, the layout of
+    ``Batch.gpomdp_episodes``).
     """
     P, d, N = C.shape
     q = r.shape[1]
-    A = np.empty((q, 2 * d))  # Σ_n C_k r_i, then Σ_n C_k² r_i
-    S = np.empty(2 * d)  # Σ_n C_k, then Σ_n C_k²
-    b = np.empty((q, d))
+    A1, A2 = np.empty((q, d)), np.empty((q, d))  # Σ_n C_k r_i and Σ_n C_k² r_i
+    S1, S2 = np.empty(d), np.empty(d)  # Σ_n C_k and Σ_n C_k²
+    ct, c2, b = np.empty((N, d)), np.empty(d), np.empty((q, d))
     for p in range(P):
-        A[:] = 0.0
-        S[:] = 0.0
+        A1[:] = 0.0
+        A2[:] = 0.0
+        S1[:] = 0.0
+        S2[:] = 0.0
+        for k in range(d):  # episode-major, so that the loops over k below are contiguous
+            for n in range(N):
+                ct[n, k] = C[p, k, n]
         for n in range(N):
+            c = ct[n]
             for k in range(d):
-                c = C[p, k, n]
-                c2 = c * c
-                S[k] = S[k] + c
-                S[d + k] = S[d + k] + c2
-                for i in range(q):
-                    ri = r[p, i, n]
-                    A[i, k] = A[i, k] + c * ri
-                    A[i, d + k] = A[i, d + k] + c2 * ri
+                c2[k] = c[k] * c[k]
+                S1[k] = S1[k] + c[k]
+                S2[k] = S2[k] + c2[k]
+            for i in range(q):
+                ri, a1, a2 = r[p, i, n], A1[i], A2[i]
+                for k in range(d):
+                    a1[k] = a1[k] + c[k] * ri
+                    a2[k] = a2[k] + c2[k] * ri
         for i in range(q):
             for k in range(d):
-                den = S[d + k]
-                bik = A[i, d + k] / den if den > 0.0 else 0.0
+                den = S2[k]
+                bik = A2[i, k] / den if den > 0.0 else 0.0
                 b[i, k] = bik
-                g_online[p, i, k] = g_online[p, i, k] + (A[i, k] - S[k] * bik)
+                g_online[p, i, k] = g_online[p, i, k] + (A1[i, k] - S1[k] * bik)
         if episodes:
-            for i in range(q):
-                for k in range(d):
-                    bik = b[i, k]
-                    row, cr, rr = g_episodes[p, i, k], C[p, k], r[p, i]
-                    for n in range(N):
-                        row[n] = row[n] + cr[n] * (rr[n] - bik)
+            for n in range(N):
+                c, gn = ct[n], g_episodes[p, n]
+                for i in range(q):
+                    ri, gi, bi = r[p, i, n], gn[i], b[i]
+                    for k in range(d):
+                        gi[k] = gi[k] + c[k] * (ri - bi[k])

@@ -212,7 +212,7 @@ def _rollout_transposed(
     the four G(PO)MDP sums over the episodes are accumulated in episode order, as the loop's
     ``einsum`` and ``sum`` do (both add ``n = 0, 1, …`` in turn), by the compiled
     :func:`mopg._gpomdp_kernel.gpomdp_step`, which also accumulates the per-episode G(PO)MDP
-    terms (``[P, q, d, N]``). Buffers are reused between steps.
+    terms (``[P, N, q, d]``). Buffers are reused between steps.
     """
     P, q, d, m = theta.shape[0], domain.n_obj, policy.d, policy.n_actions
     s0 = domain.reset(P * N, rng)
@@ -225,7 +225,7 @@ def _rollout_transposed(
     z = np.empty((P, N, m))
     e = np.empty((P, m, N))
     g_online = np.zeros((P, q, d)) if gpomdp else None
-    g_episodes = np.zeros((P, q, d, N)) if gpomdp and contributions else np.empty((0, 0, 0, 0))
+    g_episodes = np.zeros((P, N, q, d)) if gpomdp and contributions else np.empty((0, 0, 0, 0))
     for t in range(H):
         mu = policy.action_mean_transposed(theta, s)
         rng.standard_normal(out=z)
@@ -243,9 +243,7 @@ def _rollout_transposed(
         returns=np.ascontiguousarray(R.transpose(0, 2, 1)),
         score_sum=np.ascontiguousarray(C.transpose(0, 2, 1)),
         gpomdp_grad=g_online,
-        gpomdp_episodes=np.ascontiguousarray(g_episodes.transpose(0, 3, 1, 2))
-        if gpomdp and contributions
-        else None,
+        gpomdp_episodes=g_episodes if gpomdp and contributions else None,
     )
 
 
