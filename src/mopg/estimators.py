@@ -226,15 +226,21 @@ def _rollout_transposed(
     e = np.empty((P, m, N))
     g_online = np.zeros((P, q, d)) if gpomdp else None
     g_episodes = np.zeros((P, N, q, d)) if gpomdp and contributions else np.empty((0, 0, 0, 0))
+    fused = getattr(domain, "policy_step_transposed", None)
+    fused = None if fused is None else fused(policy, vt)
+    r = np.empty((P, q, N))
     for t in range(H):
         mu = policy.action_mean_transposed(theta, s)
         rng.standard_normal(out=z)
-        np.multiply(sd, z.transpose(0, 2, 1), out=e)
-        a = mu + e
-        C += policy.score_transposed(s, e, vt, out=g)
-        s, r = domain.step_transposed(s, a)
-        r *= omega[t]
-        R += r
+        if fused is not None:  # the same operations, compiled (e.g. LQG.policy_step_transposed)
+            fused(mu, z, s, C, R, r, omega[t])
+        else:
+            np.multiply(sd, z.transpose(0, 2, 1), out=e)
+            a = mu + e
+            C += policy.score_transposed(s, e, vt, out=g)
+            s, r = domain.step_transposed(s, a)
+            r *= omega[t]
+            R += r
         if gpomdp:
             gpomdp_step(C, r, g_online, g_episodes, contributions)
     if g_online is not None:

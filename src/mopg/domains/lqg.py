@@ -22,6 +22,7 @@ direction); for diagonal ``K`` the per-dimension closed forms of docs/methods.md
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
@@ -281,6 +282,39 @@ class LQG(DomainBase):
         r += np.multiply(1.0 - self.xi, sum_aa, out=sum_aa)
         r += np.multiply(2.0 * self.xi - 1.0, aa, out=aa)
         return s + a, np.negative(r, out=r)
+
+    def policy_step_transposed(
+        self, policy: Any, var_terms: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> Callable[..., None] | None:
+        """The compiled step of the component-major rollout (:mod:`mopg.domains._lqg_kernel`)
+        for ``policy`` and its :meth:`~mopg.policies.LinearGaussianPolicy.variance_terms`:
+        ``step(mu, z, s, C, R, r, omega)`` does the policy's part of the step (noise, action,
+        score added to ``C``) and :meth:`step_transposed` in place, the same numbers bit for bit.
+        ``None`` where it does not apply (numpy steps then): a policy other than a
+        :class:`~mopg.policies.LinearGaussianPolicy` on the raw state with ``q`` actions, or
+        eight components or more (numpy then sums them pairwise)."""
+        from mopg.domains._lqg_kernel import policy_step
+        from mopg.policies import LinearGaussianPolicy
+
+        if type(policy) is not LinearGaussianPolicy or policy.features is not None:
+            return None
+        if policy.n_actions != self.q or self.q >= 8 or policy.mean not in ("full", "diagonal"):
+            return None
+        if policy.d_var not in (0, self.q):
+            return None
+        v = np.ascontiguousarray(var_terms[0], dtype=float)
+        dv = np.ascontiguousarray(var_terms[1], dtype=float)
+        sd = np.sqrt(v)
+        full, d_var = policy.mean == "full", bool(policy.d_var)
+        xi = self.xi
+        base = [xi, 1.0 - 2.0 * xi, 1.0 - xi, 2.0 * xi - 1.0]
+
+        def step(mu: np.ndarray, z: np.ndarray, s: np.ndarray, C: np.ndarray, R: np.ndarray,
+                 r: np.ndarray, omega: float) -> None:  # fmt: skip
+            consts = np.array([*base, omega])
+            policy_step(mu, z, sd, v, dv, s, C, R, r, consts, full, d_var)
+
+        return step
 
     # ----------------------------------------------------------------------------- parameters
     def gain(self, theta: np.ndarray, structure: Structure) -> np.ndarray:
