@@ -270,3 +270,27 @@ def test_component_major_rollout_equals_the_generic_loop_bit_for_bit(q, mean, va
             assert (a is None) == (b is None), name
             if a is not None:
                 assert a.shape == b.shape and a.tobytes() == b.tobytes(), name
+
+
+def test_the_compiled_lqg_step_divides_by_a_zero_variance_as_numpy_does():
+    """A zero variance (``sigma`` variance at 0) gives the generic loop's inf / NaN scores, not a
+    ``ZeroDivisionError`` (the kernels use numpy's error model), so the runner's divergence
+    check still sees them; a subclass of the LQG is stepped by numpy."""
+    from mopg.policies import LinearGaussianPolicy
+
+    dom = LQG(2, sigma=0.7)
+    pol = LinearGaussianPolicy(2, 2, mean="diagonal", variance="sigma", sigma=0.7)
+    th = np.array([[-0.5, -0.4, 0.0, 0.5]])
+    with np.errstate(all="ignore"):
+        kw = dict(episodes=5, horizon=3, gpomdp=True)
+        fast = rollout(dom, pol, th, rng=np.random.default_rng(2), **kw)
+        loop = rollout(_Untransposed(dom), pol, th, rng=np.random.default_rng(2), **kw)
+    assert not np.isfinite(fast.score_sum).all()
+    np.testing.assert_array_equal(fast.score_sum, loop.score_sum)
+    np.testing.assert_array_equal(fast.returns, loop.returns)
+
+    class Shifted(LQG):
+        pass
+
+    assert Shifted(2).policy_step_transposed(pol, pol.variance_terms(th)) is None
+    assert dom.policy_step_transposed(pol, pol.variance_terms(th)) is not None

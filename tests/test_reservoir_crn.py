@@ -201,3 +201,16 @@ def test_the_learned_policies_are_evaluated_with_common_random_numbers() -> None
     np.testing.assert_array_equal(dom.evaluate(THETA[:2], cfg, seed=4, structure="policy"), J[:2])
     off = typed(apply_sets(cfg_map, ["eval_crn=false"]), dom)[1]
     assert not np.array_equal(dom.evaluate(THETA, off, seed=4, structure="policy"), J)
+
+
+def test_the_compiled_step_divides_by_zero_as_numpy_does():
+    """``S = 0`` (a contrived scaling) gives the stepped loop's infinite rewards, not a
+    ``ZeroDivisionError`` (the kernel uses numpy's error model)."""
+    dom = Reservoir(3, S=0.0)
+    pol = dom.policy(sigma=0.1)
+    kw = dict(episodes=20, horizon=4, scores=False)
+    with np.errstate(all="ignore"):
+        fast = rollout(dom, pol, THETA[:2], rng=np.random.default_rng(6), **kw).returns
+        ref = rollout(Stepped(dom), pol, THETA[:2], rng=np.random.default_rng(6), **kw).returns
+    assert not np.isfinite(fast).all()
+    np.testing.assert_array_equal(fast, ref)

@@ -353,7 +353,7 @@ def test_defaults_cover_every_setting():
         for key in ("storage_nodes", "release_nodes", "inflow_nodes", "eval_episodes",
                     "eval_horizon", "divisions", "seed"):  # fmt: skip
             assert key in d
-        assert d["eval_episodes"] == 10000 and d["eval_horizon"] == 100
+        assert d["eval_episodes"] == 200_000 and d["eval_horizon"] == 100
         settings = sdp.front_settings(Reservoir(q=q), **{k: v for k, v in d.items()
                                                          if k != "divisions"})  # fmt: skip
         assert settings == sdp.front_settings(Reservoir(q=q))

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True)
+@njit(nogil=True, error_model="numpy")
 def gpomdp_step(
     C: np.ndarray, r: np.ndarray, g_online: np.ndarray, g_episodes: np.ndarray, episodes: bool
 ) -> None:

@@ -221,13 +221,13 @@ def _rollout_transposed(
     sd = np.sqrt(vt[0])[:, :, None]
     R = np.zeros((P, q, N))
     C = np.zeros((P, d, N))
-    g = np.empty((P, d, N))
     z = np.empty((P, N, m))
-    e = np.empty((P, m, N))
     g_online = np.zeros((P, q, d)) if gpomdp else None
     g_episodes = np.zeros((P, N, q, d)) if gpomdp and contributions else np.empty((0, 0, 0, 0))
     fused = getattr(domain, "policy_step_transposed", None)
     fused = None if fused is None else fused(policy, vt)
+    if fused is None:
+        g, e = np.empty((P, d, N)), np.empty((P, m, N))
     r = np.empty((P, q, N))
     for t in range(H):
         mu = policy.action_mean_transposed(theta, s)

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True)
+@njit(nogil=True, error_model="numpy")
 def policy_step(
     mu: np.ndarray,
     z: np.ndarray,

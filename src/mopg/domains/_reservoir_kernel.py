@@ -22,7 +22,7 @@ from numba import njit
 NONE, PRINTED, HINGE = 0, 1, 2
 
 
-@njit(cache=True, nogil=True)
+@njit(nogil=True, error_model="numpy")
 def exponents(x: np.ndarray, centres: np.ndarray, neg_widths: np.ndarray, D: np.ndarray) -> None:
     """``D[i, p, n] = |x[p, n] − c_i| / (−w_i)``: the exponents of the radial features."""
     P, N = x.shape
@@ -48,13 +48,14 @@ def step_kernel(
     (``mean + std·ε``, as ``rng.normal`` computes it). ``R[k, p, n] += r_k · ω``; ``x`` becomes
     the next storages and, with ``own_phi``, ``D`` their features' exponents
     (:func:`exponents`). ``consts`` = ``(s_min_rel, S, h_flo, w_irr, η g γ, q_mef, w_hyd,
-    q_flo_d, ω, std, mean)``. Each ``max``/``min`` is numpy's, NaN included (a NaN release
-    mean gives NaN returns).
+    q_flo_d, ω, std, mean)``. Each ``max``/``min`` is numpy's for finite operands and for a
+    NaN first operand, so a NaN release mean gives NaN returns (numpy's also propagate a NaN
+    second operand, which only NaN physics constants could make).
     """
     printed, hinge, pens = penalty == PRINTED, penalty == HINGE, penalty != NONE
     k2, k3 = min(2, q - 1), q - 1
 
-    @njit(cache=True, nogil=True)
+    @njit(nogil=True, error_model="numpy")
     def step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale):
         s_min_rel, S, h_flo, w_irr, c_pow = consts[0], consts[1], consts[2], consts[3], consts[4]
         q_mef, w_hyd, q_flo_d, omega = consts[5], consts[6], consts[7], consts[8]

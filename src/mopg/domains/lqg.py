@@ -290,17 +290,17 @@ class LQG(DomainBase):
         for ``policy`` and its :meth:`~mopg.policies.LinearGaussianPolicy.variance_terms`:
         ``step(mu, z, s, C, R, r, omega)`` does the policy's part of the step (noise, action,
         score added to ``C``) and :meth:`step_transposed` in place, the same numbers bit for bit.
-        ``None`` where it does not apply (numpy steps then): a policy other than a
-        :class:`~mopg.policies.LinearGaussianPolicy` on the raw state with ``q`` actions, or
-        eight components or more (numpy then sums them pairwise)."""
+        ``None`` where it does not apply (numpy steps then): a subclass of the LQG, a policy other
+        than a :class:`~mopg.policies.LinearGaussianPolicy` on the raw state with ``q`` actions,
+        or eight components or more (numpy then sums them pairwise)."""
         from mopg.domains._lqg_kernel import policy_step
         from mopg.policies import LinearGaussianPolicy
 
-        if type(policy) is not LinearGaussianPolicy or policy.features is not None:
+        if type(self) is not LQG or type(policy) is not LinearGaussianPolicy:
+            return None  # a subclass may step differently; a wrapped policy may score differently
+        if policy.features is not None or policy.n_actions != self.q or self.q >= 8:
             return None
-        if policy.n_actions != self.q or self.q >= 8 or policy.mean not in ("full", "diagonal"):
-            return None
-        if policy.d_var not in (0, self.q):
+        if policy.mean not in ("full", "diagonal"):
             return None
         v = np.ascontiguousarray(var_terms[0], dtype=float)
         dv = np.ascontiguousarray(var_terms[1], dtype=float)

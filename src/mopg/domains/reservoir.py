@@ -541,11 +541,12 @@ class Reservoir(DomainBase):
 
         One Python loop over the steps. The normal draws of :data:`DRAW_BLOCK` steps come from
         one call per generator (a generator's stream does not depend on how its draws are split
-        into calls, so the numbers are those of one call per step), and their scaling (``σ z``,
-        ``std·z + mean``) runs once per block. Per step there remain numpy's exponential of the
-        radial features and one call of the compiled kernel
-        (:func:`mopg.domains._reservoir_kernel.step_kernel`), which does the rest element by element
-        with the same operations in the same order.
+        into calls, so the numbers are those of one call per step). Per step numpy computes the
+        radial features' exponential and the release mean (``matmul``, or the policy's own
+        features and mean), and one call of the compiled kernel
+        (:func:`mopg.domains._reservoir_kernel.step_kernel`) does the rest element by element
+        (the noise and inflow scaling, the physics, the rewards, their sums, the next features'
+        exponents) with the same operations in the same order.
         """
         from mopg.domains import _reservoir_kernel as kernel
 
@@ -574,6 +575,7 @@ class Reservoir(DomainBase):
         K = max(1, min(DRAW_BLOCK, H, DRAW_VALUES // (2 * P * N)))
         if shared:
             Z = np.empty((P, K, N))  # policy p's noise, K steps
+            ZT = np.empty((K, P, N))  # the same, step-major: each step's noise is contiguous
             E = np.empty((K, 1, N))  # the shared inflows
         else:
             ZE = np.empty((K, 2, P, N))  # per step: the noise [P, N], then the inflows [P·N]
@@ -595,10 +597,11 @@ class Reservoir(DomainBase):
                 if shared:
                     for p, g in enumerate(noise):
                         g.standard_normal(out=Z[p, :n])
+                    ZT[:n] = Z[:, :n].transpose(1, 0, 2)
                     rng.standard_normal(out=E[:n, 0])
                 else:
                     rng.standard_normal(out=ZE[:n])
-            z, eps = (Z[:, j], E[j]) if shared else (ZE[j, 0], ZE[j, 1])
+            z, eps = (ZT[j], E[j]) if shared else (ZE[j, 0], ZE[j, 1])
             if own_phi:
                 np.exp(D, out=feat[1:])
                 np.matmul(phi, Mm, out=mu3)
@@ -608,37 +611,27 @@ class Reservoir(DomainBase):
         return np.ascontiguousarray(R.transpose(1, 2, 0))
 
     def _rewards_into(
-        self, h: np.ndarray, rel: np.ndarray, r: Any, tmp: np.ndarray, nonneg: bool = False
+        self, h: np.ndarray, rel: np.ndarray, r: list[np.ndarray], tmp: np.ndarray
     ) -> None:
-        """Raw rewards of docs/methods.md §2 into ``r[0..q−1]`` (arrays shaped like ``h``).
+        """Raw rewards of docs/methods.md §2 into the arrays ``r[0..q−1]`` (shaped like ``h``).
 
         Each reward ``−max(y, 0)`` is computed as ``min(−y, 0)``, with ``−y`` the reversed
-        (exactly negated) subtraction (0 may come out as +0.0). When ``r`` is one array (not a
-        list of views) the ``min`` runs once over it. ``nonneg``: the storages are ``>= 0``, so
-        the applied release is too and ``max(ã − Q_MEF, 0)`` with ``Q_MEF = 0`` is ``ã`` (a
-        zero of either sign gives the same reward).
+        (exactly negated) subtraction (0 may come out as +0.0).
         """
-        whole = isinstance(r, np.ndarray)
         np.subtract(self.h_flo, h, out=r[0])
         np.subtract(rel, self.w_irr, out=r[1])
         if self.q >= 3:
-            # P = η g γ h max(ã − Q_MEF, 0) / 3.6e6, evaluated left to right (ã − 0 is ã)
+            # P = η g γ h max(ã − Q_MEF, 0) / 3.6e6, evaluated left to right
             power = r[2]
             np.multiply(self.eta * self.g * self.gamma_h2o, h, out=power)
-            if self.q_mef or not nonneg:
-                m = np.subtract(rel, self.q_mef, out=tmp) if self.q_mef else rel
-                power *= np.maximum(m, 0.0, out=tmp)
-            else:
-                power *= rel
+            m = np.subtract(rel, self.q_mef, out=tmp) if self.q_mef else rel
+            power *= np.maximum(m, 0.0, out=tmp)
             power /= 3.6e6
             np.subtract(power, self.w_hyd, out=power)
         if self.q >= 4:
             np.subtract(self.q_flo_d, rel, out=r[3])
-        if whole:
-            np.minimum(r, 0.0, out=r)
-        else:
-            for k in range(self.q):
-                np.minimum(r[k], 0.0, out=r[k])
+        for k in range(self.q):
+            np.minimum(r[k], 0.0, out=r[k])
 
     # ----------------------------------------------------------------------------- simulator
     def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -9,6 +9,7 @@ unstable-gain error of docs/methods.md §1). :func:`write_run` writes a run dire
 
 from __future__ import annotations
 
+import hashlib
 import os
 import platform
 import re
@@ -46,12 +47,28 @@ class RunOutput:
     summary: dict[str, Any]
 
 
+def reference_key(reference: tuple[np.ndarray, np.ndarray] | None) -> str | None:
+    """A hash of a reference front ``(weights, J)`` (``None`` without one): stored with each
+    run's loss, so that a run measured against an earlier reference is recognised
+    (:func:`rescore`)."""
+    if reference is None:
+        return None
+    h = hashlib.sha256()
+    for a in reference:
+        a = np.ascontiguousarray(a, dtype=float)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:16]
+
+
 def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
     """Loss, hypervolume and IGD of a front ``J[n, q]`` (docs/methods.md §12) against the
-    domain's reference front, plus its non-dominated size."""
+    domain's reference front, plus its non-dominated size and the reference's
+    :func:`reference_key`."""
     nd = metrics.nondominated(J) if len(J) else J
     out: dict[str, Any] = {"solutions": len(nd)}
     ref = domain.reference_front()
+    out["reference_key"] = reference_key(ref)
     if ref is not None and len(nd):
         weights, Jref = ref
         out["loss"] = metrics.loss(nd, Jref, weights)
@@ -320,6 +337,7 @@ def run_config(config: dict[str, Any]) -> RunOutput:
         "utopia": measured["utopia"],
         "antiutopia": measured["antiutopia"],
         "reference_points": measured.get("reference_points"),
+        "reference_key": measured["reference_key"],
         "config": config,
         "mopg_version": __version__,
         "python": platform.python_version(),
@@ -335,6 +353,31 @@ def run_config(config: dict[str, Any]) -> RunOutput:
         summary["samples"] += summary["setup_samples"]  # e.g. PMGA's vertex search on gym
     summary.update(notes)
     return RunOutput(config=config, result=result, summary=summary)
+
+
+#: the summary fields :func:`evaluate_front` measures, which :func:`rescore` renews
+FRONT_METRICS = ("solutions", "loss", "igd", "reference_points", "reference_key", "hypervolume",
+                 "hypervolume_method", "hypervolume_kind", "utopia", "antiutopia",
+                 "hypervolume_ref", "ref_point", "sparsity", "expected_utility")  # fmt: skip
+
+
+def rescore(summary: dict[str, Any], J: np.ndarray, domain: Any | None = None) -> dict[str, Any]:
+    """``summary`` (a run's ``result.json``) with its front ``J`` (its ``front.csv``) measured
+    against the domain's reference front as it is now, when the run was measured against
+    another one (its ``reference_key`` differs, or it has none): the algorithm's output does not
+    depend on the reference, so a more precise reference (e.g. the SDP front evaluated with more
+    episodes, docs/sdp.md) needs no new run. ``rescored_from`` then records the run's key.
+    Otherwise ``summary`` itself is returned."""
+    domain = build_domain(summary["config"]) if domain is None else domain
+    ref = domain.reference_front()
+    key = reference_key(ref)
+    if key is None or summary.get("reference_key") == key:
+        return summary
+    measured = evaluate_front(domain, np.asarray(J, dtype=float))
+    out = dict(summary)
+    out.update({k: measured[k] for k in FRONT_METRICS if k in measured})
+    out["rescored_from"] = summary.get("reference_key")
+    return out
 
 
 def reevaluate_run(

@@ -16,6 +16,7 @@ their driver; Ctrl-C stops them and raises :class:`RunsInterrupted`.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import json
 import logging
@@ -238,7 +239,9 @@ def read_entry(
 
     ``(summary, None)`` when its manifest checks (every file with its size and SHA-256), its
     ``result.json`` is a summary and its configuration hashes to ``key``; ``(None, None)`` when
-    there is no entry; ``(None, why)`` when the entry is incomplete, corrupt or foreign.
+    there is no entry; ``(None, why)`` when the entry is incomplete, corrupt or foreign. A run
+    measured against an earlier reference front is measured again against the current one
+    (:func:`_rescored`), or is stale if its algorithm used the reference itself.
     """
     d = Path(run_dir)
     if not (d.exists() or d.is_symlink()):
@@ -256,7 +259,40 @@ def read_entry(
         return None, "its result.json is not a run summary"
     if not isinstance(summary["config"], dict) or config_key(summary["config"]) != key:
         return None, "it holds the run of another configuration"
-    return summary, None
+    current = _rescored(summary, d)
+    if current is None:
+        return None, "its algorithm used an earlier reference front"
+    return current, None
+
+
+def _rescored(summary: dict[str, Any], run_dir: Path) -> dict[str, Any] | None:
+    """A cached run's summary measured against the current reference front
+    (:func:`mopg.experiments.runner.rescore`; in memory, the entry is left as it was written),
+    or ``None`` when the run is stale: its algorithm used an earlier reference itself
+    (:data:`REFERENCE_ALGORITHMS`). One domain per configuration, so each reference is loaded
+    once per reproduction."""
+    from mopg.experiments.runner import reference_key, rescore
+    from mopg.plotting import load_run
+
+    domain = _reference_domain(json.dumps(summary["config"]["domain"], sort_keys=True))
+    ref = domain.reference_front()
+    if ref is None or summary.get("reference_key") == reference_key(ref):
+        return summary
+    if summary.get("algorithm") in REFERENCE_ALGORITHMS:
+        return None
+    return rescore(summary, load_run(run_dir).J, domain)
+
+
+#: algorithms whose output depends on the reference front (the policy-class limit optimises
+#: each SDP weight on the reference's objective ranges): rerun, not rescored, when it changes
+REFERENCE_ALGORITHMS = frozenset({"limit"})
+
+
+@functools.lru_cache(maxsize=64)
+def _reference_domain(domain_config: str) -> Any:
+    from mopg.experiments.configs import build_domain
+
+    return build_domain({"domain": json.loads(domain_config)})
 
 
 class _EntryLock:

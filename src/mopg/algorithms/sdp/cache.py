@@ -66,7 +66,7 @@ _COMMON_DEFAULTS: dict[str, Any] = {
     "tie_break": 1e-3,
     "tolerance": 1e-9,
     "max_iterations": 20000,
-    "eval_episodes": 10000,
+    "eval_episodes": 200_000,
     "eval_horizon": 100,
     "seed": 0,
 }

@@ -43,7 +43,7 @@ def sdp_front(
     tie_break: float | None = None,
     tolerance: float | None = None,
     max_iterations: int | None = None,
-    eval_episodes: int = 10000,
+    eval_episodes: int = 200_000,
     eval_horizon: int = 100,
     seed: int = 0,
     cache: bool = True,
