@@ -365,8 +365,13 @@ def reproduce_figures(table: str = "figures", **options: Any) -> str:
     names = list(dict.fromkeys(n for f in figs for n in _RUNS_OF[f]))
     cache = Path(out_dir) / "cache"
     joins = {} if address is None else {"address": address}  # an existing Ray cluster
-    run_many([configs[n] for n in names], cache_dir=cache, **run_options, **joins)
-    runs = {n: load_run(cache / config_key(configs[n])) for n in names}
+    summaries = run_many([configs[n] for n in names], cache_dir=cache, **run_options, **joins)
+    # the summaries run_many returns are measured against the current reference front (a cached
+    # run measured against an earlier one is measured again); the saved fronts are the runs'
+    runs = {
+        n: dataclasses.replace(load_run(cache / config_key(configs[n])), summary=summary)
+        for n, summary in zip(names, summaries, strict=True)
+    }
     lines = []
     for f in figs:
         if f.startswith("fig6"):
