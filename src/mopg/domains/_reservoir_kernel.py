@@ -55,6 +55,16 @@ def step_kernel(
     printed, hinge, pens = penalty == PRINTED, penalty == HINGE, penalty != NONE
     k2, k3 = min(2, q - 1), q - 1
 
+    @njit(nogil=True, error_model="numpy", inline="always")
+    def add(Rk, n, y, pen, sk, omega):
+        """``Rk[n] += ω · (min(y, 0) + penalty) / scale``: one reward into its sum."""
+        v = y if not y > 0.0 else 0.0
+        if pens:
+            v = v + pen
+        if normalise:
+            v = v / sk
+        Rk[n] = Rk[n] + v * omega
+
     @njit(nogil=True, error_model="numpy")
     def step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale):
         s_min_rel, S, h_flo, w_irr, c_pow = consts[0], consts[1], consts[2], consts[3], consts[4]
@@ -85,20 +95,8 @@ def step_kernel(
                     pen = -(u if not u < w else w)
                 elif hinge:
                     pen = -abs(rel - a)
-                v = h_flo - h
-                v = v if not v > 0.0 else 0.0
-                if pens:
-                    v = v + pen
-                if normalise:
-                    v = v / s0
-                R0[n] = R0[n] + v * omega
-                v = rel - w_irr
-                v = v if not v > 0.0 else 0.0
-                if pens:
-                    v = v + pen
-                if normalise:
-                    v = v / s1
-                R1[n] = R1[n] + v * omega
+                add(R0, n, h_flo - h, pen, s0, omega)
+                add(R1, n, rel - w_irr, pen, s1, omega)
                 if q >= 3:
                     power = c_pow * h
                     if mef:
@@ -107,21 +105,9 @@ def step_kernel(
                     else:
                         power = power * rel
                     power = power / 3.6e6
-                    v = power - w_hyd
-                    v = v if not v > 0.0 else 0.0
-                    if pens:
-                        v = v + pen
-                    if normalise:
-                        v = v / s2
-                    R2[n] = R2[n] + v * omega
+                    add(R2, n, power - w_hyd, pen, s2, omega)
                 if q >= 4:
-                    v = q_flo_d - rel
-                    v = v if not v > 0.0 else 0.0
-                    if pens:
-                        v = v + pen
-                    if normalise:
-                        v = v / s3
-                    R3[n] = R3[n] + v * omega
+                    add(R3, n, q_flo_d - rel, pen, s3, omega)
                 xr[n] = s_next
         if own_phi:
             exponents(x, centres, neg_widths, D)
