@@ -259,7 +259,12 @@ def read_entry(
         return None, "its result.json is not a run summary"
     if not isinstance(summary["config"], dict) or config_key(summary["config"]) != key:
         return None, "it holds the run of another configuration"
-    current = _rescored(summary, d)
+    if summary.get("loss") is None:  # measured against no reference (e.g. a gym domain)
+        return summary, None
+    try:
+        current = _rescored(summary, d)
+    except (ValueError, OSError, ImportError) as exc:
+        return None, f"it cannot be measured against the current reference ({exc})"
     if current is None:
         return None, "its algorithm used an earlier reference front"
     return current, None
