@@ -5,7 +5,10 @@ episode-major copies, an ``einsum``, a ``sum``, the baseline's safe ratio and, f
 per-episode terms of the statistical stopping rule, ``q`` passes over a ``[P, d, N]`` temporary.
 The sums over the episodes are accumulated in episode order, one product at a time and without
 fused multiply-adds, as ``einsum`` and ``sum`` accumulate along an outer axis, so every number
-is the same bit for bit (``tests/test_estimators.py``).
+is the same bit for bit (``tests/test_estimators.py``). That holds where numpy's ``einsum``
+does not fuse its multiply-adds either, as on x86-64 builds; on aarch64 its inner loops use
+fused multiply-adds, so there the two would differ in the last bits (and the bit-for-bit test
+against the generic loop, which uses ``einsum``, would fail).
 """
 
 from __future__ import annotations
