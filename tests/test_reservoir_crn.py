@@ -29,13 +29,14 @@ THETA = np.array(
 
 
 class Stepped:
-    """The domain without its fast path (``simulate_returns``): rollout steps it itself."""
+    """The domain without its fast paths (``simulate_returns``, ``simulate_with_scores``):
+    rollout steps it itself."""
 
     def __init__(self, domain):
         self._domain = domain
 
     def __getattr__(self, name):
-        if name == "simulate_returns" or name.startswith("__"):
+        if name in ("simulate_returns", "simulate_with_scores") or name.startswith("__"):
             raise AttributeError(name)
         return getattr(self._domain, name)
 
@@ -214,3 +215,39 @@ def test_the_compiled_step_divides_by_zero_as_numpy_does():
         ref = rollout(Stepped(dom), pol, THETA[:2], rng=np.random.default_rng(6), **kw).returns
     assert not np.isfinite(fast).all()
     np.testing.assert_array_equal(fast, ref)
+
+
+@pytest.mark.parametrize("q", [2, 3, 4])
+def test_rollout_with_scores_hands_off_to_the_compiled_loop_bit_for_bit(q):
+    """rollout(..., scores=True) (what eNAC and REINFORCE need) uses
+    Reservoir.simulate_with_scores: the stepped loop's returns, trajectory scores and generator
+    state, for fixed and learned variances, the learning twins' penalties and scaling, several
+    policies, and a policy on other features (which the loop steps itself)."""
+    dom = Reservoir(q)
+    fixed = dom.policy(sigma=0.5)
+    logistic = dom.policy(variance="logistic", tau=50.0)
+    th_log = np.column_stack([THETA, [1.0, -1.0, 0.0, 2.0]])
+    cases = [
+        (dom, fixed, THETA, 100),
+        (dom.learning(horizon=10), logistic, th_log, 10),
+        (dom.learning(penalty="hinge", normalise=True, horizon=10), logistic, th_log, 7),
+        (dom.learning(penalty="printed", horizon=13), fixed, THETA[:1], 13),
+        (Reservoir(q, S=2.0, q_mef=3.0), logistic, th_log[:2], 9),
+        (Reservoir(q, features="alt"), fixed, THETA, 6),  # paper features on the alt domain
+    ]
+    for d, pol, th, H in cases:
+        for kw in ({}, {"contributions": True}):
+            g1, g2 = np.random.default_rng(9), np.random.default_rng(9)
+            fast = rollout(d, pol, th, episodes=57, horizon=H, rng=g1, **kw)
+            ref = rollout(Stepped(d), pol, th, episodes=57, horizon=H, rng=g2, **kw)
+            assert fast.returns.tobytes() == ref.returns.tobytes()
+            assert fast.score_sum.shape == ref.score_sum.shape
+            assert fast.score_sum.tobytes() == ref.score_sum.tobytes()
+            assert g1.random() == g2.random()  # the same number of draws
+    assert dom.simulate_with_scores(_Other(fixed), THETA[:1], episodes=5, horizon=5, rng=g1) is None
+    assert (
+        Reservoir(q, features="alt").simulate_with_scores(
+            fixed, THETA[:1], episodes=5, horizon=5, rng=g1
+        )
+        is None
+    )

@@ -89,7 +89,8 @@ def rollout(
     With ``scores=False`` (and no ``per_step``, ``hessian`` or ``gpomdp``) a domain may take
     over: ``domain.simulate_returns(policy, theta, episodes=N, horizon=H, rng=rng)`` returns
     ``R[P, N, q]``, which must be the numbers of this loop bit for bit (the same draws from
-    ``rng`` in the same order), or ``None`` to let the loop run.
+    ``rng`` in the same order), or ``None`` to let the loop run; with scores (and none of the
+    three) likewise ``domain.simulate_with_scores(...)`` returns ``(R, G[P, N, d])``.
     """
     theta = policy.check_theta(theta)
     P, N, H = theta.shape[0], int(episodes), int(horizon)
@@ -114,6 +115,12 @@ def rollout(
         R = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng)
         if R is not None:
             return Batch(returns=R, score_sum=np.zeros((P, N, policy.d)))
+    if scores and not (per_step or hessian or gpomdp):
+        # a domain's own simulation of the returns and scores (Reservoir.simulate_with_scores)
+        fast = getattr(domain, "simulate_with_scores", None)
+        out = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng)
+        if out is not None:
+            return Batch(returns=out[0], score_sum=out[1])
     omega = step_weights(domain, H)
     if scores and not (per_step or hessian) and _transposable(domain, policy):
         return _rollout_transposed(

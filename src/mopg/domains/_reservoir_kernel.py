@@ -20,6 +20,8 @@ from numba import njit
 
 #: penalty codes of :func:`step_kernel`
 NONE, PRINTED, HINGE = 0, 1, 2
+#: score codes of :func:`step_kernel`: none, the mean weights' only, and the variance's too
+NO_SCORES, MEAN_SCORES, ALL_SCORES = 0, 1, 2
 
 
 @njit(nogil=True, error_model="numpy")
@@ -35,20 +37,27 @@ def exponents(x: np.ndarray, centres: np.ndarray, neg_widths: np.ndarray, D: np.
 
 @functools.cache
 def step_kernel(
-    q: int, penalty: int, normalise: bool, divide_S: bool, mef: bool
+    q: int, penalty: int, normalise: bool, divide_S: bool, mef: bool, scores: int = NO_SCORES
 ) -> Callable[..., None]:
     """The compiled step for one configuration of the domain: the flags are constants of the
     compiled code, so its loop has no branches on them and vectorises (a division by a neutral
-    ``S = 1`` or scale costs as much as the rest of the step). Cached on disk per configuration.
+    ``S = 1`` or scale costs as much as the rest of the step). Compiled once per process and
+    configuration (numba's on-disk cache is not used: its index is written without a lock, so
+    concurrent processes could attach one configuration's code to another's key).
 
-    ``step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale)`` advances
-    every episode ``(p, n)`` in place. ``mu[p, n]``: the release mean at the storages
+    ``step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale, feat, G, v,
+    dv)`` advances every episode ``(p, n)`` in place. ``mu[p, n]``: the release mean at the storages
     ``x[p, n]``; ``z[p, n]``: standard normal policy noise, scaled by ``sd[p]``; ``eps``:
     standard normal draws of the inflows, ``[p, n]`` or ``[0, n]`` shared by the policies
     (``mean + std·ε``, as ``rng.normal`` computes it). ``R[k, p, n] += r_k · ω``; ``x`` becomes
     the next storages and, with ``own_phi``, ``D`` their features' exponents
     (:func:`exponents`). ``consts`` = ``(s_min_rel, S, h_flo, w_irr, η g γ, q_mef, w_hyd,
-    q_flo_d, ω, std, mean)``. Each ``max``/``min`` is numpy's for finite operands and for a
+    q_flo_d, ω, std, mean)``. With ``scores`` (:data:`MEAN_SCORES`, or :data:`ALL_SCORES` for a
+    policy with a variance parameter) the trajectory score of the linear-Gaussian policy on the
+    radial features ``feat[j, p, n]`` (``feat[0] = 1``) is added to ``G[j, p, n]`` as
+    ``LinearGaussianPolicy.score_and_hessian`` computes it: ``φ_j (e / v)`` for the mean
+    weights and ``(0.5 e e / (v v) − 0.5 / v) v'`` for the variance parameter, ``e = sd z``,
+    ``v, v'`` = ``v[p], dv[p]``. Each ``max``/``min`` is numpy's for finite operands and for a
     NaN first operand, so a NaN release mean gives NaN returns (numpy's also propagate a NaN
     second operand, which only NaN physics constants could make).
     """
@@ -66,7 +75,7 @@ def step_kernel(
         Rk[n] = Rk[n] + v * omega
 
     @njit(nogil=True, error_model="numpy")
-    def step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale):
+    def step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale, feat, G, v, dv):
         s_min_rel, S, h_flo, w_irr, c_pow = consts[0], consts[1], consts[2], consts[3], consts[4]
         q_mef, w_hyd, q_flo_d, omega = consts[5], consts[6], consts[7], consts[8]
         std, mean = consts[9], consts[10]
@@ -76,9 +85,25 @@ def step_kernel(
         for p in range(P):  # one contiguous row at a time, so that the loop over n vectorises
             xr, mur, zr, er, sdp = x[p], mu[p], z[p], eps[0 if shared else p], sd[p]
             R0, R1, R2, R3 = R[0, p], R[1, p], R[k2, p], R[k3, p]
+            if scores:
+                f1, f2, f3, f4 = feat[1, p], feat[2, p], feat[3, p], feat[4, p]
+                G0, G1, G2, G3, G4 = G[0, p], G[1, p], G[2, p], G[3, p], G[4, p]
+                G5 = G[5, p] if scores == ALL_SCORES else G[4, p]
+                vp, dvp = v[p], dv[p]
             for n in range(N):
                 s = xr[n]
-                a = mur[n] + sdp * zr[n]
+                e = sdp * zr[n]
+                a = mur[n] + e
+                if scores:
+                    ev = e / vp
+                    G0[n] = G0[n] + ev  # the constant feature: 1 · (e / v) is e / v
+                    G1[n] = G1[n] + f1[n] * ev
+                    G2[n] = G2[n] + f2[n] * ev
+                    G3[n] = G3[n] + f3[n] * ev
+                    G4[n] = G4[n] + f4[n] * ev
+                    if scores == ALL_SCORES:
+                        u = ((0.5 * e) * e) / (vp * vp) - 0.5 / vp
+                        G5[n] = G5[n] + u * dvp
                 inflow = er[n] * std
                 inflow = inflow + mean
                 # numpy's maximum(u, w) is u unless u < w, its minimum(u, w) u unless u > w

@@ -523,6 +523,34 @@ class Reservoir(DomainBase):
         dom = self if int(horizon) == self.horizon else replace(self, horizon=int(horizon))
         return dom._simulate(policy, theta, int(episodes), rng, None)
 
+    def simulate_with_scores(
+        self,
+        policy: Any,
+        theta: np.ndarray,
+        *,
+        episodes: int,
+        horizon: int,
+        rng: np.random.Generator,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The fast path of :func:`mopg.estimators.rollout` with scores (no ``per_step``,
+        ``hessian`` or ``gpomdp``): the returns ``R[P, N, q]`` and trajectory scores
+        ``G[P, N, d]`` of ``rollout(self, policy, theta, ...)`` bit for bit, or ``None`` unless
+        ``policy`` is a one-action :class:`LinearGaussianPolicy` on this domain's own features
+        (then rollout steps itself)."""
+        if type(self) is not Reservoir or type(policy) is not LinearGaussianPolicy:
+            return None
+        if policy.n_actions != 1 or not self._own_features(policy):
+            return None
+        dom = self if int(horizon) == self.horizon else replace(self, horizon=int(horizon))
+        return dom._simulate(policy, theta, int(episodes), rng, None, scores=True)
+
+    def _own_features(self, policy: LinearGaussianPolicy) -> bool:
+        """Whether ``policy`` acts on this domain's radial features (:meth:`phi`)."""
+        return (
+            getattr(policy.features, "__func__", None) is Reservoir.phi
+            and getattr(policy.features.__self__, "features", None) == self.features
+        )
+
     def _simulate(
         self,
         policy: LinearGaussianPolicy,
@@ -530,8 +558,11 @@ class Reservoir(DomainBase):
         episodes: int,
         rng: np.random.Generator,
         noise: list[np.random.Generator] | None,
-    ) -> np.ndarray:
-        """Returns ``R[P, N, q]`` (``Σ_t r_t / H``) of ``N = episodes`` episodes per policy.
+        scores: bool = False,
+    ) -> Any:
+        """Returns ``R[P, N, q]`` (``Σ_t r_t / H``) of ``N = episodes`` episodes per policy, and
+        with ``scores`` (the policy on this domain's features, ``noise=None``) also the
+        trajectory scores ``G[P, N, d]`` of :func:`mopg.estimators.rollout`.
 
         ``noise=None``: the draws of :func:`mopg.estimators.rollout` from ``rng`` (``s0[P·N]``,
         then per step the policy noise ``[P, N]`` and the inflows ``[P·N]``), and the same
@@ -553,10 +584,9 @@ class Reservoir(DomainBase):
         P, N, H, q = theta.shape[0], int(episodes), self.horizon, self.q
         shared = noise is not None
         s0 = self.reset(N if shared else P * N, rng)[:, 0]
-        own_phi = (
-            getattr(policy.features, "__func__", None) is Reservoir.phi
-            and getattr(policy.features.__self__, "features", None) == self.features
-        )
+        own_phi = self._own_features(policy)
+        if scores and (shared or not own_phi):
+            raise ValueError("scores need the policy on the domain's features and no CRN")
         c, neg_w = _RBF[self.features]
         x = np.empty((P, N))
         x[...] = s0.reshape(1 if shared else P, N)
@@ -587,9 +617,18 @@ class Reservoir(DomainBase):
         )  # fmt: skip
         scale = np.ascontiguousarray(self.scale, dtype=float)
         penalty = {"none": kernel.NONE, "printed": kernel.PRINTED, "hinge": kernel.HINGE}
+        code = kernel.NO_SCORES
+        if scores:
+            code = kernel.ALL_SCORES if policy.d_var else kernel.MEAN_SCORES
         step = kernel.step_kernel(
-            q, penalty[self.penalty], bool(self.normalise), self.S != 1.0, bool(self.q_mef)
+            q, penalty[self.penalty], bool(self.normalise), self.S != 1.0, bool(self.q_mef), code
         )
+        vt = policy.variance_terms(theta)
+        v = np.ascontiguousarray(vt[0][:, 0], dtype=float)
+        dv = np.ascontiguousarray(vt[1][:, 0], dtype=float)
+        G = np.zeros((policy.d, P, N)) if scores else np.empty((0, 1, 1))
+        if not own_phi:
+            feat = np.empty((0, 1, 1))
         for t in range(H):
             j = t % K
             if j == 0:  # draw the normals of the next n steps
@@ -607,8 +646,9 @@ class Reservoir(DomainBase):
                 np.matmul(phi, Mm, out=mu3)
             else:
                 mu3[...] = policy.action_mean(theta, policy.phi(x[..., None]))
-            step(mu, own_phi, x, z, sd, eps, R, D, c, neg_w, consts, scale)
-        return np.ascontiguousarray(R.transpose(1, 2, 0))
+            step(mu, own_phi, x, z, sd, eps, R, D, c, neg_w, consts, scale, feat, G, v, dv)
+        R = np.ascontiguousarray(R.transpose(1, 2, 0))
+        return (R, np.ascontiguousarray(G.transpose(1, 2, 0))) if scores else R
 
     def _rewards_into(
         self, h: np.ndarray, rel: np.ndarray, r: list[np.ndarray], tmp: np.ndarray
