@@ -516,12 +516,7 @@ class Reservoir(DomainBase):
         ``R[P, N, q]`` of ``rollout(self, policy, theta, ...)`` bit for bit (the same draws from
         ``rng``, :meth:`_simulate`), or ``None`` when ``policy`` is not a one-action
         :class:`LinearGaussianPolicy` (or the domain a subclass): then rollout steps itself."""
-        if type(self) is not Reservoir or type(policy) is not LinearGaussianPolicy:
-            return None
-        if policy.n_actions != 1:
-            return None
-        dom = self if int(horizon) == self.horizon else replace(self, horizon=int(horizon))
-        return dom._simulate(policy, theta, int(episodes), rng, None)
+        return self._fast_path(policy, theta, int(episodes), int(horizon), rng, scores=False)
 
     def simulate_with_scores(
         self,
@@ -537,12 +532,19 @@ class Reservoir(DomainBase):
         ``G[P, N, d]`` of ``rollout(self, policy, theta, ...)`` bit for bit, or ``None`` unless
         ``policy`` is a one-action :class:`LinearGaussianPolicy` on this domain's own features
         (then rollout steps itself)."""
+        return self._fast_path(policy, theta, int(episodes), int(horizon), rng, scores=True)
+
+    def _fast_path(
+        self, policy: Any, theta: np.ndarray, episodes: int, horizon: int,
+        rng: np.random.Generator, *, scores: bool,
+    ) -> Any:  # fmt: skip
+        """:meth:`_simulate` for rollout's fast paths, or ``None`` where they do not apply."""
         if type(self) is not Reservoir or type(policy) is not LinearGaussianPolicy:
             return None
-        if policy.n_actions != 1 or not self._own_features(policy):
+        if policy.n_actions != 1 or (scores and not self._own_features(policy)):
             return None
-        dom = self if int(horizon) == self.horizon else replace(self, horizon=int(horizon))
-        return dom._simulate(policy, theta, int(episodes), rng, None, scores=True)
+        dom = self if horizon == self.horizon else replace(self, horizon=horizon)
+        return dom._simulate(policy, theta, episodes, rng, None, scores=scores)
 
     def _own_features(self, policy: LinearGaussianPolicy) -> bool:
         """Whether ``policy`` acts on this domain's radial features (:meth:`phi`)."""
