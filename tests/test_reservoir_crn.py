@@ -219,9 +219,9 @@ def test_the_compiled_step_divides_by_zero_as_numpy_does():
 
 @pytest.mark.parametrize("q", [2, 3, 4])
 def test_rollout_with_scores_hands_off_to_the_compiled_loop_bit_for_bit(q):
-    """rollout(..., scores=True) (what eNAC and REINFORCE need) uses
-    Reservoir.simulate_with_scores: the stepped loop's returns, trajectory scores and generator
-    state, for fixed and learned variances, the learning twins' penalties and scaling, several
+    """rollout(..., scores=True) (what eNAC, REINFORCE and G(PO)MDP need) uses
+    Reservoir.simulate_with_scores: the stepped loop's returns, trajectory scores, online
+    G(PO)MDP estimate and per-episode terms, and generator state, for fixed and learned variances, the learning twins' penalties and scaling, several
     policies, and a policy on other features (which the loop steps itself)."""
     dom = Reservoir(q)
     fixed = dom.policy(sigma=0.5)
@@ -236,13 +236,16 @@ def test_rollout_with_scores_hands_off_to_the_compiled_loop_bit_for_bit(q):
         (Reservoir(q, features="alt"), fixed, THETA, 6),  # paper features on the alt domain
     ]
     for d, pol, th, H in cases:
-        for kw in ({}, {"contributions": True}):
+        for kw in ({}, {"contributions": True}, {"gpomdp": True},
+                   {"gpomdp": True, "contributions": True}):  # fmt: skip
             g1, g2 = np.random.default_rng(9), np.random.default_rng(9)
             fast = rollout(d, pol, th, episodes=57, horizon=H, rng=g1, **kw)
             ref = rollout(Stepped(d), pol, th, episodes=57, horizon=H, rng=g2, **kw)
-            assert fast.returns.tobytes() == ref.returns.tobytes()
-            assert fast.score_sum.shape == ref.score_sum.shape
-            assert fast.score_sum.tobytes() == ref.score_sum.tobytes()
+            for name in ("returns", "score_sum", "gpomdp_grad", "gpomdp_episodes"):
+                a, b = getattr(fast, name), getattr(ref, name)
+                assert (a is None) == (b is None), name
+                if a is not None:
+                    assert a.shape == b.shape and a.tobytes() == b.tobytes(), (name, kw)
             assert g1.random() == g2.random()  # the same number of draws
     assert dom.simulate_with_scores(_Other(fixed), THETA[:1], episodes=5, horizon=5, rng=g1) is None
     assert (

@@ -89,8 +89,10 @@ def rollout(
     With ``scores=False`` (and no ``per_step``, ``hessian`` or ``gpomdp``) a domain may take
     over: ``domain.simulate_returns(policy, theta, episodes=N, horizon=H, rng=rng)`` returns
     ``R[P, N, q]``, which must be the numbers of this loop bit for bit (the same draws from
-    ``rng`` in the same order), or ``None`` to let the loop run; with scores (and none of the
-    three) likewise ``domain.simulate_with_scores(...)`` returns ``(R, G[P, N, d])``.
+    ``rng`` in the same order), or ``None`` to let the loop run; with scores (and no
+    ``per_step`` or ``hessian``) likewise ``domain.simulate_with_scores(...)`` returns
+    ``(R, G[P, N, d])``, and with ``gpomdp=True`` (passed only then, with ``contributions``)
+    also the online G(PO)MDP sum (undivided) and the per-episode terms.
     """
     theta = policy.check_theta(theta)
     P, N, H = theta.shape[0], int(episodes), int(horizon)
@@ -115,12 +117,18 @@ def rollout(
         R = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng)
         if R is not None:
             return Batch(returns=R, score_sum=np.zeros((P, N, policy.d)))
-    if scores and not (per_step or hessian or gpomdp):
+    if scores and not (per_step or hessian):
         # a domain's own simulation of the returns and scores (Reservoir.simulate_with_scores)
         fast = getattr(domain, "simulate_with_scores", None)
-        out = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng)
+        out = None
+        if fast is not None:
+            kw = {"gpomdp": True, "contributions": contributions} if gpomdp else {}
+            out = fast(policy, theta, episodes=N, horizon=H, rng=rng, **kw)
         if out is not None:
-            return Batch(returns=out[0], score_sum=out[1])
+            if not gpomdp:
+                return Batch(returns=out[0], score_sum=out[1])
+            return Batch(returns=out[0], score_sum=out[1], gpomdp_grad=out[2] / N,
+                         gpomdp_episodes=out[3])  # fmt: skip
     omega = step_weights(domain, H)
     if scores and not (per_step or hessian) and _transposable(domain, policy):
         return _rollout_transposed(

@@ -37,7 +37,13 @@ def exponents(x: np.ndarray, centres: np.ndarray, neg_widths: np.ndarray, D: np.
 
 @functools.cache
 def step_kernel(
-    q: int, penalty: int, normalise: bool, divide_S: bool, mef: bool, scores: int = NO_SCORES
+    q: int,
+    penalty: int,
+    normalise: bool,
+    divide_S: bool,
+    mef: bool,
+    scores: int = NO_SCORES,
+    per_step: bool = False,
 ) -> Callable[..., None]:
     """The compiled step for one configuration of the domain: the flags are constants of the
     compiled code, so its loop has no branches on them and vectorises (a division by a neutral
@@ -46,7 +52,7 @@ def step_kernel(
     concurrent processes could attach one configuration's code to another's key).
 
     ``step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale, feat, G, v,
-    dv)`` advances every episode ``(p, n)`` in place. ``mu[p, n]``: the release mean at the storages
+    dv, rt)`` advances every episode ``(p, n)`` in place. ``mu[p, n]``: the release mean at the storages
     ``x[p, n]``; ``z[p, n]``: standard normal policy noise, scaled by ``sd[p]``; ``eps``:
     standard normal draws of the inflows, ``[p, n]`` or ``[0, n]`` shared by the policies
     (``mean + std·ε``, as ``rng.normal`` computes it). ``R[k, p, n] += r_k · ω``; ``x`` becomes
@@ -54,10 +60,11 @@ def step_kernel(
     (:func:`exponents`). ``consts`` = ``(s_min_rel, S, h_flo, w_irr, η g γ, q_mef, w_hyd,
     q_flo_d, ω, std, mean)``. With ``scores`` (:data:`MEAN_SCORES`, or :data:`ALL_SCORES` for a
     policy with a variance parameter) the trajectory score of the linear-Gaussian policy on the
-    radial features ``feat[j, p, n]`` (``feat[0] = 1``) is added to ``G[j, p, n]`` as
+    radial features ``feat[j, p, n]`` (``feat[0] = 1``) is added to ``G[p, j, n]`` as
     ``LinearGaussianPolicy.score_and_hessian`` computes it: ``φ_j (e / v)`` for the mean
     weights and ``(0.5 e e / (v v) − 0.5 / v) v'`` for the variance parameter, ``e = sd z``,
-    ``v, v'`` = ``v[p], dv[p]``. Each ``max``/``min`` is numpy's for finite operands and for a
+    ``v, v'`` = ``v[p], dv[p]``. With ``per_step`` each weighted reward ``ω r_k`` of the step
+    is also written to ``rt[p, k, n]`` (what G(PO)MDP needs). Each ``max``/``min`` is numpy's for finite operands and for a
     NaN first operand, so a NaN release mean gives NaN returns (numpy's also propagate a NaN
     second operand, which only NaN physics constants could make).
     """
@@ -65,17 +72,23 @@ def step_kernel(
     k2, k3 = min(2, q - 1), q - 1
 
     @njit(nogil=True, error_model="numpy", inline="always")
-    def add(Rk, n, y, pen, sk, omega):
-        """``Rk[n] += ω · (min(y, 0) + penalty) / scale``: one reward into its sum."""
+    def add(Rk, rk, n, y, pen, sk, omega):
+        """``Rk[n] += ω · (min(y, 0) + penalty) / scale``: one reward into its sum (and, for
+        G(PO)MDP, the weighted reward itself into ``rk[n]``)."""
         v = y if not y > 0.0 else 0.0
         if pens:
             v = v + pen
         if normalise:
             v = v / sk
-        Rk[n] = Rk[n] + v * omega
+        v = v * omega
+        if per_step:
+            rk[n] = v
+        Rk[n] = Rk[n] + v
 
     @njit(nogil=True, error_model="numpy")
-    def step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale, feat, G, v, dv):
+    def step(
+        mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale, feat, G, v, dv, rt
+    ):
         s_min_rel, S, h_flo, w_irr, c_pow = consts[0], consts[1], consts[2], consts[3], consts[4]
         q_mef, w_hyd, q_flo_d, omega = consts[5], consts[6], consts[7], consts[8]
         std, mean = consts[9], consts[10]
@@ -85,10 +98,13 @@ def step_kernel(
         for p in range(P):  # one contiguous row at a time, so that the loop over n vectorises
             xr, mur, zr, er, sdp = x[p], mu[p], z[p], eps[0 if shared else p], sd[p]
             R0, R1, R2, R3 = R[0, p], R[1, p], R[k2, p], R[k3, p]
+            r0, r1, r2, r3 = (
+                (rt[p, 0], rt[p, 1], rt[p, k2], rt[p, k3]) if per_step else (R0, R1, R2, R3)
+            )
             if scores:
                 f1, f2, f3, f4 = feat[1, p], feat[2, p], feat[3, p], feat[4, p]
-                G0, G1, G2, G3, G4 = G[0, p], G[1, p], G[2, p], G[3, p], G[4, p]
-                G5 = G[5, p] if scores == ALL_SCORES else G[4, p]
+                G0, G1, G2, G3, G4 = G[p, 0], G[p, 1], G[p, 2], G[p, 3], G[p, 4]
+                G5 = G[p, 5] if scores == ALL_SCORES else G[p, 4]
                 vp, dvp = v[p], dv[p]
             for n in range(N):
                 s = xr[n]
@@ -120,8 +136,8 @@ def step_kernel(
                     pen = -(u if not u < w else w)
                 elif hinge:
                     pen = -abs(rel - a)
-                add(R0, n, h_flo - h, pen, s0, omega)
-                add(R1, n, rel - w_irr, pen, s1, omega)
+                add(R0, r0, n, h_flo - h, pen, s0, omega)
+                add(R1, r1, n, rel - w_irr, pen, s1, omega)
                 if q >= 3:
                     power = c_pow * h
                     if mef:
@@ -130,9 +146,9 @@ def step_kernel(
                     else:
                         power = power * rel
                     power = power / 3.6e6
-                    add(R2, n, power - w_hyd, pen, s2, omega)
+                    add(R2, r2, n, power - w_hyd, pen, s2, omega)
                 if q >= 4:
-                    add(R3, n, q_flo_d - rel, pen, s3, omega)
+                    add(R3, r3, n, q_flo_d - rel, pen, s3, omega)
                 xr[n] = s_next
         if own_phi:
             exponents(x, centres, neg_widths, D)

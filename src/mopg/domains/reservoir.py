@@ -526,17 +526,24 @@ class Reservoir(DomainBase):
         episodes: int,
         horizon: int,
         rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The fast path of :func:`mopg.estimators.rollout` with scores (no ``per_step``,
-        ``hessian`` or ``gpomdp``): the returns ``R[P, N, q]`` and trajectory scores
-        ``G[P, N, d]`` of ``rollout(self, policy, theta, ...)`` bit for bit, or ``None`` unless
-        ``policy`` is a one-action :class:`LinearGaussianPolicy` on this domain's own features
-        (then rollout steps itself)."""
-        return self._fast_path(policy, theta, int(episodes), int(horizon), rng, scores=True)
+        gpomdp: bool = False,
+        contributions: bool = False,
+    ) -> tuple[np.ndarray, ...] | None:
+        """The fast path of :func:`mopg.estimators.rollout` with scores (no ``per_step`` or
+        ``hessian``): the returns ``R[P, N, q]`` and trajectory scores ``G[P, N, d]`` of
+        ``rollout(self, policy, theta, ...)`` bit for bit and, with ``gpomdp``, its online
+        G(PO)MDP sum ``[P, q, d]`` (not divided by ``N``) and per-episode terms (``None`` without
+        ``contributions``); or ``None`` unless ``policy`` is a one-action
+        :class:`LinearGaussianPolicy` on this domain's own features (then rollout steps itself)."""
+        return self._fast_path(
+            policy, theta, int(episodes), int(horizon), rng, scores=True, gpomdp=gpomdp,
+            contributions=contributions,
+        )  # fmt: skip
 
     def _fast_path(
         self, policy: Any, theta: np.ndarray, episodes: int, horizon: int,
-        rng: np.random.Generator, *, scores: bool,
+        rng: np.random.Generator, *, scores: bool, gpomdp: bool = False,
+        contributions: bool = False,
     ) -> Any:  # fmt: skip
         """:meth:`_simulate` for rollout's fast paths, or ``None`` where they do not apply."""
         if type(self) is not Reservoir or type(policy) is not LinearGaussianPolicy:
@@ -544,7 +551,8 @@ class Reservoir(DomainBase):
         if policy.n_actions != 1 or (scores and not self._own_features(policy)):
             return None
         dom = self if horizon == self.horizon else replace(self, horizon=horizon)
-        return dom._simulate(policy, theta, episodes, rng, None, scores=scores)
+        return dom._simulate(policy, theta, episodes, rng, None, scores=scores, gpomdp=gpomdp,
+                             contributions=contributions)  # fmt: skip
 
     def _own_features(self, policy: LinearGaussianPolicy) -> bool:
         """Whether ``policy`` acts on this domain's radial features (:meth:`phi`)."""
@@ -561,10 +569,14 @@ class Reservoir(DomainBase):
         rng: np.random.Generator,
         noise: list[np.random.Generator] | None,
         scores: bool = False,
+        gpomdp: bool = False,
+        contributions: bool = False,
     ) -> Any:
         """Returns ``R[P, N, q]`` (``Σ_t r_t / H``) of ``N = episodes`` episodes per policy, and
         with ``scores`` (the policy on this domain's features, ``noise=None``) also the
-        trajectory scores ``G[P, N, d]`` of :func:`mopg.estimators.rollout`.
+        trajectory scores ``G[P, N, d]`` of :func:`mopg.estimators.rollout`; with ``gpomdp``
+        also its online G(PO)MDP sum ``[P, q, d]`` (not yet divided by ``N``) and, with
+        ``contributions``, the per-episode terms ``[P, N, q, d]`` (else ``None``).
 
         ``noise=None``: the draws of :func:`mopg.estimators.rollout` from ``rng`` (``s0[P·N]``,
         then per step the policy noise ``[P, N]`` and the inflows ``[P·N]``), and the same
@@ -581,6 +593,7 @@ class Reservoir(DomainBase):
         (the noise and inflow scaling, the physics, the rewards, their sums, the next features'
         exponents) with the same operations in the same order.
         """
+        from mopg._gpomdp_kernel import gpomdp_step
         from mopg.domains import _reservoir_kernel as kernel
 
         P, N, H, q = theta.shape[0], int(episodes), self.horizon, self.q
@@ -622,13 +635,16 @@ class Reservoir(DomainBase):
         code = kernel.NO_SCORES
         if scores:
             code = kernel.ALL_SCORES if policy.d_var else kernel.MEAN_SCORES
-        step = kernel.step_kernel(
-            q, penalty[self.penalty], bool(self.normalise), self.S != 1.0, bool(self.q_mef), code
-        )
+        gpomdp = gpomdp and scores
+        flags = (penalty[self.penalty], bool(self.normalise), self.S != 1.0, bool(self.q_mef))
+        step = kernel.step_kernel(q, *flags, code, gpomdp)
         vt = policy.variance_terms(theta)
         v = np.ascontiguousarray(vt[0][:, 0], dtype=float)
         dv = np.ascontiguousarray(vt[1][:, 0], dtype=float)
-        G = np.zeros((policy.d, P, N)) if scores else np.empty((0, 1, 1))
+        G = np.zeros((P, policy.d, N)) if scores else np.empty((0, 1, 1))
+        rt = np.empty((P, q, N) if gpomdp else (P, q, 1))  # the step's weighted rewards
+        g_online = np.zeros((P, q, policy.d))
+        g_episodes = np.zeros((P, N, q, policy.d) if gpomdp and contributions else (0, 0, 0, 0))
         if not own_phi:
             feat = np.empty((0, 1, 1))
         for t in range(H):
@@ -648,9 +664,16 @@ class Reservoir(DomainBase):
                 np.matmul(phi, Mm, out=mu3)
             else:
                 mu3[...] = policy.action_mean(theta, policy.phi(x[..., None]))
-            step(mu, own_phi, x, z, sd, eps, R, D, c, neg_w, consts, scale, feat, G, v, dv)
+            step(mu, own_phi, x, z, sd, eps, R, D, c, neg_w, consts, scale, feat, G, v, dv, rt)
+            if gpomdp:  # the loop's G(PO)MDP sums, the same numbers (mopg._gpomdp_kernel)
+                gpomdp_step(G, rt, g_online, g_episodes, contributions)
         R = np.ascontiguousarray(R.transpose(1, 2, 0))
-        return (R, np.ascontiguousarray(G.transpose(1, 2, 0))) if scores else R
+        if not scores:
+            return R
+        G = np.ascontiguousarray(G.transpose(0, 2, 1))
+        if not gpomdp:
+            return R, G
+        return R, G, g_online, g_episodes if contributions else None
 
     def _rewards_into(
         self, h: np.ndarray, rel: np.ndarray, r: list[np.ndarray], tmp: np.ndarray
