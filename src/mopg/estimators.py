@@ -90,9 +90,8 @@ def rollout(
     over: ``domain.simulate_returns(policy, theta, episodes=N, horizon=H, rng=rng)`` returns
     ``R[P, N, q]``, which must be the numbers of this loop bit for bit (the same draws from
     ``rng`` in the same order), or ``None`` to let the loop run; with scores (and no
-    ``per_step`` or ``hessian``) likewise ``domain.simulate_with_scores(...)`` returns
-    ``(R, G[P, N, d])``, and with ``gpomdp=True`` (passed only then, with ``contributions``)
-    also the online G(PO)MDP sum (undivided) and the per-episode terms.
+    ``per_step`` or ``hessian``) likewise ``domain.simulate_with_scores(...)`` returns this
+    loop's :class:`Batch` (``gpomdp=True`` and ``contributions`` are passed only with G(PO)MDP).
     """
     theta = policy.check_theta(theta)
     P, N, H = theta.shape[0], int(episodes), int(horizon)
@@ -120,15 +119,10 @@ def rollout(
     if scores and not (per_step or hessian):
         # a domain's own simulation of the returns and scores (Reservoir.simulate_with_scores)
         fast = getattr(domain, "simulate_with_scores", None)
-        out = None
-        if fast is not None:
-            kw = {"gpomdp": True, "contributions": contributions} if gpomdp else {}
-            out = fast(policy, theta, episodes=N, horizon=H, rng=rng, **kw)
-        if out is not None:
-            if not gpomdp:
-                return Batch(returns=out[0], score_sum=out[1])
-            return Batch(returns=out[0], score_sum=out[1], gpomdp_grad=out[2] / N,
-                         gpomdp_episodes=out[3])  # fmt: skip
+        kw = {"gpomdp": True, "contributions": contributions} if gpomdp else {}
+        batch = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng, **kw)
+        if batch is not None:
+            return batch
     omega = step_weights(domain, H)
     if scores and not (per_step or hessian) and _transposable(domain, policy):
         return _rollout_transposed(

@@ -528,13 +528,13 @@ class Reservoir(DomainBase):
         rng: np.random.Generator,
         gpomdp: bool = False,
         contributions: bool = False,
-    ) -> tuple[np.ndarray, ...] | None:
+    ) -> Any:
         """The fast path of :func:`mopg.estimators.rollout` with scores (no ``per_step`` or
-        ``hessian``): the returns ``R[P, N, q]`` and trajectory scores ``G[P, N, d]`` of
-        ``rollout(self, policy, theta, ...)`` bit for bit and, with ``gpomdp``, its online
-        G(PO)MDP sum ``[P, q, d]`` (not divided by ``N``) and per-episode terms (``None`` without
-        ``contributions``); or ``None`` unless ``policy`` is a one-action
-        :class:`LinearGaussianPolicy` on this domain's own features (then rollout steps itself)."""
+        ``hessian``): the :class:`~mopg.estimators.Batch` of ``rollout(self, policy, theta,
+        ...)`` bit for bit (returns, trajectory scores and, with ``gpomdp``, the online G(PO)MDP
+        estimate and, with ``contributions``, its per-episode terms); or ``None`` unless
+        ``policy`` is a one-action :class:`LinearGaussianPolicy` on this domain's own features
+        (then rollout steps itself)."""
         return self._fast_path(
             policy, theta, int(episodes), int(horizon), rng, scores=True, gpomdp=gpomdp,
             contributions=contributions,
@@ -572,11 +572,11 @@ class Reservoir(DomainBase):
         gpomdp: bool = False,
         contributions: bool = False,
     ) -> Any:
-        """Returns ``R[P, N, q]`` (``Σ_t r_t / H``) of ``N = episodes`` episodes per policy, and
-        with ``scores`` (the policy on this domain's features, ``noise=None``) also the
-        trajectory scores ``G[P, N, d]`` of :func:`mopg.estimators.rollout`; with ``gpomdp``
-        also its online G(PO)MDP sum ``[P, q, d]`` (not yet divided by ``N``) and, with
-        ``contributions``, the per-episode terms ``[P, N, q, d]`` (else ``None``).
+        """Returns ``R[P, N, q]`` (``Σ_t r_t / H``) of ``N = episodes`` episodes per policy, or
+        with ``scores`` (the policy on this domain's features, ``noise=None``) the
+        :class:`~mopg.estimators.Batch` of :func:`mopg.estimators.rollout`: the returns, the
+        trajectory scores and, with ``gpomdp``, the online G(PO)MDP estimate (with
+        ``contributions`` also its per-episode terms).
 
         ``noise=None``: the draws of :func:`mopg.estimators.rollout` from ``rng`` (``s0[P·N]``,
         then per step the policy noise ``[P, N]`` and the inflows ``[P·N]``), and the same
@@ -595,6 +595,7 @@ class Reservoir(DomainBase):
         """
         from mopg._gpomdp_kernel import gpomdp_step
         from mopg.domains import _reservoir_kernel as kernel
+        from mopg.estimators import Batch
 
         P, N, H, q = theta.shape[0], int(episodes), self.horizon, self.q
         shared = noise is not None
@@ -643,7 +644,7 @@ class Reservoir(DomainBase):
         dv = np.ascontiguousarray(vt[1][:, 0], dtype=float)
         G = np.zeros((P, policy.d, N)) if scores else np.empty((0, 1, 1))
         rt = np.empty((P, q, N) if gpomdp else (P, q, 1))  # the step's weighted rewards
-        g_online = np.zeros((P, q, policy.d))
+        g_online = np.zeros((P, q, policy.d)) if gpomdp else None
         g_episodes = np.zeros((P, N, q, policy.d) if gpomdp and contributions else (0, 0, 0, 0))
         if not own_phi:
             feat = np.empty((0, 1, 1))
@@ -670,10 +671,12 @@ class Reservoir(DomainBase):
         R = np.ascontiguousarray(R.transpose(1, 2, 0))
         if not scores:
             return R
-        G = np.ascontiguousarray(G.transpose(0, 2, 1))
-        if not gpomdp:
-            return R, G
-        return R, G, g_online, g_episodes if contributions else None
+        if g_online is not None:
+            g_online /= N  # as rollout divides its online sum
+        return Batch(
+            returns=R, score_sum=np.ascontiguousarray(G.transpose(0, 2, 1)),
+            gpomdp_grad=g_online, gpomdp_episodes=g_episodes if gpomdp and contributions else None,
+        )  # fmt: skip
 
     def _rewards_into(
         self, h: np.ndarray, rel: np.ndarray, r: list[np.ndarray], tmp: np.ndarray
