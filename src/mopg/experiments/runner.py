@@ -361,6 +361,13 @@ FRONT_METRICS = ("solutions", "loss", "igd", "reference_points", "reference_key"
                  "hypervolume_ref", "ref_point", "sparsity", "expected_utility")  # fmt: skip
 
 
+def reference_changed(summary: dict[str, Any], domain: Any) -> bool:
+    """Whether the run ``summary`` was measured against another reference front than
+    ``domain``'s current one (or recorded none, while the domain has one)."""
+    key = reference_key(domain.reference_front())
+    return key is not None and summary.get("reference_key") != key
+
+
 def rescore(summary: dict[str, Any], J: np.ndarray, domain: Any | None = None) -> dict[str, Any]:
     """``summary`` (a run's ``result.json``) with its front ``J`` (its ``front.csv``) measured
     against the domain's reference front as it is now, when the run was measured against
@@ -369,9 +376,7 @@ def rescore(summary: dict[str, Any], J: np.ndarray, domain: Any | None = None) -
     episodes, docs/sdp.md) needs no new run. ``rescored_from`` then records the run's key.
     Otherwise ``summary`` itself is returned."""
     domain = build_domain(summary["config"]) if domain is None else domain
-    ref = domain.reference_front()
-    key = reference_key(ref)
-    if key is None or summary.get("reference_key") == key:
+    if not reference_changed(summary, domain):
         return summary
     measured = evaluate_front(domain, np.asarray(J, dtype=float))
     out = dict(summary)

@@ -276,12 +276,11 @@ def _rescored(summary: dict[str, Any], run_dir: Path) -> dict[str, Any] | None:
     or ``None`` when the run is stale: its algorithm used an earlier reference itself
     (:data:`REFERENCE_ALGORITHMS`). One domain per configuration, so each reference is loaded
     once per reproduction."""
-    from mopg.experiments.runner import reference_key, rescore
+    from mopg.experiments.runner import reference_changed, rescore
     from mopg.plotting import load_run
 
     domain = _reference_domain(json.dumps(summary["config"]["domain"], sort_keys=True))
-    ref = domain.reference_front()
-    if ref is None or summary.get("reference_key") == reference_key(ref):
+    if not reference_changed(summary, domain):
         return summary
     if summary.get("algorithm") in REFERENCE_ALGORITHMS:
         return None
