@@ -3,11 +3,13 @@
 One call per simulated step does, element by element, what the numpy loop did in about twenty
 array operations: the transition and the raw rewards of docs/methods.md §2 (with the learning
 protocol's penalties and scaling), their accumulation into the per-step-average returns, and the
-exponents of the next step's radial features. Three things stay in numpy: the normal draws, the
+exponents of the next step's radial features; when asked, also the policy's trajectory score and
+each step's weighted rewards (for G(PO)MDP). Three things stay in numpy: the normal draws, the
 exponential (``np.exp`` is vectorised; a scalar ``exp`` per element costs more than the whole
-kernel) and the release mean (``np.matmul``, whose summation order a loop would not reproduce). Every operation is the numpy loop's,
-on the same operands and in the same order, with no fused multiply-add (numba does not contract
-without ``fastmath``), so the returns are the same bit for bit (``tests/test_reservoir_crn.py``).
+kernel) and the release mean (``np.matmul``, whose summation order a loop would not reproduce).
+Every operation is the numpy loop's, on the same operands and in the same order, with no fused
+multiply-add (numba does not contract without ``fastmath``), so the numbers are the same bit for
+bit (``tests/test_reservoir_crn.py``).
 """
 
 from __future__ import annotations
@@ -52,8 +54,8 @@ def step_kernel(
     concurrent processes could attach one configuration's code to another's key).
 
     ``step(mu, own_phi, x, z, sd, eps, R, D, centres, neg_widths, consts, scale, feat, G, v,
-    dv, rt)`` advances every episode ``(p, n)`` in place. ``mu[p, n]``: the release mean at the storages
-    ``x[p, n]``; ``z[p, n]``: standard normal policy noise, scaled by ``sd[p]``; ``eps``:
+    dv, rt)`` advances every episode ``(p, n)`` in place. ``mu[p, n]``: the release mean at the
+    storages ``x[p, n]``; ``z[p, n]``: standard normal policy noise, scaled by ``sd[p]``; ``eps``:
     standard normal draws of the inflows, ``[p, n]`` or ``[0, n]`` shared by the policies
     (``mean + std·ε``, as ``rng.normal`` computes it). ``R[k, p, n] += r_k · ω``; ``x`` becomes
     the next storages and, with ``own_phi``, ``D`` their features' exponents
@@ -64,9 +66,9 @@ def step_kernel(
     ``LinearGaussianPolicy.score_and_hessian`` computes it: ``φ_j (e / v)`` for the mean
     weights and ``(0.5 e e / (v v) − 0.5 / v) v'`` for the variance parameter, ``e = sd z``,
     ``v, v'`` = ``v[p], dv[p]``. With ``per_step`` each weighted reward ``ω r_k`` of the step
-    is also written to ``rt[p, k, n]`` (what G(PO)MDP needs). Each ``max``/``min`` is numpy's for finite operands and for a
-    NaN first operand, so a NaN release mean gives NaN returns (numpy's also propagate a NaN
-    second operand, which only NaN physics constants could make).
+    is also written to ``rt[p, k, n]`` (what G(PO)MDP needs). Each ``max``/``min`` is numpy's
+    for finite operands and for a NaN first operand, so a NaN release mean gives NaN returns
+    (numpy's also propagate a NaN second operand, which only NaN physics constants could make).
     """
     printed, hinge, pens = penalty == PRINTED, penalty == HINGE, penalty != NONE
     k2, k3 = min(2, q - 1), q - 1
