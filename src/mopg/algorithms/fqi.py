@@ -87,6 +87,7 @@ from typing import TYPE_CHECKING, Any, Literal, TypedDict
 
 import numpy as np
 
+from mopg.algorithms import _extra_trees as _et
 from mopg.algorithms.sdp import (
     WEIGHT_DIVISIONS,
     Normalisation,
@@ -120,6 +121,7 @@ __all__ = [
 ]
 
 TupleWeights = Literal["random", "grid"]
+Regressor = Literal["sklearn", "compiled"]
 
 #: Rows per block when a forest predicts (bounds the scratch memory to a few tens of MB).
 _PREDICT_CHUNK = 1 << 19
@@ -272,6 +274,8 @@ class _TreeOptions:
     min_samples_leaf: int
     max_features: float
     n_jobs: int
+    regressor: Regressor = "sklearn"
+    regrow_period: int = 1
 
 
 @dataclass
@@ -486,6 +490,98 @@ class _CandidateRows:
         return Q[i, k], self.values[i, k]
 
 
+@dataclass(frozen=True)
+class _Groups:
+    """The candidate releases ``A(s)`` of storages ``s[m]`` for the compiled trees, built once.
+
+    Row ``i`` (kernel order) has the inputs ``base[i]`` (storage, then the extra inputs, e.g.
+    MOFQI's weights) and the ``n[i]`` increasing candidates ``values[i, :n[i]]``; the release is
+    input 1 of the regressor. ``order`` (with ``sort``) groups similar rows (coarse cells of the
+    extra inputs, then storage) so that consecutive descents share their paths; results are
+    returned in the caller's order.
+    """
+
+    base: np.ndarray
+    values: np.ndarray
+    n: np.ndarray
+    order: np.ndarray | None
+
+    @classmethod
+    def build(
+        cls,
+        domain: Reservoir,
+        s: np.ndarray,
+        release_grid: np.ndarray,
+        extra: np.ndarray | None = None,
+        *,
+        sort: bool = False,
+    ) -> _Groups:
+        values, n = _candidates(domain, s, release_grid)
+        values = values[:, : int(n.max())]
+        base = s[:, None] if extra is None else np.column_stack([s, extra])
+        order = None
+        if sort and extra is not None:
+            keys = [s] + [np.floor(extra[:, j] * 20.0) for j in range(extra.shape[1] - 1, -1, -1)]
+            order = np.lexsort(keys)
+            base, values, n = base[order], values[order], n[order]
+        return cls(
+            np.ascontiguousarray(base, dtype=np.float32), np.ascontiguousarray(values),
+            np.ascontiguousarray(n, dtype=np.int64), order,
+        )  # fmt: skip
+
+    def _unsort(self, x: np.ndarray) -> np.ndarray:
+        if self.order is None:
+            return x
+        out = np.empty_like(x)
+        out[self.order] = x
+        return out
+
+    def leaves(
+        self, forest: _et.Forest, *, trees: list[int] | None = None, out: np.ndarray | None = None,
+        n_jobs: int = 1,
+    ) -> np.ndarray:  # fmt: skip
+        """The candidates' leaves in ``forest`` (:func:`mopg.algorithms._extra_trees.candidate_leaves`)."""
+        return _et.candidate_leaves(
+            forest, self.base, 1, self.values, self.n, trees=trees, out=out, n_jobs=n_jobs
+        )
+
+    def best(
+        self, forest: _et.Forest, leaves: np.ndarray, n_jobs: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(max, argmax release)`` of the forest's ``Q`` over each row's candidates."""
+        q, k = _et.best_candidates(forest, leaves, self.n, n_jobs=n_jobs)
+        return self._unsort(q), self._unsort(self.values[np.arange(k.size), k])
+
+
+def _q_iteration_compiled(
+    batch: _Batch, X: np.ndarray, r_w: np.ndarray, groups: _Groups, seeds: list[int], *,
+    threads: int,
+) -> _et.Forest:  # fmt: skip
+    """The Q-iteration of :func:`_q_iteration` with the compiled Extra-Trees (docs/fqi.md).
+
+    Fit ``k`` grows anew the trees ``j`` with ``j ≡ k (mod regrow_period)`` (every tree at the
+    first fit; every tree at every fit when ``regrow_period = 1``, plain Extra-Trees) on the
+    targets ``r_w + γ max_a' Q_{k−1}(s', a')`` and sets the leaves of *every* tree to the means
+    of those targets. A kept tree's structure is at most ``regrow_period − 1`` fits old, and its
+    candidates' leaves (the expensive part of a prediction) are reused.
+    """
+    o = batch.trees
+    T = o.n_estimators
+    forest = _et.Forest.empty(X, T, min_leaf=o.min_samples_leaf, max_features=o.max_features)
+    leaves = np.zeros((T, *groups.values.shape), dtype=forest.leaf_dtype)
+    for k, seed in enumerate(seeds):
+        y = r_w.copy()
+        if k:
+            q_next, _ = groups.best(forest, leaves, threads)
+            y += batch.gamma * q_next
+        grow = [j for j in range(T) if k == 0 or j % o.regrow_period == k % o.regrow_period]
+        forest.grow(y, grow, _tree_seeds(seed, len(grow)), n_jobs=threads)
+        forest.refit(y, n_jobs=threads)
+        if k + 1 < len(seeds):
+            groups.leaves(forest, trees=grow, out=leaves, n_jobs=threads)
+    return forest
+
+
 def greedy(
     domain: Reservoir,
     q_fn: Callable[[np.ndarray], np.ndarray],
@@ -558,6 +654,8 @@ class FittedQOptions(TypedDict, total=False):
     storage_grid: np.ndarray | None
     eval_episodes: int
     n_jobs: int
+    regressor: Regressor
+    regrow_period: int
 
 
 #: Defaults of the :class:`FittedQOptions` of :func:`fqi` and :func:`mofqi`.
@@ -571,6 +669,8 @@ OPTION_DEFAULTS: FittedQOptions = {
     "storage_grid": None,
     "eval_episodes": 10_000,
     "n_jobs": 2,
+    "regressor": "sklearn",
+    "regrow_period": 1,
 }
 
 
@@ -617,13 +717,24 @@ def _prepare(
     if not getattr(domain, "settings", lambda _: ())("fqi"):
         raise ValueError(f"FQI/MOFQI run on the reservoir (damQ) only, got {type(domain).__name__}")
     checked = {"n_samples": n_samples, **sizes}
-    for k in ("horizon", "n_estimators", "min_samples_leaf", "eval_episodes", "n_jobs"):
+    for k in (
+        "horizon",
+        "n_estimators",
+        "min_samples_leaf",
+        "eval_episodes",
+        "n_jobs",
+        "regrow_period",
+    ):
         checked[k] = o[k]
     for k, v in checked.items():
         if int(v) < 1:
             raise ValueError(f"{k} must be >= 1, got {v}")
     if not 0.0 < float(o["max_features"]) <= 1.0:
         raise ValueError(f"max_features must be in (0, 1], got {o['max_features']}")
+    if o["regressor"] not in ("sklearn", "compiled"):
+        raise ValueError(f"unknown regressor {o['regressor']!r}; expected 'sklearn' or 'compiled'")
+    if int(o["regrow_period"]) > 1 and o["regressor"] != "compiled":
+        raise ValueError("regrow_period > 1 needs regressor='compiled' (it keeps tree structures)")
     W = check_weights(weights, domain.q)
     grid = _check_release_grid(release_grid)
     scale = objective_scale(domain, o["normalisation"])
@@ -638,6 +749,8 @@ def _prepare(
         int(o["min_samples_leaf"]),
         float(o["max_features"]),
         int(o["n_jobs"]),
+        o["regressor"],
+        int(o["regrow_period"]),
     )
     return _Batch(
         W, grid, sgrid, scale, data, trees, o["gamma"], int(o["eval_episodes"]), fit_rng, eval_rng
@@ -742,9 +855,19 @@ def fqi(
     workers = max(1, min(b.trees.n_jobs, P))
     threads = max(1, b.trees.n_jobs // workers)
 
+    compiled = b.trees.regressor == "compiled"
+    if compiled:
+        next_groups = _Groups.build(domain, b.data.s_next, b.release_grid)
+        grid_groups = _Groups.build(domain, b.storage_grid, b.release_grid)
+
     def table(p: int) -> np.ndarray:
         """Weight ``p``'s Q-iteration (its own, independent fits) and greedy release table."""
         its = seeds[p * int(n_iterations) : (p + 1) * int(n_iterations)]
+        if compiled:
+            f = _q_iteration_compiled(
+                b, X, r_norm @ b.weights[p], next_groups, its, threads=threads
+            )
+            return grid_groups.best(f, grid_groups.leaves(f, n_jobs=threads), threads)[1]
         forest = _q_iteration(
             domain, b, X, r_norm @ b.weights[p], next_rows, its, threads=threads, dedupe=True
         )
@@ -791,15 +914,23 @@ def mofqi(
     X = np.column_stack([b.data.s[i], b.data.a[i], Wt]).astype(np.float32)
     r_w = np.einsum("nq,nq->n", b.data.r[i] / b.scale, Wt)
     seeds = _draw_seeds(b.fit_rng, int(n_iterations))
-    next_rows = _CandidateRows.build(domain, b.data.s_next[i], b.release_grid, Wt, sort=True)
     threads = b.trees.n_jobs
-    forest = _q_iteration(domain, b, X, r_w, next_rows, seeds, threads=threads, dedupe=False)
-    del next_rows
     S = np.tile(sgrid, W.shape[0])
     Wrep = np.repeat(W, sgrid.size, axis=0)
-    grid_rows = _CandidateRows.build(domain, S, b.release_grid, Wrep)
-    q = _predict(forest, grid_rows.X, b.trees.n_jobs, threads=threads)
-    tables = grid_rows.best(q)[1].reshape(W.shape[0], sgrid.size)
+    if b.trees.regressor == "compiled":
+        groups = _Groups.build(domain, b.data.s_next[i], b.release_grid, Wt, sort=True)
+        cforest = _q_iteration_compiled(b, X, r_w, groups, seeds, threads=threads)
+        del groups
+        grid_groups = _Groups.build(domain, S, b.release_grid, Wrep)
+        leaves = grid_groups.leaves(cforest, n_jobs=threads)
+        tables = grid_groups.best(cforest, leaves, threads)[1].reshape(W.shape[0], sgrid.size)
+    else:
+        next_rows = _CandidateRows.build(domain, b.data.s_next[i], b.release_grid, Wt, sort=True)
+        forest = _q_iteration(domain, b, X, r_w, next_rows, seeds, threads=threads, dedupe=False)
+        del next_rows
+        grid_rows = _CandidateRows.build(domain, S, b.release_grid, Wrep)
+        q = _predict(forest, grid_rows.X, b.trees.n_jobs, threads=threads)
+        tables = grid_rows.best(q)[1].reshape(W.shape[0], sgrid.size)
     return _result(
         domain, "mofqi", b, tables, iterations=n_iterations, n_samples=n_samples, t0=t0,
         n_tuples=int(n_tuples),
@@ -829,6 +960,8 @@ def defaults(q: int, algorithm: str = "fqi") -> dict[str, Any]:
         "storage_max": 200.0,
         "eval_episodes": 10_000,
         "n_jobs": 2,
+        "regressor": "sklearn",
+        "regrow_period": 1,
     }
     if algorithm == "fqi" and q >= 3:
         # 10 iterations of 30 trees instead of 20 of 50: 3.3 times less work, the same loss within
@@ -863,6 +996,8 @@ def run(domain: Reservoir, cfg: Mapping[str, Any], *, algorithm: str, seed: int)
         storage_grid=make_storage_grid(float(c["storage_step"]), float(c["storage_max"])),
         eval_episodes=int(c["eval_episodes"]),
         n_jobs=int(c["n_jobs"]),
+        regressor=c["regressor"],
+        regrow_period=int(c["regrow_period"]),
         rng=np.random.default_rng(int(seed)),
     )
     if algorithm == "fqi":

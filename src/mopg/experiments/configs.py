@@ -91,6 +91,14 @@ class FQIConfig(Config):
     storage_max: float = param(200.0, "upper end of the greedy-policy storage grid", gt=0)
     eval_episodes: int = param(10_000, "evaluation episodes per policy", ge=1)
     n_jobs: int = param(2, "parallel jobs of the regressor", ge=1)
+    regressor: Literal["sklearn", "compiled"] = param(
+        "sklearn", "Extra-Trees implementation: scikit-learn's, or mopg's compiled one"
+    )
+    regrow_period: int = param(
+        1,
+        "compiled: each tree is grown anew every this many fits, its leaves refitted between",
+        ge=1,
+    )
 
 
 @dataclass(frozen=True)
