@@ -35,9 +35,13 @@ def test_leaves_hold_min_leaf_rows_and_predict_their_mean():
         np.testing.assert_allclose(forest.value[j][used], sums[used] / counts[used], rtol=1e-12)
 
 
-def test_fully_grown_tree_interpolates_distinct_rows():
-    X, y, _ = _data(800, seed=1)
+@pytest.mark.parametrize("n", [800, 70_000])
+def test_fully_grown_tree_interpolates_distinct_rows(n):
+    # 70,000 rows with min_leaf 1 need 32-bit leaf indices (more than 65,535 nodes)
+    X, y, _ = _data(n, seed=1)
     forest = ET.Forest.empty(X, 1, min_leaf=1).fit(y, [3])
+    assert forest.leaf_dtype is (np.uint16 if n < 2**15 else np.uint32)
+    np.testing.assert_array_equal(forest.leaf_of, forest.leaves(X))
     np.testing.assert_array_equal(forest.predict(X), y)
 
 
@@ -92,10 +96,14 @@ def test_one_descent_of_the_candidates_equals_row_by_row_prediction(seed, K, min
     rng = np.random.default_rng(seed)
     X, y, _ = _data(1500, seed=seed % 1000)
     forest = ET.Forest.empty(X, 3, min_leaf=min_leaf).fit(y, list(rng.integers(0, 2**40, 3)))
+    # thresholds that are float32 numbers, some of them candidates too: the boundary case
+    # candidate == threshold (it goes left) is then exercised, as is a row's equal candidates
+    forest.threshold[:] = forest.threshold.astype(np.float32)
+    on_release = forest.threshold[forest.link[:, :, 0] == 1]
     m = 200
     base = rng.random((m, 2)).astype(np.float32)
-    # candidates on a coarse grid, so that ties (equal values in a row) and thresholds occur
-    cand = np.sort(rng.integers(0, 8, (m, K)) / 8.0, axis=1).astype(np.float32)
+    pool = np.concatenate([np.arange(8) / 8.0, on_release[:20]])
+    cand = np.sort(rng.choice(pool, (m, K)), axis=1).astype(np.float32)
     n = rng.integers(1, K + 1, m)
     leaves = ET.candidate_leaves(forest, base, 1, cand, n, n_jobs=2)
     q, k = ET.best_candidates(forest, leaves, n, n_jobs=2)
@@ -111,6 +119,21 @@ def test_candidate_input_errors():
     X, y, _ = _data(500)
     forest = ET.Forest.empty(X, 1, min_leaf=5).fit(y, [0])
     base = np.zeros((2, 2), np.float32)
+    with pytest.raises(ValueError, match="column must be in"):
+        ET.candidate_leaves(forest, base, 3, np.zeros((2, 2)), np.array([2, 2]))
+    with pytest.raises(ValueError, match="take 3 inputs, got rows of 4"):
+        ET.candidate_leaves(forest, np.zeros((2, 3)), 1, np.zeros((2, 2)), np.array([2, 2]))
+    with pytest.raises(ValueError, match="take 3 inputs"):
+        forest.predict(np.zeros((4, 2)))
+    leaves = ET.candidate_leaves(forest, base, 1, np.zeros((2, 2)), np.array([2, 2]))
+    with pytest.raises(ValueError, match="n_candidates must hold 2 counts in"):
+        ET.best_candidates(forest, leaves, np.array([2, 3]))
+    with pytest.raises(ValueError, match="one target per training row"):
+        forest.refit(y[:-1])
+    with pytest.raises(ValueError, match="distinct indices"):
+        forest.grow(y, [0, 0], [1, 2])
+    with pytest.raises(ValueError, match="one seed per grown tree"):
+        forest.grow(y, [0], [1, 2])
     with pytest.raises(ValueError, match="increasing"):
         ET.candidate_leaves(forest, base, 1, np.array([[0.5, 0.2], [0.1, 0.2]]), np.array([2, 2]))
     with pytest.raises(ValueError, match="between 1 and 2"):
@@ -169,6 +192,35 @@ def test_compiled_fqi_trades_flooding_for_irrigation():
                                                   "n_estimators": 10, "eval_episodes": 300})  # fmt: skip
     J_flood, J_irr = res.J
     assert J_flood[0] > J_irr[0] + 0.5 and J_irr[1] > J_flood[1] + 0.2, res.J
+
+
+def test_regrow_schedule_and_reused_leaves(monkeypatch):
+    # fit k grows the trees j = k (mod p) (all at the first fit) and refits every leaf; reusing
+    # the kept trees' candidate leaves gives, bit for bit, the run that recomputes them all
+    dom = Reservoir(q=3)
+    kw = dict(TINY, n_tuples=1500, regrow_period=3, n_iterations=5)
+
+    def run():
+        return F.mofqi(dom, weights=F.weight_grid(3, 2), release_grid=F.make_release_grid(),
+                       rng=np.random.default_rng(3), **kw)  # fmt: skip
+
+    grown, refits = [], []
+    grow, refit, leaves = ET.Forest.grow, ET.Forest.refit, F._Groups.leaves
+    monkeypatch.setattr(ET.Forest, "grow", lambda f, y, t, *a, **k: (grown.append(list(t)),
+                                                                      grow(f, y, t, *a, **k))[1])  # fmt: skip
+    monkeypatch.setattr(
+        ET.Forest, "refit", lambda f, *a, **k: (refits.append(1), refit(f, *a, **k))[1]
+    )
+    ref = run()
+    assert grown == [list(range(6)), [1, 4], [2, 5], [0, 3], [1, 4]] and len(refits) == 5
+    monkeypatch.setattr(F._Groups, "leaves",
+                        lambda g, f, trees=None, out=None, n_jobs=1: leaves(g, f, out=out, n_jobs=n_jobs))  # fmt: skip
+    again = run()
+    np.testing.assert_array_equal(ref.theta, again.theta)
+    np.testing.assert_array_equal(ref.J, again.J)
+    other = F.mofqi(dom, weights=F.weight_grid(3, 2), release_grid=F.make_release_grid(),
+                    rng=np.random.default_rng(3), **{**kw, "regrow_period": 1})  # fmt: skip
+    assert not np.array_equal(ref.theta, other.theta)
 
 
 def test_regrow_period_needs_the_compiled_regressor():

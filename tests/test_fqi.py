@@ -296,6 +296,15 @@ def test_dam3_fqi_defaults_are_the_faster_ones():
         assert (cfg["n_iterations"], cfg["n_estimators"], cfg["min_samples_leaf"]) == (20, 50, 50)
 
 
+def test_dam3_mofqi_defaults_use_the_compiled_trees():
+    # docs/fqi.md "Compiled trees for dam3 MOFQI": every other default keeps scikit-learn's trees
+    m3 = F.defaults(3, "mofqi")
+    assert (m3["regressor"], m3["regrow_period"]) == ("compiled", 4)
+    for q, algo in ((2, "fqi"), (3, "fqi"), (2, "mofqi")):
+        cfg = F.defaults(q, algo)
+        assert (cfg["regressor"], cfg["regrow_period"]) == ("sklearn", 1)
+
+
 def test_run_rejects_unknown_keys_and_bad_input():
     dom = Reservoir(q=2)
     with pytest.raises(ValueError, match="unknown fqi option"):

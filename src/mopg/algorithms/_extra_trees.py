@@ -1,4 +1,4 @@
-"""Compiled Extra-Trees regression for the fitted-Q baselines (numba; docs/fqi.md, "Compiled trees").
+"""Compiled Extra-Trees regression for the fitted-Q baselines (numba; docs/fqi.md).
 
 Extra-Trees (Geurts, Ernst & Wehenkel 2006), as scikit-learn's ``ExtraTreeRegressor`` grows
 them without bootstrap: at a node of ``n >= 2·min_leaf`` rows, ``n_try`` of the inputs that are
@@ -6,23 +6,28 @@ not constant on the node are drawn without replacement; each gets one threshold 
 between its minimum and maximum on the node; a candidate split that leaves fewer than
 ``min_leaf`` rows on a side is discarded, and of the others the one with the largest variance
 reduction (``S_L²/n_L + S_R²/n_R``, ``S`` the sums of the targets) is taken. A node without a
-valid candidate is a leaf and predicts the mean of its targets. Rows go left when
+valid candidate is a leaf and predicts the mean of its rows' targets. Rows go left when
 ``x_f <= threshold`` (the float32 input compared in float64).
 
 Why not scikit-learn: MOFQI fits 50 such trees on 500,000 rows at each of its Q-iterations and
-then predicts about 5 million candidate pairs with them. Here
+then predicts about 4 million candidate pairs with them. Here
 
-* a tree is grown depth first on its own copy of the data, column-major and physically
-  partitioned, so every pass over a node is a contiguous scan of all inputs at once (the minima
-  and maxima, then the left sums of all candidate thresholds, then the partition);
+* a tree is grown depth first on its own row-major copy of the data, physically partitioned, so
+  each pass over a node (minima and maxima, then the left sums of every drawn threshold, then
+  the partition) is one contiguous scan of all inputs; the leaf of every training row is
+  recorded (:attr:`Forest.leaf_of`), so leaf values can be refitted to new targets in one pass
+  (:meth:`Forest.refit`) without touching the structure;
 * each tree has its own generator (SplitMix64 seeded with the tree's seed), so a forest is the
   same whatever the number of threads;
-* :func:`best_candidates` takes the maximum over a state's candidate releases in one descent of
-  each tree: the candidates travel down together, sorted, and part only at splits on the
-  release, instead of one traversal per candidate.
+* :func:`candidate_leaves` finds the leaves of all of a state's candidate releases in one descent
+  of each tree: the candidates travel down together, sorted, and part only at splits on the
+  release, instead of one traversal per candidate. :func:`best_candidates` then gathers the
+  leaf values and takes the maximum.
 
-Predictions add the trees in their order, then divide by their number, in every kernel, so
-:func:`predict` and :func:`best_candidates` give the same values bit for bit.
+Every prediction adds the trees in their order and divides by their number, so
+:meth:`Forest.predict` and :func:`best_candidates` give the same values bit for bit. Indices in
+the kernels are unsigned: numba then skips the wrap-around test of negative indices, which made
+a tree traversal 2.5 times slower.
 """
 
 from __future__ import annotations
@@ -87,8 +92,6 @@ def _grow(
     tried = np.zeros(X.shape[1], dtype=np.bool_)
     order = np.empty(X.shape[1], dtype=np.uint64)
     cap = np.uint64(link.shape[0])
-    # unsigned indices throughout: numba then skips the wrap-around of negative indices, which
-    # otherwise costs as much as the scans themselves
     stack = np.empty((link.shape[0], 3), dtype=np.uint64)  # node, lo, hi
     sums = np.empty(link.shape[0])  # the sum of the targets of each node on the stack
     root = 0.0
@@ -381,8 +384,12 @@ class Forest:
         n, F = Xc.shape
         if int(min_leaf) < 1:
             raise ValueError(f"min_leaf must be >= 1, got {min_leaf}")
-        if n >= 2**32:
-            raise ValueError(f"at most 2**32 - 1 training rows, got {n}")
+        if n < 1 or F < 1:
+            raise ValueError(f"X must hold at least one row and one input, got shape {Xc.shape}")
+        if n // int(min_leaf) >= 2**30:  # node indices are int32
+            raise ValueError(
+                f"too many leaves for int32 node indices: {n} rows, min_leaf {min_leaf}"
+            )
         cap = max(1, 2 * (n // int(min_leaf)) + 1)  # a binary tree with <= n/min_leaf leaves
         return cls(
             X=Xc, min_leaf=int(min_leaf), n_try=max(1, int(max_features * F)),
@@ -396,6 +403,17 @@ class Forest:
     def n_trees(self) -> int:
         return int(self.link.shape[0])
 
+    def _targets(self, y: np.ndarray) -> np.ndarray:
+        yc = np.ascontiguousarray(y, dtype=np.float64)
+        if yc.shape != (self.X.shape[0],):
+            raise ValueError(f"y must have one target per training row, got shape {yc.shape}")
+        return yc
+
+    def check_inputs(self, width: int) -> None:
+        """Raise unless rows of ``width`` inputs are what the trees were grown on."""
+        if width != self.X.shape[1]:
+            raise ValueError(f"the trees take {self.X.shape[1]} inputs, got rows of {width}")
+
     @property
     def leaf_dtype(self) -> type:
         """The integer type of leaf indices (``uint16`` when every node index fits)."""
@@ -405,9 +423,12 @@ class Forest:
         """Grow trees ``trees[i]`` anew on the targets ``y`` with seeds ``seeds[i]`` (on
         ``n_jobs`` threads; the trees do not depend on ``n_jobs``). Their leaf values are
         left for :meth:`refit`."""
-        yc = np.ascontiguousarray(y, dtype=np.float64)
-        if yc.shape != (self.X.shape[0],):
-            raise ValueError(f"y must have one target per training row, got shape {yc.shape}")
+        yc = self._targets(y)
+        trees = [int(j) for j in trees]
+        if len(set(trees)) != len(trees) or not all(0 <= j < self.n_trees for j in trees):
+            raise ValueError(f"trees must be distinct indices in [0, {self.n_trees}), got {trees}")
+        if len(seeds) != len(trees):
+            raise ValueError(f"one seed per grown tree: {len(trees)} trees, {len(seeds)} seeds")
 
         def one(i: int) -> None:
             j = trees[i]
@@ -420,7 +441,7 @@ class Forest:
 
     def refit(self, y: np.ndarray, *, n_jobs: int = 1) -> None:
         """Every leaf's value := the mean of ``y`` over its training rows (all trees)."""
-        yc = np.ascontiguousarray(y, dtype=np.float64)
+        yc = self._targets(y)
 
         def one(j: int) -> None:
             _refit(self.leaf_of[j], yc, self.link.shape[1], self.value[j])
@@ -436,6 +457,9 @@ class Forest:
     def leaves(self, X: np.ndarray, *, n_jobs: int = 1) -> np.ndarray:
         """``[T, m]``: the leaf of each tree that each row of ``X[m, F]`` falls in."""
         Xf = np.ascontiguousarray(X, dtype=np.float32)
+        if Xf.ndim != 2:
+            raise ValueError(f"X must be 2-D, got shape {Xf.shape}")
+        self.check_inputs(Xf.shape[1])
         out = np.empty((self.n_trees, Xf.shape[0]), dtype=self.leaf_dtype)
 
         def one(j: int) -> None:
@@ -471,15 +495,22 @@ def candidate_leaves(
     C = np.ascontiguousarray(candidates, dtype=np.float32)
     N = np.ascontiguousarray(n_candidates, dtype=np.int64)
     m, K = C.shape
-    if B.shape[0] != m or N.shape != (m,):
+    if B.ndim != 2 or B.shape[0] != m or N.shape != (m,):
         raise ValueError("base, candidates and n_candidates must have one row per state")
+    forest.check_inputs(B.shape[1] + 1)
+    if not 0 <= int(column) <= B.shape[1]:
+        raise ValueError(f"column must be in [0, {B.shape[1]}], got {column}")
     if m and (N.min() < 1 or N.max() > K):
         raise ValueError(f"every row needs between 1 and {K} candidates")
     if np.any(np.diff(C, axis=1)[np.arange(K - 1)[None, :] < (N[:, None] - 1)] < 0):
         raise ValueError("the candidates of each row must be increasing")
     if out is None:
         out = np.zeros((forest.n_trees, m, K), dtype=forest.leaf_dtype)
-    todo = list(range(forest.n_trees)) if trees is None else list(trees)
+    elif out.shape != (forest.n_trees, m, K) or out.dtype != forest.leaf_dtype:
+        raise ValueError(f"out must be {forest.leaf_dtype.__name__}[{forest.n_trees}, {m}, {K}]")
+    todo = list(range(forest.n_trees)) if trees is None else [int(j) for j in trees]
+    if len(set(todo)) != len(todo) or not all(0 <= j < forest.n_trees for j in todo):
+        raise ValueError(f"trees must be distinct indices in [0, {forest.n_trees}), got {todo}")
 
     def one(j: int) -> None:
         _candidate_leaves(forest.link[j], forest.threshold[j], B, int(column), C, N, out[j])
@@ -497,7 +528,11 @@ def best_candidates(
     bit, as :meth:`Forest.predict` at the candidate inputs. Ties go to the first candidate.
     """
     N = np.ascontiguousarray(n_candidates, dtype=np.int64)
+    if leaves.ndim != 3 or leaves.shape[0] != forest.n_trees or leaves.dtype != forest.leaf_dtype:
+        raise ValueError(f"leaves must be {forest.leaf_dtype.__name__}[{forest.n_trees}, m, K]")
     m = leaves.shape[1]
+    if N.shape != (m,) or (m and (N.min() < 1 or N.max() > leaves.shape[2])):
+        raise ValueError(f"n_candidates must hold {m} counts in [1, {leaves.shape[2]}]")
     best_q = np.empty(m)
     best_k = np.empty(m, dtype=np.int64)
     parts = _chunks(m, 4 * max(1, n_jobs))

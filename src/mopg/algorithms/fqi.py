@@ -39,7 +39,8 @@ wider than the hydropower one, dominate the MOFQI regression — measured in doc
 for ``k = 1..n_iterations``, a discounted criterion with ``γ = 0.99`` by default (the evaluation
 criterion is the 100-step average, ``γ = 1``, which FQI cannot iterate to a fixed point; 0.99 has
 an effective horizon of 100 steps). ``A(s)`` is the candidate set above. The
-regressor is scikit-learn's ``ExtraTreesRegressor`` (Extra-Trees, Geurts et al. 2006) with all
+regressor is Extra-Trees (Geurts et al. 2006): scikit-learn's ``ExtraTreesRegressor`` by default,
+the compiled one of "Compiled trees" below for dam3 MOFQI, with all
 inputs tried at every split (``max_features=1.0``, Ernst's ``K`` = number of inputs), no bootstrap,
 50 trees (30 for dam3 FQI, whose default is also 10 iterations: docs/fqi.md, "Faster dam3
 FQI") and ``min_samples_leaf=50`` by default (fully grown trees fit the inflow noise; their loss
@@ -63,6 +64,12 @@ regressions uses the ``n_samples`` transitions once (the simulator budget of bot
 one as ``ExtraTreesRegressor`` would (:func:`_fit`); FQI's weights run side by side on
 ``n_jobs`` threads; the next states' candidate pairs are built once (:class:`_CandidateRows`);
 FQI predicts each cell of the forest's thresholds once (:meth:`_Forest.cell_keys`).
+
+**Compiled trees** (``regressor="compiled"``, the dam3 MOFQI default; docs/fqi.md, "Compiled
+trees for dam3 MOFQI"): the same Extra-Trees algorithm in :mod:`mopg.algorithms._extra_trees`
+(other random numbers, so other trees), with a state's candidate releases descending each tree
+together. With ``regrow_period = p`` fit ``k`` grows anew only the trees ``j ≡ k (mod p)`` and
+refits the leaves of all trees to the fit's targets (:func:`_q_iteration_compiled`).
 
 **Policies and evaluation**: the greedy release of each learned ``Q`` is tabulated on a storage
 grid ``0, Δ, …, s_max`` (``storage_step = Δ``); ``Result.theta[w]`` is that table (the
@@ -734,7 +741,10 @@ def _prepare(
     if o["regressor"] not in ("sklearn", "compiled"):
         raise ValueError(f"unknown regressor {o['regressor']!r}; expected 'sklearn' or 'compiled'")
     if int(o["regrow_period"]) > 1 and o["regressor"] != "compiled":
-        raise ValueError("regrow_period > 1 needs regressor='compiled' (it keeps tree structures)")
+        raise ValueError(
+            "regrow_period > 1 needs regressor='compiled' (it keeps tree structures); "
+            "with regressor=sklearn set regrow_period=1"
+        )
     W = check_weights(weights, domain.q)
     grid = _check_release_grid(release_grid)
     scale = objective_scale(domain, o["normalisation"])
@@ -850,15 +860,15 @@ def fqi(
     r_norm = b.data.r / b.scale
     P = b.weights.shape[0]
     seeds = _draw_seeds(b.fit_rng, P * int(n_iterations))  # weight by weight, as run in turn
-    next_rows = _CandidateRows.build(domain, b.data.s_next, b.release_grid)
-    grid_rows = _CandidateRows.build(domain, b.storage_grid, b.release_grid)
     workers = max(1, min(b.trees.n_jobs, P))
     threads = max(1, b.trees.n_jobs // workers)
-
     compiled = b.trees.regressor == "compiled"
     if compiled:
         next_groups = _Groups.build(domain, b.data.s_next, b.release_grid)
         grid_groups = _Groups.build(domain, b.storage_grid, b.release_grid)
+    else:
+        next_rows = _CandidateRows.build(domain, b.data.s_next, b.release_grid)
+        grid_rows = _CandidateRows.build(domain, b.storage_grid, b.release_grid)
 
     def table(p: int) -> np.ndarray:
         """Weight ``p``'s Q-iteration (its own, independent fits) and greedy release table."""
@@ -970,6 +980,11 @@ def defaults(q: int, algorithm: str = "fqi") -> dict[str, Any]:
     if algorithm == "mofqi":
         cfg["n_tuples"] = 50_000 if q == 2 else 500_000
         cfg["tuple_weights"] = "random"
+    if algorithm == "mofqi" and q >= 3:
+        # the compiled Extra-Trees, each tree grown anew every 4 fits and its leaves refitted
+        # in between: MOFQI's 500,000 tuples in about 55 s instead of 270 s, the loss within its
+        # noise (tuned on seeds 100-103, docs/fqi.md "Compiled trees")
+        cfg.update(regressor="compiled", regrow_period=4)
     return cfg
 
 
