@@ -77,13 +77,9 @@ def main() -> None:
 
     t_sk_fit, sk = _best(lambda: F._fit(X, y, opts, 1, a.jobs), a.repeats)
 
-    def ours_fit() -> ET.Forest:
-        f = ET.Forest.empty(X, a.trees, min_leaf=50)
-        f.grow(y, list(range(a.trees)), seeds, n_jobs=a.jobs)
-        f.refit(y, n_jobs=a.jobs)
-        return f
-
-    t_et_fit, et = _best(ours_fit, a.repeats)
+    t_et_fit, et = _best(
+        lambda: ET.Forest.empty(X, a.trees, min_leaf=50).fit(y, seeds, n_jobs=a.jobs), a.repeats
+    )
 
     def sk_max() -> np.ndarray:
         return rows.best(F._predict(sk, rows.X, a.jobs, threads=a.jobs))[0]

@@ -36,6 +36,7 @@ import itertools
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -338,13 +339,12 @@ def _gather(
             best_q[i], best_k[i] = bq, bk
 
 
-def _map(fn: Callable[[int], object], items: list[int], n_jobs: int) -> None:
+def _map(fn: Callable[[Any], Any], items: list[Any], n_jobs: int) -> list[Any]:
+    """``[fn(x) for x in items]``, on ``n_jobs`` threads when ``n_jobs > 1`` (order kept)."""
     if n_jobs <= 1 or len(items) <= 1:
-        for x in items:
-            fn(x)
-        return
+        return [fn(x) for x in items]
     with ThreadPoolExecutor(max_workers=min(n_jobs, len(items))) as pool:
-        list(pool.map(fn, items))
+        return list(pool.map(fn, items))
 
 
 def _chunks(n: int, parts: int) -> list[slice]:

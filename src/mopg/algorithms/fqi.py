@@ -88,13 +88,13 @@ import math
 import threading
 import time
 from collections.abc import Callable, Mapping
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, TypedDict
 
 import numpy as np
 
 from mopg.algorithms import _extra_trees as _et
+from mopg.algorithms._extra_trees import _map
 from mopg.algorithms.sdp import (
     WEIGHT_DIVISIONS,
     Normalisation,
@@ -349,14 +349,6 @@ def _random_state(seed: int) -> np.random.RandomState:
     return rs
 
 
-def _map(fn: Callable[[Any], Any], items: list[Any], n_jobs: int) -> list[Any]:
-    """``[fn(x) for x in items]``, on ``n_jobs`` threads when ``n_jobs > 1`` (order kept)."""
-    if n_jobs <= 1 or len(items) <= 1:
-        return [fn(x) for x in items]
-    with ThreadPoolExecutor(max_workers=min(n_jobs, len(items))) as pool:
-        return list(pool.map(fn, items))
-
-
 def _fit(X: np.ndarray, y: np.ndarray, opts: _TreeOptions, seed: int, n_jobs: int) -> _Forest:
     """The trees of ``ExtraTreesRegressor(random_state=seed, bootstrap=False, ...)`` fitted on
     ``(X, y)``, built one by one (on ``n_jobs`` threads) without the forest's per-fit overhead.
@@ -444,6 +436,15 @@ def _predict(
     return out if inverse is None else out[inverse.reshape(-1)]
 
 
+def _unsort(x: np.ndarray, order: np.ndarray | None) -> np.ndarray:
+    """``x`` given in the row order ``order`` (a permutation), back in the original order."""
+    if order is None:
+        return x
+    out = np.empty_like(x)
+    out[order] = x
+    return out
+
+
 @dataclass(frozen=True)
 class _CandidateRows:
     """The candidate pairs ``(s, a ∈ A(s))`` of storages ``s[m]`` as regressor inputs, built once.
@@ -486,10 +487,7 @@ class _CandidateRows:
 
     def best(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(max, argmax release)`` per storage from the predictions ``q`` of the rows ``X``."""
-        if self.order is not None:
-            q_rows = np.empty_like(q)
-            q_rows[self.order] = q
-            q = q_rows
+        q = _unsort(q, self.order)
         Q = np.full(self.values.shape, -np.inf)
         Q[self.mask] = q
         k = np.argmax(Q, axis=1)
@@ -536,13 +534,6 @@ class _Groups:
             np.ascontiguousarray(n, dtype=np.int64), order,
         )  # fmt: skip
 
-    def _unsort(self, x: np.ndarray) -> np.ndarray:
-        if self.order is None:
-            return x
-        out = np.empty_like(x)
-        out[self.order] = x
-        return out
-
     def leaves(
         self, forest: _et.Forest, *, trees: list[int] | None = None, out: np.ndarray | None = None,
         n_jobs: int = 1,
@@ -557,7 +548,11 @@ class _Groups:
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(max, argmax release)`` of the forest's ``Q`` over each row's candidates."""
         q, k = _et.best_candidates(forest, leaves, self.n, n_jobs=n_jobs)
-        return self._unsort(q), self._unsort(self.values[np.arange(k.size), k])
+        return _unsort(q, self.order), _unsort(self.values[np.arange(k.size), k], self.order)
+
+    def greedy(self, forest: _et.Forest, n_jobs: int) -> np.ndarray:
+        """The forest's greedy release at each row (its candidates' leaves found afresh)."""
+        return self.best(forest, self.leaves(forest, n_jobs=n_jobs), n_jobs)[1]
 
 
 def _q_iteration_compiled(
@@ -877,7 +872,7 @@ def fqi(
             f = _q_iteration_compiled(
                 b, X, r_norm @ b.weights[p], next_groups, its, threads=threads
             )
-            return grid_groups.best(f, grid_groups.leaves(f, n_jobs=threads), threads)[1]
+            return grid_groups.greedy(f, threads)
         forest = _q_iteration(
             domain, b, X, r_norm @ b.weights[p], next_rows, its, threads=threads, dedupe=True
         )
@@ -932,8 +927,7 @@ def mofqi(
         cforest = _q_iteration_compiled(b, X, r_w, groups, seeds, threads=threads)
         del groups
         grid_groups = _Groups.build(domain, S, b.release_grid, Wrep)
-        leaves = grid_groups.leaves(cforest, n_jobs=threads)
-        tables = grid_groups.best(cforest, leaves, threads)[1].reshape(W.shape[0], sgrid.size)
+        tables = grid_groups.greedy(cforest, threads).reshape(W.shape[0], sgrid.size)
     else:
         next_rows = _CandidateRows.build(domain, b.data.s_next[i], b.release_grid, Wt, sort=True)
         forest = _q_iteration(domain, b, X, r_w, next_rows, seeds, threads=threads, dedupe=False)
