@@ -40,10 +40,10 @@ import numpy as np
 
 from mopg import metrics
 from mopg.algorithms import fqi as F
-from mopg.config import parse_text
 from mopg.domains.reservoir import Reservoir
 from mopg.experiments.configs import MOFQIConfig
 from mopg.io import write_bytes_atomically
+from mopg.params import parse_text
 
 PAPER_RATIO = {2: 5, 3: 25}  # tuples per sample: 50,000 / 10,000 and 500,000 / 20,000
 SWEEP_SEED = 12345

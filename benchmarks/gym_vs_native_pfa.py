@@ -16,7 +16,9 @@ import numpy as np
 
 from mopg import metrics
 from mopg.domains.reservoir import PAPER_CENTRES, PAPER_WIDTHS
-from mopg.experiments.configs import apply_sets, default_config, typed
+from mopg.experiments import bindings
+from mopg.experiments.configs import apply_sets, default_config, from_dict
+from mopg.experiments.references import reference_front
 from mopg.experiments.runner import run_config
 
 #: native dam2 PFA keys that the gym domain takes as they are
@@ -43,15 +45,13 @@ def main(seed: int) -> None:
     gym = run_config(apply_sets(default_config("gym:water-reservoir-v0", "pfa", "sampled",
                                                seed=seed), sets))  # fmt: skip
 
-    from mopg.experiments.configs import build_domain
-
-    dom = build_domain(native_cfg)
-    _, cfg = typed(native_cfg)
-    _, structure = dom.oracle(cfg, "sampled")
-    weights, Jref = dom.reference_front()
+    run = from_dict(native_cfg)
+    dom, cfg = run.domain, run.params
+    _, structure = bindings.oracle(dom, cfg, "sampled")
+    weights, Jref = reference_front(dom)
 
     def loss(theta: np.ndarray) -> float:
-        J = np.asarray(dom.evaluate(theta, cfg, seed=seed, structure=structure))
+        J = np.asarray(bindings.evaluate(dom, theta, cfg, seed=seed, structure=structure))
         return metrics.loss(metrics.nondominated(J), Jref, weights)
 
     print(f"seed {seed}: native dam2 PFA loss {loss(native.result.theta):.4f} "

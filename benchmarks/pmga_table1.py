@@ -1,6 +1,6 @@
 """PMGA against the paper's Table I (LQG) and Table II (water reservoir), docs/methods.md §13.
 
-Runs :func:`mopg.experiments.presets.run_pmga` with the presets of
+Runs :func:`mopg.experiments.algorithms.run_pmga` with the presets of
 each domain (:func:`mopg.experiments.configs.algorithm_config`) and prints markdown tables beside the paper's values:
 
 * exact LQG 2-/3-obj (one deterministic run each): loss against the exact weighted-sum front
@@ -36,8 +36,11 @@ import numpy as np
 from mopg import metrics
 from mopg.algorithms.pmga import front_at, front_nodes
 from mopg.domains import make_domain
+from mopg.experiments import bindings
+from mopg.experiments.algorithms import run_pmga
 from mopg.experiments.configs import algorithm_config
-from mopg.experiments.presets import run_pmga
+from mopg.experiments.manifolds import manifold as pmga_manifold
+from mopg.experiments.references import reference_front
 
 #: Table I / II of the paper: (loss mean, loss std or None, iterations).
 PAPER = {
@@ -65,20 +68,20 @@ def _one(args: tuple) -> dict:
     name, setting, seed, eval_episodes, dam_front = args
     dom = make_domain(name)
     cfg = algorithm_config(dom, "pmga", setting)
-    if hasattr(cfg, "eval_episodes"):
+    if "eval_episodes" in cfg.keys():
         cfg = cfg.replace(eval_episodes=eval_episodes)
     t0 = time.perf_counter()
     res = run_pmga(dom, cfg, setting=setting, seed=seed)
     wall = time.perf_counter() - t0
     out = {"iterations": res.iterations, "samples": res.samples, "wall": wall}
     structure = res.extra["structure"]
-    W, F = dom.reference_front()
+    W, F = reference_front(dom)
     if name.startswith("lqg"):
-        J = dom.evaluate(res.theta, cfg, seed=seed, structure=structure)
+        J = bindings.evaluate(dom, res.theta, cfg, seed=seed, structure=structure)
         out["loss"] = metrics.loss(metrics.nondominated(J), F, W)
         if setting == "exact":  # loss after each update, from the ρ history
-            m, _ = dom.manifold(cfg)
-            t, oracle = front_nodes(dom.n_obj - 1), dom.oracle(cfg, "exact", structure)[0]
+            m, _ = pmga_manifold(dom, cfg)
+            t, oracle = front_nodes(dom.n_obj - 1), bindings.oracle(dom, cfg, "exact", structure)[0]
             out["loss_path"] = [
                 metrics.loss(
                     metrics.nondominated(front_at(m, np.array(h["rho"]), t, oracle)[1]), F, W
@@ -88,7 +91,7 @@ def _one(args: tuple) -> dict:
     else:
         rows = _dam_rows(dom.n_obj, dam_front)
         t1 = time.perf_counter()
-        J = dom.evaluate(res.theta[rows], cfg, seed=seed, structure=structure)
+        J = bindings.evaluate(dom, res.theta[rows], cfg, seed=seed, structure=structure)
         out["eval_wall"] = time.perf_counter() - t1
         out["loss"] = metrics.loss(metrics.nondominated(J), F, W)
         out["points"] = len(rows)

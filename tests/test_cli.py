@@ -361,10 +361,10 @@ def test_query_refuses_a_manifold_json_that_is_not_the_runs(capsys, tmp_path):
 def test_ctrl_c_prints_one_line_and_exits_130(capsys, tmp_path, monkeypatch):
     import mopg.experiments.runner as runner
 
-    def interrupted(config):
+    def interrupted(rc):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(runner, "run_config", interrupted)
+    monkeypatch.setattr(runner, "run", interrupted)
     rc, out, err = cli(capsys, "run", "lqg2", "ws", "--out", "o")
     assert rc == 130 and out == "" and err == "mopg: interrupted\n"
     assert list(tmp_path.iterdir()) == []

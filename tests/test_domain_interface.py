@@ -1,5 +1,7 @@
 """A new domain, defined only here and registered through the public interface, runs RA, PFA and
-PMGA in both settings with no change to the library (the domain interface of mopg.domains.base).
+PMGA in both settings with no change to the library: the simulator registered with
+``mopg.domains.register_domain``, its defaults with ``mopg.experiments.defaults.register_family``;
+the generic bindings of ``mopg.experiments`` give its oracles, evaluation and manifold.
 
 The domain: two objectives ``r_i = −‖a − c_i‖²`` of a one-step episode with a Gaussian action
 ``a ~ N(θ, σ² I)`` (two actions, a constant bias feature), ``c_1 = (0, 0)``, ``c_2 = (1, 1)``.
@@ -19,6 +21,7 @@ import pytest
 from mopg import metrics
 from mopg.domains import DomainBase, make_domain, register_domain, unregister_domain
 from mopg.experiments.configs import apply_sets, default_config
+from mopg.experiments.defaults import generic_defaults, register_family
 from mopg.experiments.runner import run_config
 from mopg.oracles import Estimate
 from mopg.policies import LinearGaussianPolicy
@@ -71,35 +74,39 @@ class TwoTargets(DomainBase):
     def exact_oracle(self, structure: str) -> _Exact:
         return _Exact(self.sigma)
 
-    def algorithm_defaults(self, algorithm: str, setting: str) -> dict[str, Any]:
-        out = super().algorithm_defaults(algorithm, setting)
-        if setting == "sampled":
-            out.update(sigma=self.sigma, episodes=400, eval_episodes=100)
-        if algorithm in ("ra", "pfa"):
-            out.update(theta0=[1.0, 0.0])  # off the Pareto set (θ = 0 optimises J_1 already)
-        if algorithm == "ra":
-            out.update(directions=10, alpha=0.2, tol=0.05 if setting == "exact" else 0.3)
-        if algorithm == "pfa":
-            out.update(alpha=0.1, alpha_opt=0.2, alpha_corr=0.1, tol_opt=0.02, tol_corr=0.02)
-            if setting == "sampled":
-                out.update(require_improvement=False, max_points=30, max_corr_iter=5,
-                           tol_opt=0.2, tol_corr=0.3)  # fmt: skip
-        if algorithm == "pmga":
-            out.update(vertex_theta=[[0.0, 0.0], [1.0, 1.0]], iterations=20, alpha=0.5)
-            if setting == "sampled":
-                out.update(integration="monte_carlo", n_points=5, tuning="none", alpha=0.05)
-        return out
-
     def reference_front(self) -> tuple[np.ndarray, np.ndarray]:
         w = simplex_grid(2, 100)
         return w, _Exact(self.sigma)(w[:, 1:2] * C[1]).J
 
 
+def targets_defaults(domain: TwoTargets, algorithm: str, setting: str) -> dict[str, Any]:
+    """The test domain's defaults, registered with experiments.defaults.register_family."""
+    out = generic_defaults(domain, algorithm, setting)
+    if setting == "sampled":
+        out.update(sigma=domain.sigma, episodes=400, eval_episodes=100)
+    if algorithm in ("ra", "pfa"):
+        out.update(theta0=[1.0, 0.0])  # off the Pareto set (θ = 0 optimises J_1 already)
+    if algorithm == "ra":
+        out.update(directions=10, alpha=0.2, tol=0.05 if setting == "exact" else 0.3)
+    if algorithm == "pfa":
+        out.update(alpha=0.1, alpha_opt=0.2, alpha_corr=0.1, tol_opt=0.02, tol_corr=0.02)
+        if setting == "sampled":
+            out.update(require_improvement=False, max_points=30, max_corr_iter=5,
+                       tol_opt=0.2, tol_corr=0.3)  # fmt: skip
+    if algorithm == "pmga":
+        out.update(vertex_theta=[[0.0, 0.0], [1.0, 1.0]], iterations=20, alpha=0.5)
+        if setting == "sampled":
+            out.update(integration="monte_carlo", n_points=5, tuning="none", alpha=0.05)
+    return out
+
+
 @pytest.fixture
 def targets():
     register_domain(
-        "targets", r"targets", lambda m, **o: TwoTargets(**o), "targets (a test domain)"
-    )
+        "targets", r"targets", lambda m, **o: TwoTargets(**o), "targets (a test domain)",
+        TwoTargets,
+    )  # fmt: skip
+    register_family(TwoTargets, defaults=targets_defaults)
     yield
     unregister_domain("targets")
 

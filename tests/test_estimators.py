@@ -13,8 +13,9 @@ import pytest
 
 from conftest import central_diff
 from mopg.domains.lqg import LQG
+from mopg.domains.lqg_oracle import ExactLQGOracle, lqg_policy
 from mopg.estimators import enac, gpomdp, hessian, reinforce, rollout
-from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
+from mopg.oracles import SampledOracle
 
 SEEDS = range(20)
 EPISODES = 1000

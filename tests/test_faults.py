@@ -44,12 +44,12 @@ DRIVER = textwrap.dedent(
     configs = [apply_sets(default_config("lqg2", "ra", "sampled", seed=s), spec["sets"])
                for s in spec["seeds"]]
     if spec.get("log"):  # record every run this process computes
-        compute = tables._compute
+        compute = tables.backends._compute
         def logged(config):
             with open(spec["log"], "a") as fh:
                 fh.write(tables.config_key(config) + "\\n")
             return compute(config)
-        tables._compute = logged
+        tables.backends._compute = logged
     out = tables.run_many(configs, cache_dir=spec["cache"], workers=spec["workers"])
     print(json.dumps([{k: r[k] for k in spec["keys"]} for r in out]))
     """

@@ -11,8 +11,8 @@ import pytest
 from mopg.algorithms.pmga import front_nodes
 from mopg.cli import main
 from mopg.experiments.configs import default_config
+from mopg.experiments.fronts import load_front
 from mopg.experiments.runner import run_config, write_run
-from mopg.fronts import load_front
 
 
 @pytest.fixture(scope="module", params=["lqg2", "lqg3"])

@@ -9,9 +9,10 @@ from mopg import metrics
 from mopg.algorithms.pareto_following import pareto_following
 from mopg.algorithms.radial import radial
 from mopg.domains.lqg import LQG
+from mopg.domains.lqg_oracle import ExactLQGOracle, lqg_policy
 from mopg.experiments.configs import default_config
 from mopg.experiments.runner import run_config
-from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
+from mopg.oracles import SampledOracle
 from mopg.simplex import simplex_grid
 
 # Table I, exact setting, natural steps: (loss bound, iteration bound or None, paper solutions).
@@ -49,7 +50,7 @@ def test_exact_table_one(algorithm: str, q: int) -> None:
 def test_radial_converges_to_weighted_sum_solutions() -> None:
     """With exact gradients and a tight tolerance each RA chain ends at its WS optimum."""
     dom = LQG(2)
-    from mopg.oracles import ExactLQGOracle
+    from mopg.domains.lqg_oracle import ExactLQGOracle
 
     lam = simplex_grid(2, 4)
     res = radial(ExactLQGOracle(dom, "diagonal"), np.array([-0.5, -0.5]), lam, alpha=0.002,

@@ -8,7 +8,7 @@ import scipy.linalg
 
 from conftest import central_diff
 from mopg.domains.lqg import LQG, UnstableGainError
-from mopg.oracles import ExactLQGOracle
+from mopg.domains.lqg_oracle import ExactLQGOracle
 
 
 def random_stable_theta(q: int, structure: str, n: int, seed: int) -> np.ndarray:

@@ -12,12 +12,10 @@ from hypothesis import strategies as st
 
 from conftest import central_diff
 from mopg.domains.lqg import LQG
+from mopg.experiments.manifolds import lqg2_paper, lqg2_pinned, lqg3_pinned, reservoir
+from mopg.experiments.manifolds import manifold as pmga_manifold
 from mopg.manifolds import (
     PolynomialManifold,
-    lqg2_paper,
-    lqg2_pinned,
-    lqg3_pinned,
-    reservoir,
     simplex_points,
     simplex_sample,
     simplex_vertices,
@@ -289,16 +287,18 @@ def test_pmga_degree_reaches_the_pinned_manifolds_and_is_refused_where_it_has_no
     through the vertex policies; the LQG's fixed families refuse it instead of ignoring it."""
     import pytest
 
-    from mopg.experiments.configs import apply_sets, build_domain, default_config, typed
+    from mopg.experiments.configs import apply_sets, default_config, from_dict
 
     cfg_map = apply_sets(default_config("dam2", "pmga", "sampled"), ["degree=3"])
-    dom, cfg = typed(cfg_map, build_domain(cfg_map))
-    manifold, _ = dom.manifold(cfg)
+    run = from_dict(cfg_map)
+    dom, cfg = run.domain, run.params
+    manifold, _ = pmga_manifold(dom, cfg)
     assert manifold.degree == 3 and manifold.n_params == 10
     rho = np.random.default_rng(0).normal(size=manifold.n_params)
     ends = manifold.phi(rho, np.array([[0.0], [1.0]]))
     np.testing.assert_allclose(ends, np.asarray(cfg.vertex_theta), atol=1e-9)
     lqg_map = apply_sets(default_config("lqg2", "pmga", "exact"), ["degree=3"])
-    lqg, lqg_cfg = typed(lqg_map, build_domain(lqg_map))
+    lqg_run = from_dict(lqg_map)
+    lqg, lqg_cfg = lqg_run.domain, lqg_run.params
     with pytest.raises(ValueError, match="degree has no effect"):
-        lqg.manifold(lqg_cfg)
+        pmga_manifold(lqg, lqg_cfg)

@@ -15,9 +15,10 @@ import pytest
 
 from mopg.directions import direction_se, fisher_metric, gradient_frame, pareto_direction
 from mopg.domains.lqg import LQG
+from mopg.domains.lqg_oracle import ExactLQGOracle, lqg_policy
 from mopg.experiments.configs import apply_sets, default_config
 from mopg.experiments.runner import run_config
-from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
+from mopg.oracles import SampledOracle
 from mopg.steps import KL, Unit
 
 

@@ -8,9 +8,9 @@ import pytest
 
 from mopg.algorithms.pareto_following import Geometry, pareto_following
 from mopg.domains.lqg import LQG
+from mopg.domains.lqg_oracle import ExactLQGOracle
 from mopg.experiments.configs import apply_sets, default_config
 from mopg.experiments.runner import run_config
-from mopg.oracles import ExactLQGOracle
 from mopg.simplex import simplex_grid
 
 KW = {"alpha_opt": 0.5, "alpha": 0.05, "alpha_corr": 0.5, "tol_opt": 1e-6, "tol_corr": 1e-6,

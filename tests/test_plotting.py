@@ -16,8 +16,8 @@ import pytest
 
 from mopg.cli import main
 from mopg.experiments.configs import apply_sets, default_config
+from mopg.experiments.fronts import load_front, load_rho_history, manifold_record, rho_history
 from mopg.experiments.runner import run_config, write_run
-from mopg.fronts import load_front, load_rho_history, manifold_record, rho_history
 from mopg.plotting import load_run, plot_runs
 
 RUNS = {
@@ -144,7 +144,7 @@ def test_rho_history_helpers(tmp_path: Path) -> None:
 
 
 def test_figure_helpers_on_small_runs(runs: dict[str, Path], tmp_path: Path) -> None:
-    from mopg.experiments import figures
+    from mopg import figures
     from mopg.plotting import save_figure
 
     ra, pmga2, pmga3 = (load_run(runs[n]) for n in ("ra2", "pmga2", "pmga3"))
@@ -159,8 +159,8 @@ def test_figure_helpers_on_small_runs(runs: dict[str, Path], tmp_path: Path) -> 
 
 
 def test_front_measures() -> None:
+    from mopg import figures
     from mopg.domains.lqg import LQG
-    from mopg.experiments import figures
 
     _, _, J = LQG(q=2).weighted_sum_front()
     s = figures.arc_positions(J, J)

@@ -24,12 +24,16 @@ from mopg.algorithms.pmga import (
 )
 from mopg.directions import min_norm_weights
 from mopg.domains.lqg import LQG
+from mopg.domains.lqg_oracle import ExactLQGOracle, lqg_policy
 from mopg.domains.reservoir import Reservoir
+from mopg.experiments import bindings
+from mopg.experiments import manifolds as presets
+from mopg.experiments.algorithms import run_pmga
 from mopg.experiments.configs import algorithm_config
-from mopg.experiments.presets import run_pmga
+from mopg.experiments.manifolds import manifold as pmga_manifold
 from mopg.indicators import describe_indicator, indicator_from_description
 from mopg.manifolds import manifold_from_description
-from mopg.oracles import ExactLQGOracle, SampledOracle, lqg_policy
+from mopg.oracles import SampledOracle
 
 
 def _indicators(dom: LQG) -> dict[str, object]:
@@ -50,7 +54,7 @@ def _indicators(dom: LQG) -> dict[str, object]:
 def _setup(q: int, seed: int = 0):
     dom = LQG(q)
     oracle = ExactLQGOracle(dom, "diagonal")
-    m = manifolds.lqg2_pinned() if q == 2 else manifolds.lqg3_pinned()
+    m = presets.lqg2_pinned() if q == 2 else presets.lqg3_pinned()
     # interior Gauss nodes: ParetoNorm(normalize=True) is undefined where a gradient is 0, i.e.
     # exactly at the pinned single-objective optima (see the issue note)
     t, w = manifolds.simplex_points(q - 1, 24 if q == 2 else 49, "gauss")
@@ -215,7 +219,7 @@ def test_commutation_matrix_and_volume() -> None:
 # ------------------------------------------------------------------------- exact LQG, Table I
 def _evaluate(dom: object, cfg: object, res: object, seed: int) -> np.ndarray:
     """The returns the runner measures a PMGA front with (the domain's evaluation)."""
-    return dom.evaluate(res.theta, cfg, seed=seed, structure=res.extra["structure"])
+    return bindings.evaluate(dom, res.theta, cfg, seed=seed, structure=res.extra["structure"])
 
 
 def _loss(dom: LQG, J: np.ndarray) -> float:
@@ -255,7 +259,7 @@ def test_exact_lqg3_mixed_folds() -> None:
     cfg = algorithm_config(dom, "pmga", "exact").replace(indicator="mixed", iterations=20)
     res = run_pmga(dom, cfg, setting="exact", seed=0)
     assert res.history[0]["L"] < 0
-    m = manifolds.lqg3_pinned()
+    m = presets.lqg3_pinned()
     J0 = front_at(m, np.zeros(9), np.array(res.extra["t"]), ExactLQGOracle(dom))[1]
     assert _loss(dom, res.J) > 5 * _loss(dom, J0)
 
@@ -351,7 +355,7 @@ def test_sampled_lqg2_is_reproducible_and_improves() -> None:
     assert a.history[-1]["samples"] == a.samples
     # L (the exact integral) and the loss improve from rho0
     oracle = ExactLQGOracle(dom, "diagonal")
-    m = manifolds.lqg2_pinned()
+    m = presets.lqg2_pinned()
     t, w = manifolds.simplex_points(1, 512)
     indicator = ind.Mixed(dom.utopia, dom.antiutopia)
     L0 = objective_and_gradient(m, np.array(cfg.rho0), t, w, oracle, indicator)[0]
@@ -364,7 +368,7 @@ def test_sampled_lqg2_is_reproducible_and_improves() -> None:
 def test_monte_carlo_revert_halve_terminates_and_adam_runs() -> None:
     dom = LQG(2)
     oracle = SampledOracle(dom, lqg_policy(dom, "diagonal"), episodes=5, horizon=20)
-    m = manifolds.lqg2_pinned()
+    m = presets.lqg2_pinned()
     indicator = ind.Mixed(dom.utopia, dom.antiutopia)
     front = np.linspace(0, 1, 3)[:, None]
     res = pmga(
@@ -385,7 +389,7 @@ def test_monte_carlo_revert_halve_terminates_and_adam_runs() -> None:
 def test_invalid_options_are_rejected() -> None:
     dom = LQG(2)
     oracle = ExactLQGOracle(dom, "diagonal")
-    m = manifolds.lqg2_pinned()
+    m = presets.lqg2_pinned()
     I = ind.Mixed(dom.utopia, dom.antiutopia)
     rho0 = np.zeros(2)
     for kwargs, match in [
@@ -402,7 +406,7 @@ def test_invalid_options_are_rejected() -> None:
     with pytest.raises(ValueError, match="rho0"):
         run_pmga(dom, cfg, setting="exact", seed=0)
     with pytest.raises(ValueError, match="no exact oracle"):
-        Reservoir(2).oracle(algorithm_config(Reservoir(2), "pmga", "sampled"), "exact")
+        bindings.oracle(Reservoir(2), algorithm_config(Reservoir(2), "pmga", "sampled"), "exact")
 
 
 # ------------------------------------------------------------------------- the front record
@@ -413,7 +417,7 @@ def test_front_at_saved_rho_reproduces_the_run() -> None:
     res = run_pmga(dom, cfg, setting="exact", seed=0)
     saved = json.loads(json.dumps(res.extra))  # everything in extra is JSON-able
     m = manifold_from_description(saved["manifold"])
-    assert m == manifolds.lqg3_pinned()
+    assert m == presets.lqg3_pinned()
     theta, J = front_at(m, np.array(saved["rho"]), np.array(saved["t"]), ExactLQGOracle(dom))
     assert np.array_equal(theta, res.theta)
     assert np.array_equal(J, res.J)
@@ -488,14 +492,14 @@ def test_reservoir_learn_sigma_explores_and_evaluates_with_sigma() -> None:
     """``learn_sigma``: the oracle explores with it, the written front is evaluated with ``sigma``."""
     dom = Reservoir(2)
     cfg = algorithm_config(dom, "pmga", "sampled").replace(learn_sigma=3.0)
-    oracle, _ = dom.oracle(cfg, "sampled")
+    oracle, _ = bindings.oracle(dom, cfg, "sampled")
     assert oracle.policy.sigma == 3.0 and cfg.policy(dom).sigma == cfg.sigma == 0.1
-    assert dom.oracle(cfg.replace(learn_sigma=0.0), "sampled")[0].policy.sigma == 0.1
+    assert bindings.oracle(dom, cfg.replace(learn_sigma=0.0), "sampled")[0].policy.sigma == 0.1
     cfg = cfg.replace(iterations=1, episodes=4, horizon=10, eval_episodes=3)
     res = run_pmga(dom, cfg, setting="sampled", seed=0)
     rows = [0, 500, 1000]
     J = _evaluate(dom, cfg, replace(res, theta=res.theta[rows], J=res.J[rows]), 0)
-    want = dom.evaluate(res.theta[rows], cfg, seed=0, structure="policy")
+    want = bindings.evaluate(dom, res.theta[rows], cfg, seed=0, structure="policy")
     np.testing.assert_array_equal(J, want)
     with pytest.raises(ValueError, match="learn_sigma"):
         cfg.replace(learn_sigma=-1.0)
@@ -509,8 +513,8 @@ def test_reservoir_hypervolume_gradient_is_estimated_at_sigma_3() -> None:
     dom = Reservoir(2)
     cfg = algorithm_config(dom, "pmga", "sampled").replace(indicator="hypervolume",
                                                            learn_sigma=3.0, episodes=1000)  # fmt: skip
-    m, _ = dom.manifold(cfg)
-    oracle, _ = dom.oracle(cfg, "sampled")
+    m, _ = pmga_manifold(dom, cfg)
+    oracle, _ = bindings.oracle(dom, cfg, "sampled")
     indicator = ind.Hypervolume(tuple(cfg.p_U), tuple(cfg.p_AU))
     rho = np.asarray(cfg.rho0, dtype=float)
     t = np.linspace(0.0, 1.0, 21)[:, None]

@@ -10,11 +10,12 @@ import pytest
 
 from mopg.algorithms.pmga import objective_and_gradient
 from mopg.domains.lqg import LQG
-from mopg.experiments.configs import apply_sets, default_config, typed
-from mopg.experiments.presets import make_indicator
+from mopg.domains.lqg_oracle import ExactLQGOracle
+from mopg.experiments.algorithms import make_indicator
+from mopg.experiments.configs import apply_sets, default_config, from_dict
+from mopg.experiments.manifolds import manifold as pmga_manifold
 from mopg.experiments.runner import run_config
 from mopg.manifolds import simplex_points
-from mopg.oracles import ExactLQGOracle
 
 
 def test_kl_step_on_rho_has_the_requested_divergence() -> None:
@@ -28,8 +29,8 @@ def test_kl_step_on_rho_has_the_requested_divergence() -> None:
     rho0 = np.asarray(cfg["algorithm"]["rho0"], dtype=float)
     delta = np.asarray(out.result.extra["rho"]) - rho0
     dom = LQG(2)
-    _, params = typed(cfg)
-    manifold, _ = dom.manifold(params)
+    params = from_dict(cfg).params
+    manifold, _ = pmga_manifold(dom, params)
     t, w = simplex_points(1, 512, "trapezoid")
     oracle = ExactLQGOracle(dom, fisher=True)
     _, g, info = objective_and_gradient(manifold, rho0, t, w, oracle, make_indicator(params, 2))

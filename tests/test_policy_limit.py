@@ -3,6 +3,7 @@
 import numpy as np
 
 from mopg.algorithms.policy_limit import DETERMINISTIC_SIGMA, policy_class_front
+from mopg.algorithms.sdp import reference_front
 from mopg.domains import make_domain
 from mopg.domains.reservoir import THETA0, VERTICES
 from mopg.metrics import loss
@@ -13,7 +14,7 @@ def test_limit_beats_its_starts_and_the_ra_start():
     optimises (measured on fresh evaluation draws, so within their noise), and the front's loss
     against SDP is far below that of the start policies alone."""
     dom = make_domain("dam2")
-    W, F = dom.reference_front()
+    W, F = reference_front(dom)
     res = policy_class_front(
         dom, episodes=100, horizon=10, max_evaluations=150, eval_episodes=2000, seed=3
     )

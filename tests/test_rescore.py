@@ -62,7 +62,7 @@ def test_a_run_that_used_the_reference_is_stale_when_it_changes(tmp_path, monkey
     import mopg.experiments.tables as tables
 
     summary, cache, key = _run(tmp_path)
-    monkeypatch.setattr(tables, "REFERENCE_ALGORITHMS", frozenset({"ra"}))
+    monkeypatch.setattr(tables.cache, "REFERENCE_ALGORITHMS", frozenset({"ra"}))
     w, J = LQG(2).reference_front()
     domain = _reference_domain('{"name": "lqg2"}')
     assert read_entry(cache / key, key)[0] == summary  # unchanged reference: usable

@@ -17,6 +17,7 @@ import pytest
 
 from mopg.domains.reservoir import Reservoir
 from mopg.estimators import rollout
+from mopg.experiments.bindings import evaluate
 
 THETA = np.array(
     [
@@ -190,18 +191,19 @@ def test_the_learned_policies_are_evaluated_with_common_random_numbers() -> None
     """``Reservoir.evaluate`` (what every learned front goes through) uses CRN unless the
     config says ``eval_crn = false``: the same numbers as ``evaluate_policies(crn=True)`` on the
     run's evaluation stream, and a point's returns do not depend on the rest of the front."""
-    from mopg.experiments.configs import apply_sets, build_domain, default_config, typed
+    from mopg.experiments.configs import apply_sets, default_config, from_dict
 
     cfg_map = apply_sets(default_config("dam2", "pmga", "sampled", seed=4), ["eval_episodes=200"])
-    dom, cfg = typed(cfg_map, build_domain(cfg_map))
-    J = dom.evaluate(THETA, cfg, seed=4, structure="policy")
+    run = from_dict(cfg_map)
+    dom, cfg = run.domain, run.params
+    J = evaluate(dom, THETA, cfg, seed=4, structure="policy")
     ref = dom.evaluate_policies(
         cfg.policy(dom), THETA, episodes=200, rng=np.random.default_rng([4, 1]), crn=True
     )
     np.testing.assert_array_equal(J, ref[:, :2])
-    np.testing.assert_array_equal(dom.evaluate(THETA[:2], cfg, seed=4, structure="policy"), J[:2])
-    off = typed(apply_sets(cfg_map, ["eval_crn=false"]), dom)[1]
-    assert not np.array_equal(dom.evaluate(THETA, off, seed=4, structure="policy"), J)
+    np.testing.assert_array_equal(evaluate(dom, THETA[:2], cfg, seed=4, structure="policy"), J[:2])
+    off = from_dict(apply_sets(cfg_map, ["eval_crn=false"])).params
+    assert not np.array_equal(evaluate(dom, THETA, off, seed=4, structure="policy"), J)
 
 
 def test_the_compiled_step_divides_by_zero_as_numpy_does():

@@ -266,8 +266,8 @@ def lqg_batched(
     domain: Any, structure: str, theta: np.ndarray, episodes: int, horizon: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """What the sampled oracle does for a first-order G(PO)MDP estimate: one batched rollout."""
+    from mopg.domains.lqg_oracle import lqg_policy
     from mopg.estimators import rollout
-    from mopg.oracles import lqg_policy
 
     batch = rollout(
         domain, lqg_policy(domain, structure), theta, episodes=episodes, horizon=horizon,
@@ -296,7 +296,7 @@ def bench_lqg_sampling(quick: bool) -> dict[str, Any]:
 def bench_exact(quick: bool) -> dict[str, Any]:
     """Exact-oracle policies per second for J (order 0), DJ (1) and HJ (2), full K."""
     from mopg.domains.lqg import LQG
-    from mopg.oracles import ExactLQGOracle
+    from mopg.domains.lqg_oracle import ExactLQGOracle
 
     P = 20 if quick else 100
     out: dict[str, Any] = {"policies": P, "structure": "full"}
@@ -356,7 +356,8 @@ def _slope(x: list[float], t: list[float]) -> float:
 def bench_scaling(quick: bool) -> dict[str, Any]:
     """Sampled LQG oracle (G(PO)MDP, diagonal K) time against q, P, N and H, one at a time."""
     from mopg.domains.lqg import LQG
-    from mopg.oracles import SampledOracle, lqg_policy
+    from mopg.domains.lqg_oracle import lqg_policy
+    from mopg.oracles import SampledOracle
 
     base = {"q": 2, "P": 4, "N": 500, "H": 50}
     grids = {

@@ -48,16 +48,18 @@ def _join_value_options(argv: Sequence[str]) -> list[str]:
     return out
 
 
-def _parse_theta(text: str) -> np.ndarray:
+def _parse_theta(text: str, flag: str = "--theta") -> np.ndarray:
+    """Comma-separated finite numbers of option ``flag`` (``--theta``, ``--t``)."""
     parts = [p.strip() for p in text.split(",")]
+    example = "-0.5,-0.5" if flag == "--theta" else "0.25"
     try:
         values = [float(p) for p in parts]
     except ValueError:
         raise CLIError(
-            f"malformed --theta {text!r}: expected comma-separated numbers, e.g. --theta -0.5,-0.5"
+            f"malformed {flag} {text!r}: expected comma-separated numbers, e.g. {flag} {example}"
         ) from None
     if not all(math.isfinite(v) for v in values):
-        raise CLIError(f"--theta {text!r} contains a non-finite value (nan or inf)")
+        raise CLIError(f"{flag} {text!r} contains a non-finite value (nan or inf)")
     return np.asarray(values)
 
 
@@ -235,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.table == "figures":  # same call as a table: one seed per run, images, cached runs
-        from mopg.experiments.figures import reproduce_figures as reproduce
+        from mopg.figures import reproduce_figures as reproduce
     else:
         from mopg.experiments.tables import reproduce
 
@@ -267,10 +269,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_query(args: argparse.Namespace) -> int:
-    from mopg.fronts import load_front
+    from mopg.experiments.fronts import load_front  # deferred: the CLI's start-up
 
     front = load_front(args.run_dir)
-    points = np.array([_parse_theta(t) for t in args.ts], dtype=float)
+    parsed = [_parse_theta(t, "--t") for t in args.ts]
+    if len({len(p) for p in parsed}) > 1:
+        raise CLIError(f"every --t takes {front.b} value(s) for this front; they differ in length")
+    points = np.array(parsed, dtype=float)
     if points.shape[1] != front.b:
         raise CLIError(
             f"--t takes {front.b} value(s) per point for this front, got {points.shape[1]}"
@@ -286,17 +291,21 @@ def _cmd_query(args: argparse.Namespace) -> int:
 
 
 def _cmd_describe(args: argparse.Namespace) -> int:
-    from mopg.domains import make_domain
+    from mopg.domains import make_domain  # deferred: the CLI's start-up
+    from mopg.experiments.defaults import settings
+    from mopg.simulator import Described
 
     domain = make_domain(args.domain, **_parse_domain_sets(args.sets))
-    describe = getattr(domain, "describe", None)
-    print(json.dumps(describe() if describe is not None else {"domain": domain.name}))
+    out = domain.describe() if isinstance(domain, Described) else {"domain": domain.name}
+    if isinstance(domain, Described):
+        out["algorithms"] = {a: list(settings(type(domain), a)) for a in ("ra", "pfa", "pmga")}
+    print(json.dumps(out))
     domain.close()
     return 0
 
 
 def _cmd_evaluate_run(args: argparse.Namespace) -> int:
-    from mopg.experiments.runner import reevaluate_run
+    from mopg.experiments.runner import reevaluate_run  # deferred: the CLI's start-up
 
     for flag, value in (("--theta", args.theta), ("--exact", args.exact or None),
                         ("--horizon", args.horizon), ("--set", args.sets or None),
@@ -311,8 +320,10 @@ def _cmd_evaluate_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    # deferred: the CLI's start-up
     from mopg.domains import make_domain
-    from mopg.experiments.runner import check_estimate, check_memory, rollout_bytes
+    from mopg.experiments.bindings import policy_oracle
+    from mopg.experiments.guards import check_estimate, check_memory, rollout_bytes
 
     if os.path.isdir(args.domain):
         return _cmd_evaluate_run(args)
@@ -327,13 +338,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     options = _parse_domain_sets(args.sets)
     domain = make_domain(args.domain, **options)
-    extra = {"deterministic": True} if args.deterministic else {}
-    try:
-        oracle, info = domain.policy_oracle(
-            theta.size, exact=args.exact, episodes=args.episodes, horizon=args.horizon, **extra
-        )
-    except TypeError:
-        raise CLIError("--deterministic applies to gym:ENV_ID domains only") from None
+    oracle, info = policy_oracle(
+        domain, theta.size, exact=args.exact, episodes=args.episodes, horizon=args.horizon,
+        deterministic=args.deterministic,
+    )  # fmt: skip
     out: dict[str, Any] = {"domain": args.domain}
     if "structure" in info:
         out["structure"] = info.pop("structure")
@@ -364,26 +372,23 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from mopg.experiments.configs import apply_file, apply_sets, default_config, load_config_file
-    from mopg.experiments.runner import replaceable_run_directory, run_config, write_run
+    # deferred: the CLI's start-up (``mopg --help`` imports none of the library)
+    from mopg.experiments.configs import load_config_file, resolve
+    from mopg.experiments.runner import replaceable_run_directory, run, write_run
     from mopg.io import check_output_directory, to_json
 
     data = load_config_file(args.config) if args.config else {}
-    setting = args.setting or data.get("setting")
-    config = default_config(args.domain, args.algorithm, setting)
-    if data:
-        config = apply_file(config, data)
-    if args.seed is not None:
-        config["seed"] = args.seed
-    config = apply_sets(config, args.sets)
+    rc = resolve(args.domain, args.algorithm, setting=args.setting, seed=args.seed,
+                 values=data, sets=args.sets)  # fmt: skip
     if args.show_config:
-        print(to_json(config))
+        print(to_json(rc.to_dict()))
+        rc.domain.close()
         return 0
     out_dir = args.out or os.path.join(
-        "runs", f"{args.domain}-{args.algorithm}-{config['setting']}-s{config['seed']}"
+        "runs", f"{args.domain}-{args.algorithm}-{rc.setting}-s{rc.seed}"
     )
     check_output_directory(out_dir, replaceable_run_directory)  # before any work
-    output = run_config(config)
+    output = run(rc)
     path = write_run(out_dir, output)
     s = output.summary
     loss = "n/a" if s["loss"] is None else f"{s['loss']:.6g}"

@@ -14,9 +14,9 @@ from typing import Literal
 
 import numpy as np
 
-from mopg._gpomdp_kernel import gpomdp_step
-from mopg.domains.base import Simulator as Domain
 from mopg.policies import LinearGaussianPolicy
+from mopg.simulator import FastReturns, FastScores, FusedPolicyStep, Pooled, Transposed
+from mopg.simulator import Simulator as Domain
 
 GradientEstimator = Literal["reinforce", "gpomdp", "enac"]
 GRADIENT_ESTIMATORS: tuple[str, ...] = ("reinforce", "gpomdp", "enac")
@@ -97,7 +97,7 @@ def rollout(
     P, N, H = theta.shape[0], int(episodes), int(horizon)
     if N < 1 or H < 1:
         raise ValueError(f"episodes and horizon must be >= 1, got {N} and {H}")
-    max_envs = getattr(domain, "max_envs", None)
+    max_envs = domain.max_envs if isinstance(domain, Pooled) else None
     if max_envs is not None and P > 1 and P * N > max_envs:
         group = max(1, int(max_envs) // N)
         parts = [
@@ -112,13 +112,13 @@ def rollout(
     if not (scores or per_step or hessian or gpomdp):
         # a domain's own simulation of the returns alone, with these draws and this arithmetic
         # (e.g. Reservoir.simulate_returns): the same numbers, several times faster
-        fast = getattr(domain, "simulate_returns", None)
+        fast = domain.simulate_returns if isinstance(domain, FastReturns) else None
         R = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng)
         if R is not None:
             return Batch(returns=R, score_sum=np.zeros((P, N, policy.d)))
     if scores and not (per_step or hessian):
         # a domain's own simulation of the returns and scores (Reservoir.simulate_with_scores)
-        fast = getattr(domain, "simulate_with_scores", None)
+        fast = domain.simulate_with_scores if isinstance(domain, FastScores) else None
         kw = {"gpomdp": True, "contributions": contributions} if gpomdp else {}
         batch = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng, **kw)
         if batch is not None:
@@ -196,7 +196,7 @@ def _transposable(domain: Domain, policy: LinearGaussianPolicy) -> bool:
     """Whether :func:`rollout` may run in the component-major layout: a domain whose episodes
     never end early and that steps such batches (``step_transposed``, e.g. the LQG), and a
     policy on the raw state."""
-    return hasattr(domain, "step_transposed") and policy.features is None
+    return isinstance(domain, Transposed) and policy.features is None
 
 
 def _rollout_transposed(
@@ -223,6 +223,8 @@ def _rollout_transposed(
     :func:`mopg._gpomdp_kernel.gpomdp_step`, which also accumulates the per-episode G(PO)MDP
     terms (``[P, N, q, d]``). Buffers are reused between steps.
     """
+    if gpomdp:  # deferred: the compiled kernel imports numba, which only G(PO)MDP needs here
+        from mopg._gpomdp_kernel import gpomdp_step
     P, q, d, m = theta.shape[0], domain.n_obj, policy.d, policy.n_actions
     s0 = domain.reset(P * N, rng)
     s = np.ascontiguousarray(s0.reshape(P, N, -1).transpose(0, 2, 1))
@@ -233,8 +235,9 @@ def _rollout_transposed(
     z = np.empty((P, N, m))
     g_online = np.zeros((P, q, d)) if gpomdp else None
     g_episodes = np.zeros((P, N, q, d)) if gpomdp and contributions else np.empty((0, 0, 0, 0))
-    fused = getattr(domain, "policy_step_transposed", None)
-    fused = None if fused is None else fused(policy, vt)
+    fused = (
+        domain.policy_step_transposed(policy, vt) if isinstance(domain, FusedPolicyStep) else None
+    )
     if fused is None:
         g, e = np.empty((P, d, N)), np.empty((P, m, N))
     r = np.empty((P, q, N))

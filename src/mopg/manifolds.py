@@ -64,10 +64,6 @@ __all__ = [
     "Manifold",
     "ManifoldJet",
     "PolynomialManifold",
-    "lqg2_paper",
-    "lqg2_pinned",
-    "lqg3_pinned",
-    "reservoir",
     "simplex_points",
     "simplex_sample",
     "simplex_vertices",
@@ -311,70 +307,6 @@ class PolynomialManifold:
         ] * dpsi.transpose(0, 2, 1)[:, None]  # (N, d, b, F)
         D_rho_D_t = np.einsum("njlf,jk->njlkf", E2, eye).reshape(n, self.dim, self.b, self.n_params)
         return ManifoldJet(s, D_t, D_rho, D_rho_D_t)
-
-
-# --------------------------------------------------------------------------------- presets
-def _lqg_optima(q: int) -> np.ndarray:
-    from mopg.domains.lqg import LQG  # local import: domains must not depend on manifolds
-
-    return LQG(q).weighted_sum_gains(np.eye(q))
-
-
-def lqg2_paper() -> PolynomialManifold:
-    """2-objective LQG, unpinned: ``k_i(t) = −1/(1 + exp(ρ_{2i−1} + ρ_{2i} t))`` (4 parameters,
-    ``rho = [ρ1, ρ2, ρ3, ρ4]`` in the paper's order)."""
-    return PolynomialManifold(b=1, degree=1, dim=2, squash="lqg_sigmoid")
-
-
-def lqg2_pinned(vertex_theta: np.ndarray | None = None) -> PolynomialManifold:
-    """2-objective LQG, pinned (docs/methods.md §9): ``k1 = −1/(1 + exp(x_1 − ρ1 t² + (x_2 − x_1 + ρ1) t))``,
-    ``k2 = −1/(1 + exp(x_2 − ρ2 t² + (x_1 − x_2 + ρ2) t))`` with ``x_1 = logit(−0.89908) =
-    −2.18708`` and ``x_2 = logit(−0.24025) = 1.15129`` (``x_2 − x_1 = 3.33837``); ``t = 0`` is the
-    optimum of objective 1, ``t = 1`` that of objective 2. The vertex gains default to the exact
-    single-objective optima of ``LQG(2)`` (they agree with the paper's rounded constants to 5e-6).
-    """
-    V = _lqg_optima(2) if vertex_theta is None else vertex_theta
-    return PolynomialManifold(b=1, degree=2, dim=2, squash="lqg_sigmoid", vertex_theta=V)
-
-
-def lqg3_pinned(vertex_theta: np.ndarray | None = None) -> PolynomialManifold:
-    """3-objective LQG: a complete second-degree polynomial on the triangle inside the LQG
-    sigmoid, pinned at the vertices to the single-objective optima (9 free parameters, 3 per
-    gain: the coefficients of ``t_1 − t_1²``, ``−t_1 t_2``, ``t_2 − t_2²``). Vertex ``(0, 0)`` is
-    the optimum of objective 1, ``(1, 0)`` of objective 2, ``(0, 1)`` of objective 3 (exact values
-    of ``LQG(3)``: ``k = −0.89908`` on dimension ``i``, ``−0.24025`` elsewhere).
-
-    (The reference toolbox pins ``(0, 0)`` to objective 3 and ``(0, 1)`` to objective 1; the
-    family of manifolds is the same — complete polynomials are invariant under the affine
-    relabelling of the vertices — only the meaning of each ``ρ`` differs.)
-    """
-    V = _lqg_optima(3) if vertex_theta is None else vertex_theta
-    return PolynomialManifold(b=2, degree=2, dim=3, squash="lqg_sigmoid", vertex_theta=V)
-
-
-def reservoir(
-    q: int, vertex_theta: np.ndarray | None = None, *, degree: int | None = None, dim: int = 5
-) -> PolynomialManifold:
-    """Water-reservoir manifold (paper VI-B): one unsquashed polynomial per policy mean weight
-    (``dim = 5``: bias and four radial features), ``b = q − 1``.
-
-    ``vertex_theta[q, dim]`` (row ``i``: the policy optimising objective ``i + 1``, at vertex
-    ``v_i``) pins the polynomials exactly at the vertices; ``None`` leaves them unpinned.
-
-    Default degree: ``q = 3`` → 2 (pinned: 3 free coefficients per weight, as the paper states);
-    ``q = 2`` unpinned → 1 (the paper's "complete first-degree polynomial"). ``q = 2`` *pinned*
-    defaults to degree 2: a first-degree polynomial through two given points has no free
-    coefficient left, while the paper counts "one ρ_i for each of the five φ_ρ^i" — which is
-    exactly the pinned second-degree polynomial ``θ_j = V_0j + (V_1j − V_0j + ρ_j) t − ρ_j t²``
-    (the form of the author's code). Pass ``degree=1`` for the fixed segment (``n_params = 0``).
-    """
-    if q not in (2, 3):
-        raise ValueError(f"the reservoir manifold is defined for q = 2 or 3 objectives, got {q}")
-    if degree is None:
-        degree = 2 if (q == 3 or vertex_theta is not None) else 1
-    if vertex_theta is not None:
-        dim = np.asarray(vertex_theta).shape[-1]
-    return PolynomialManifold(b=q - 1, degree=degree, dim=dim, vertex_theta=vertex_theta)
 
 
 # --------------------------------------------------------------------------------- integration

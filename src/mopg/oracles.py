@@ -1,19 +1,19 @@
 """Oracles: what every algorithm talks to (docs/methods.md §4).
 
-``oracle(theta[P, d], *, order, rng) -> Estimate``. The exact LQG oracle and the sampled oracle
-have the same interface, so the exact and the approximate setting are a choice of oracle, never a
-second copy of an algorithm.
+``oracle(theta[P, d], *, order, rng) -> Estimate``. The sampled oracle here and the exact LQG
+oracle (:class:`mopg.domains.lqg_oracle.ExactLQGOracle`, next to the LQG's closed forms) have the
+same interface, so the exact and the approximate setting are a choice of oracle, never a second
+copy of an algorithm.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
 
-from mopg.domains.lqg import LQG, Structure
 from mopg.estimators import (
     GRADIENT_ESTIMATORS,
     Domain,
@@ -72,57 +72,6 @@ class Tally:
         self.iterations += len(theta)
         self.samples += est.samples
         return est
-
-
-def lqg_policy(domain: LQG, structure: Structure) -> LinearGaussianPolicy:
-    """The LQG policy ``a ~ N(K s, σ² I)`` with ``K`` diagonal or full (docs/methods.md §1)."""
-    return LinearGaussianPolicy(
-        n_features=domain.q,
-        n_actions=domain.q,
-        mean=structure,
-        variance="fixed",
-        sigma=domain.sigma,
-    )
-
-
-@dataclass(frozen=True)
-class ExactLQGOracle:
-    """Closed-form infinite-horizon ``J``, ``DJ``, ``HJ`` of the LQG (docs/methods.md §1)."""
-
-    domain: LQG
-    structure: Structure = "diagonal"
-    #: return the Fisher information with the gradients (``Estimate.F``) ...
-    fisher: bool = False
-    #: ... of the policy under the discounted state distribution (``LQG.discounted_fisher``, the
-    #: natural gradient of the infinite-horizon J) or of an ``H``-step trajectory (``LQG.fisher``,
-    #: what eNAC estimates)
-    fisher_kind: Literal["discounted", "trajectory"] = "discounted"
-
-    @property
-    def n_obj(self) -> int:
-        return self.domain.q
-
-    @property
-    def dim(self) -> int:
-        return self.domain.q if self.structure == "diagonal" else self.domain.q**2
-
-    def replace(self, **changes: object) -> ExactLQGOracle:
-        """A copy with some options changed (e.g. ``fisher=True``)."""
-        return dataclasses.replace(self, **changes)
-
-    def __call__(
-        self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
-    ) -> Estimate:
-        del rng
-        theta = np.atleast_2d(theta)
-        J, DJ, HJ = self.domain.exact(theta, self.structure, order=order)
-        F = None
-        if order >= 1 and self.fisher:
-            if self.fisher_kind == "discounted":
-                F = self.domain.discounted_fisher(theta, self.structure)
-            else:
-                F = self.domain.fisher(theta, self.structure)
-        return Estimate(J=J, DJ=DJ, HJ=HJ, samples=0, F=F)
 
 
 @dataclass(frozen=True)

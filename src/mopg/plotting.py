@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import io
 import itertools
-import json
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +22,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from mopg.experiments.configs import build_domain
+from mopg.experiments.references import reference_front
+from mopg.experiments.rundirs import RunFront, load_run
+from mopg.io import write_bytes_atomically
+from mopg.simulator import Named
+
+__all__ = ["RunFront", "Series", "load_run", "plot_fronts", "plot_runs", "save_figure"]
 
 IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
 
@@ -87,7 +94,7 @@ def check_image_path(path: str | Path) -> Path:
 def objective_names(domain_name: str, q: int, domain: Any = None) -> list[str]:
     """Axis labels ``J1 (name)`` for the ``q`` objectives of a domain (generic names when none
     are known: ``J1 (objective 1)``)."""
-    names = getattr(domain, "objective_names", None)
+    names = domain.objective_names if isinstance(domain, Named) else None
     if names is None:
         for pattern, known in _OBJECTIVE_NAMES:
             if re.fullmatch(pattern, domain_name):
@@ -209,8 +216,6 @@ def save_figure(fig: Any, path: str | Path, *, dpi: int = 100) -> Path:
     files."""
     import matplotlib
 
-    from mopg.io import write_bytes_atomically
-
     p = check_image_path(path)
     fmt = p.suffix.lower()[1:]
     metadata = {"png": {}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[fmt]
@@ -237,81 +242,6 @@ def _palette_png(data: bytes) -> bytes:
     return out.getvalue()
 
 
-# ------------------------------------------------------------------------------ run directories
-@dataclass(frozen=True)
-class RunFront:
-    """A run directory written by ``mopg run``: its summary and its front."""
-
-    path: Path
-    summary: dict[str, Any]
-    J: np.ndarray
-    theta: np.ndarray
-    continuous: bool
-
-    @property
-    def q(self) -> int:
-        return int(self.J.shape[1])
-
-    @property
-    def config(self) -> dict[str, Any]:
-        return self.summary["config"]
-
-    @property
-    def domain(self) -> str:
-        return str(self.summary["domain"])
-
-    @property
-    def algorithm(self) -> str:
-        return str(self.summary["algorithm"])
-
-    def label(self, with_domain: bool = False) -> str:
-        """Legend text: algorithm, setting, seed (and the domain), loss when known."""
-        s = self.summary
-        text = f"{self.algorithm.upper()} ({s.get('setting')}, seed {s.get('seed')})"
-        if with_domain:
-            text = f"{self.domain} {text}"
-        if s.get("loss") is not None:
-            text += f", loss {s['loss']:.3g}"
-        return text
-
-
-def load_run(run_dir: str | Path) -> RunFront:
-    """Read ``result.json`` and ``front.csv`` of a run directory; a one-line ValueError when it
-    is missing, is not a run directory or is malformed."""
-    path = Path(run_dir)
-    if not path.exists():
-        raise ValueError(f"no such run directory: {str(path)!r}")
-    if not path.is_dir():
-        raise ValueError(f"{str(path)!r} is not a directory; expected one written by 'mopg run'")
-    summary_file, front_file = path / "result.json", path / "front.csv"
-    if not summary_file.is_file():
-        raise ValueError(
-            f"{str(path)!r} is not a run directory: it has no result.json (write one with "
-            "'mopg run DOMAIN ALGORITHM --out DIR')"
-        )
-    try:
-        summary = json.loads(summary_file.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"cannot read {str(summary_file)!r}: {exc}") from None
-    if not isinstance(summary, dict) or not {"domain", "algorithm", "config"} <= set(summary):
-        raise ValueError(f"{str(summary_file)!r} is not a result.json written by 'mopg run'")
-    try:
-        lines = front_file.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read {str(front_file)!r}: {exc}") from None
-    header = lines[0].split(",") if lines else []
-    q = sum(1 for h in header if re.fullmatch(r"J\d+", h))
-    if q == 0 or header[:q] != [f"J{i + 1}" for i in range(q)]:
-        raise ValueError(f"{str(front_file)!r} has no J1..Jq header; not written by 'mopg run'")
-    try:
-        rows = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:] if ln.strip()])
-    except ValueError:
-        raise ValueError(f"{str(front_file)!r} holds a value that is not a number") from None
-    rows = rows.reshape(-1, len(header))
-    continuous = (path / "manifold.json").is_file()
-    return RunFront(path, summary, rows[:, :q], rows[:, q:], continuous)
-
-
 def run_series(
     run: RunFront, index: int = 0, *, with_domain: bool = False, by_algorithm: bool = True
 ) -> Series:
@@ -332,15 +262,13 @@ def run_series(
 def reference_series(config: dict[str, Any], q: int) -> Series | None:
     """The reference front of a run's domain (exact weighted sum on the LQG, SDP on the
     reservoir), drawn underneath in grey; ``None`` when the domain knows none."""
-    from mopg.experiments.configs import build_domain
-
     name = str(config["domain"]["name"])
     try:
         domain = build_domain(config)
     except ImportError as exc:  # e.g. a gym: domain without mo-gymnasium installed
         raise ValueError(f"cannot build {name!r} for its reference front: {exc}") from None
     try:
-        ref = domain.reference_front()
+        ref = reference_front(domain)
     finally:
         domain.close()
     if ref is None:

@@ -18,11 +18,12 @@ draws. Its loss against SDP says how much of a method's loss the policy class al
 from __future__ import annotations
 
 import time
-from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
 
+from mopg.algorithms.sdp import reference_front
+from mopg.domains.reservoir import THETA0, VERTICES, Reservoir
 from mopg.results import Result
 
 #: the release policies' noise: small enough that the policy is the mean release
@@ -30,7 +31,7 @@ DETERMINISTIC_SIGMA = 1e-6
 
 
 def policy_class_front(
-    domain: Any,
+    domain: Reservoir,
     *,
     episodes: int,
     horizon: int,
@@ -45,10 +46,8 @@ def policy_class_front(
     evaluated with ``eval_episodes`` fresh evaluation-protocol episodes per policy (stream
     ``[seed, 1]``, as the learned policies). ``samples`` counts the simulated learning steps.
     """
-    from mopg.domains.reservoir import THETA0, VERTICES
-
     t0 = time.perf_counter()
-    weights, reference = domain.reference_front()
+    weights, reference = reference_front(domain)
     span = reference.max(axis=0) - reference.min(axis=0)
     policy = domain.policy(sigma=DETERMINISTIC_SIGMA)
     sim = domain.learning(penalty="none", normalise=False, horizon=horizon)

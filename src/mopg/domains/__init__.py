@@ -13,7 +13,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from mopg.domains.base import Domain, DomainBase, SampledProtocol
+from mopg.domains.base import Domain, DomainBase
+from mopg.domains.gym import GymDomain, make_gym_domain
 from mopg.domains.lqg import LQG, UnstableGainError
 from mopg.domains.reservoir import Reservoir
 
@@ -21,9 +22,10 @@ __all__ = [
     "LQG",
     "Domain",
     "DomainBase",
+    "GymDomain",
     "Reservoir",
-    "SampledProtocol",
     "UnstableGainError",
+    "domain_class",
     "domain_names",
     "make_domain",
     "register_domain",
@@ -36,20 +38,29 @@ class _Family:
     pattern: re.Pattern[str]
     build: Callable[..., Any]
     describe: str
+    cls: type | None
 
 
 _FAMILIES: dict[str, _Family] = {}
 
 
-def register_domain(family: str, pattern: str, build: Callable[..., Domain], describe: str) -> None:
+def register_domain(
+    family: str,
+    pattern: str,
+    build: Callable[..., Domain],
+    describe: str,
+    cls: type | None = None,
+) -> None:
     """Make the names that fully match the regular expression ``pattern`` buildable.
 
     ``build(match, **options)`` returns the domain for a matched name (``match`` the
     :class:`re.Match`, ``options`` the domain's constructor options) and raises ``ValueError`` for
-    a name it refuses; ``describe`` is shown in the list of valid domains. Registering a family
+    a name it refuses; ``describe`` is shown in the list of valid domains; ``cls`` is the class of
+    the domains it builds (their options and the algorithms that run on them are known from it
+    before one is built; ``None``: found by building one with no options). Registering a family
     name again replaces it.
     """
-    _FAMILIES[family] = _Family(re.compile(pattern), build, describe)
+    _FAMILIES[family] = _Family(re.compile(pattern), build, describe, cls)
 
 
 def unregister_domain(family: str) -> None:
@@ -60,6 +71,19 @@ def unregister_domain(family: str) -> None:
 def domain_names() -> str:
     """Human-readable list of the accepted domain names, for error messages."""
     return ", ".join(f.describe for f in _FAMILIES.values())
+
+
+def domain_class(name: str) -> type:
+    """The class of the domain called ``name`` (validated like :func:`make_domain`)."""
+    for family in _FAMILIES.values():
+        m = family.pattern.fullmatch(name)
+        if m:
+            if family.cls is not None:
+                return family.cls
+            domain = make_domain(name)
+            domain.close()
+            return type(domain)
+    raise ValueError(f"unknown domain {name!r}; valid domains: {domain_names()}")
 
 
 def make_domain(name: str, **options: Any) -> Domain:
@@ -86,14 +110,12 @@ def _dam(m: re.Match[str], **options: Any) -> Reservoir:
 
 
 def _gym(m: re.Match[str], **options: Any) -> Domain:
-    from mopg.domains.gym import make_gym_domain
-
     return make_gym_domain(m.group(0), **options)
 
 
-register_domain("lqg", r"lqg(\d+)", _lqg, "lqgQ (Q >= 2, e.g. lqg2, lqg3)")
-register_domain("dam", r"dam([234])", _dam, "dam2, dam3, dam4")
+register_domain("lqg", r"lqg([2-9]|[1-9]\d+)", _lqg, "lqgQ (Q >= 2, e.g. lqg2, lqg3)", LQG)
+register_domain("dam", r"dam([234])", _dam, "dam2, dam3, dam4", Reservoir)
 register_domain(
     "gym", r"gym:(.+)", _gym,
-    "gym:ENV_ID (an MO-Gymnasium environment with a continuous action space)",
+    "gym:ENV_ID (an MO-Gymnasium environment with a continuous action space)", GymDomain,
 )  # fmt: skip

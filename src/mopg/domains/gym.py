@@ -72,15 +72,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mopg.config import Config
 from mopg.domains.base import DomainBase
-from mopg.domains.gym_protocol import (
-    Budget,
-    GymOracle,
-    GymPMGAProtocol,
-    GymProtocol,
-    MeanActionPolicy,
-)
+from mopg.domains.gym_protocol import Diagnostics, MeanActionPolicy
+from mopg.estimators import rollout
 from mopg.policies import LinearGaussianPolicy, VarianceKind
 
 __all__ = ["GYM_PREFIX", "GymDomain", "MissingExtraError", "gym_policy", "make_gym_domain"]
@@ -191,26 +185,6 @@ def _point(value: Any, q: int, key: str) -> tuple[float, ...]:
     return tuple(arr.tolist())
 
 
-def _presets(q: int, algorithm: str) -> dict[str, Any]:
-    """RA/PFA/PMGA defaults on gym domains (θ0 from :meth:`GymDomain.theta0`). The tolerances
-    are 0, so chains and corrections run their fixed iteration counts within the ``max_steps``
-    budget: estimated Pareto norms are noise-dominated, and a zero gradient at θ0 (no episode
-    reached a sparse reward yet) would otherwise stop every chain at once (docs/methods.md §15)."""
-    if algorithm == "ra":
-        return {"directions": {2: 10, 3: 5}.get(q, 3), "alpha": 0.2, "tol": 0.0,
-                "step_tol": 0.0, "max_iter": 30, "unit_gradients": True}  # fmt: skip
-    if algorithm == "pfa":
-        return {
-            "alpha_opt": 0.2, "alpha": 0.2, "alpha_corr": 0.2, "tol_opt": 0.0, "tol_corr": 0.0,
-            "unit_step": True, "unit_gradients": True, "max_opt_iter": 30, "max_corr_iter": 5,
-            "max_points": 30, "require_improvement": False,
-        }  # fmt: skip
-    if algorithm == "pmga":
-        return {"alpha": 0.1, "iterations": 30, "integration": "monte_carlo", "n_points": 5,
-                "quadrature": "", "step": "unit", "tuning": "none"}  # fmt: skip
-    return {}
-
-
 #: Options of particular environments, used where the option is not given (module docstring).
 ENV_PRESETS: dict[str, dict[str, Any]] = {
     # the time reward is -1 per step until the goal: with σ = 0.1 no episode of θ = 0 reaches it
@@ -309,8 +283,8 @@ class GymDomain(DomainBase):
     max_envs: int = 64
     name: str = field(default="", compare=False)
 
-    #: Not a run setting (it is the domain name); a run's config should record :meth:`options`.
-    config_hidden = ("env_id",)
+    #: Not a run setting (it is the domain name); a run's config records :meth:`options`.
+    hidden_options = ("env_id",)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -624,7 +598,6 @@ class GymDomain(DomainBase):
             "utopia": None if self.utopia is None else list(self.utopia),
             "antiutopia": None if self.antiutopia is None else list(self.antiutopia),
             "ref_point": None if self.ref_point is None else list(self.ref_point),
-            "algorithms": {a: list(self.settings(a)) for a in ("ra", "pfa", "pmga")},
         }
 
     # ----------------------------------------------------------------------------- features
@@ -665,21 +638,6 @@ class GymDomain(DomainBase):
         i.e. ``σ² = τ/2 = sigma²``."""
         return np.zeros(self.policy().d)
 
-    # ----------------------------------------------------------------------------- experiments
-    def settings(self, algorithm: str) -> tuple[str, ...]:
-        """RA, PFA and PMGA, sampled (PMGA pinned at single-objective optima found first)."""
-        return ("sampled",) if algorithm in ("ra", "pfa", "pmga") else ()
-
-    def protocol_config(self, algorithm: str, setting: str) -> type[Config] | None:
-        return GymPMGAProtocol if algorithm == "pmga" else GymProtocol
-
-    def algorithm_defaults(self, algorithm: str, setting: str) -> dict[str, Any]:
-        out = {**super().algorithm_defaults(algorithm, setting), **_presets(self.n_obj, algorithm)}
-        if algorithm == "pmga" and 0.0 in (self.utopia or ()):
-            out.pop("p_U", None)  # the indicators divide by p_U: a zero entry is no default
-        out["max_steps"] = _default_budget(self.horizon)
-        return out
-
     def learning_domain(self, horizon: int | None = None) -> GymDomain:
         """The domain the learning rollouts run on: this one, or its twin with
         ``learning_env_kwargs`` merged over ``env_kwargs`` (sharing the observation statistics)."""
@@ -700,30 +658,6 @@ class GymDomain(DomainBase):
             object.__setattr__(self, "_twin", twin)
         return twin
 
-    def oracle(self, cfg: Any, setting: str, structure: str | None = None) -> tuple[Any, str]:
-        """The budgeted sampled oracle of :class:`~mopg.domains.gym_protocol.GymOracle`."""
-        if setting == "exact":
-            raise ValueError(f"{self.name} has no exact oracle; use --setting sampled")
-        self._norm.frozen = False
-        horizon = cfg.horizon or self.horizon
-        oracle = GymOracle(
-            self.learning_domain(cfg.horizon), self.policy(), episodes=cfg.episodes,
-            horizon=horizon, estimator=cfg.estimator, budget=Budget(max_steps=cfg.max_steps),
-            label=self.name,
-        )  # fmt: skip
-        object.__setattr__(self, "_diag", oracle.diagnostics)
-        return oracle, structure or "policy"
-
-    def evaluate(self, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:
-        """``J[n, q]``: ``eval_episodes`` fresh episodes of the environment itself per policy, on
-        the random stream ``[seed, 1]`` (duplicate rows simulated once), observation statistics
-        frozen; the mean action with ``eval_deterministic``."""
-        del structure
-        return self.evaluate_policies(
-            theta, episodes=cfg.eval_episodes, rng=np.random.default_rng([seed, 1]),
-            deterministic=bool(getattr(cfg, "eval_deterministic", False)),
-        )  # fmt: skip
-
     def evaluate_policies(
         self,
         theta: np.ndarray,
@@ -733,8 +667,6 @@ class GymDomain(DomainBase):
         deterministic: bool = False,
     ) -> np.ndarray:
         """Mean returns ``J[n, q]`` of the policies ``theta[n, d]`` over ``episodes`` episodes."""
-        from mopg.estimators import rollout
-
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         if len(theta) == 0:
             return np.zeros((0, self.n_obj))
@@ -751,49 +683,26 @@ class GymDomain(DomainBase):
             self.close()
         return batch.returns.mean(1)[np.asarray(inverse).reshape(-1)]
 
-    def manifold(self, cfg: Any) -> tuple[Any, str]:
-        """PMGA's manifold: a second-degree polynomial pinned at ``vertex_theta``, else at
-        single-objective optima found first (paper VI-B, as on the reservoir): from θ0,
-        ``vertex_iters`` unit steps of length ``vertex_alpha`` along each objective's estimated
-        gradient, all objectives in one batch on the learning oracle."""
-        from mopg.manifolds import PolynomialManifold
-
-        if cfg.vertex_theta is not None:
-            V = np.asarray(cfg.vertex_theta, dtype=float)
-        else:
-            V = self.find_vertices(cfg)
-        d = self.policy().d
-        if V.shape != (self.n_obj, d):
-            raise ValueError(
-                f"vertex_theta must be {self.n_obj} policies of {d} values, got shape {V.shape}"
-            )
-        object.__setattr__(self, "_vertices", V)
-        degree = cfg.degree
-        return PolynomialManifold(b=self.n_obj - 1, degree=degree, dim=d, vertex_theta=V), "policy"
-
-    def find_vertices(self, cfg: Any) -> np.ndarray:
-        """One single-objective policy-gradient ascent per objective (see :meth:`manifold`)."""
+    # ----------------------------------------------------------------------------- learning state
+    def start_learning(self) -> None:
+        """Learning rollouts follow: the running observation statistics record what they see."""
         self._norm.frozen = False
-        oracle = GymOracle(
-            self.learning_domain(cfg.horizon), self.policy(), episodes=cfg.episodes,
-            horizon=cfg.horizon or self.horizon, estimator=cfg.estimator, label=self.name,
-        )  # fmt: skip
-        rng = np.random.default_rng([cfg.vertex_seed, 2])
-        q = self.n_obj
-        theta = np.tile(self.theta0(), (q, 1))
-        active = np.ones(q, dtype=bool)
-        for _ in range(cfg.vertex_iters):
-            idx = np.flatnonzero(active)
-            if idx.size == 0:
-                break
-            est = oracle(theta[idx], order=1, rng=rng)
-            g = est.DJ[np.arange(idx.size), idx]  # objective i's gradient at policy i
-            norm = np.linalg.norm(g, axis=-1)
-            moving = norm > 0
-            theta[idx[moving]] += cfg.vertex_alpha * g[moving] / norm[moving, None]
-            active[idx[~moving]] = False
-        object.__setattr__(self, "_setup_samples", self._setup_samples + oracle.budget.used)
-        return theta
+
+    def freeze(self) -> None:
+        """Evaluation follows: the observation statistics stay as they are."""
+        self._norm.frozen = True
+
+    def watch(self, diagnostics: Diagnostics) -> None:
+        """Keep the learning oracle's diagnostics for :meth:`run_state` and :meth:`cannot_move`."""
+        object.__setattr__(self, "_diag", diagnostics)
+
+    def record_vertices(self, vertex_theta: np.ndarray) -> None:
+        """Keep PMGA's vertex policies for :meth:`run_state`."""
+        object.__setattr__(self, "_vertices", np.asarray(vertex_theta, dtype=float))
+
+    def add_setup_samples(self, steps: int) -> None:
+        """Count environment steps spent before learning (PMGA's vertex search)."""
+        object.__setattr__(self, "_setup_samples", self._setup_samples + int(steps))
 
     def run_state(self) -> dict[str, Any]:
         """What a run must keep to re-evaluate its policies (``result.json``'s ``domain_state``):
@@ -818,38 +727,6 @@ class GymDomain(DomainBase):
     def cannot_move(self) -> dict[str, Any]:
         """The learning oracle's ``cannot_move`` flags (docs/methods.md §15)."""
         return {} if self._diag is None else self._diag.flags()
-
-    def policy_oracle(
-        self,
-        n_params: int,
-        *,
-        exact: bool,
-        episodes: int,
-        horizon: int | None,
-        deterministic: bool = False,
-    ) -> tuple[Any, dict[str, Any]]:
-        from mopg.oracles import SampledOracle
-
-        if exact:
-            raise ValueError(f"{self.name} has no closed form; use --episodes N (Monte Carlo)")
-        policy = self.policy()
-        if n_params != policy.d:
-            var = (f"sigma = {self.sigma:g} fixed" if self.variance == "fixed"
-                   else f"then {policy.d_var} logistic-variance w")  # fmt: skip
-            raise ValueError(
-                f"--theta has {n_params} values; {self.name} with features {self.features!r} "
-                f"takes {policy.d} ({self.action_dim} action(s) x {self.n_features} features, "
-                f"column-major; {var}); `mopg describe {self.name}` prints the layout"
-            )
-        h = horizon or self.horizon
-        self.learning_domain(h)  # refuses a horizon beyond the episodes' end
-        self._norm.frozen = True
-        if deterministic:
-            policy = MeanActionPolicy(policy)
-        oracle = SampledOracle(self, policy, episodes=episodes, horizon=h)
-        info = {"setting": "sampled", "returns": self.describe()["returns"],
-                "episodes": episodes, "horizon": h, "deterministic": deterministic}  # fmt: skip
-        return oracle, info
 
     # ----------------------------------------------------------------------------- simulator
     def _new_env(self) -> Any:
@@ -929,7 +806,7 @@ class GymDomain(DomainBase):
         object.__setattr__(self, "_gym", _import_gym())
 
 
-def _default_budget(horizon: int) -> int:
+def default_budget(horizon: int) -> int:
     """Default learning budget: 5,000 episodes of the horizon, at most 2 million steps."""
     return int(min(2_000_000, 5_000 * horizon))
 

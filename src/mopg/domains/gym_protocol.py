@@ -23,8 +23,6 @@ from typing import Any
 
 import numpy as np
 
-from mopg.config import Config, param
-from mopg.domains.base import Estimator
 from mopg.oracles import Estimate, SampledOracle
 from mopg.policies import LinearGaussianPolicy
 
@@ -36,35 +34,6 @@ FINAL_EPISODES = 2
 #: A run is flagged ``low_snr`` when at least this share of its gradient estimates has a
 #: signal-to-noise ratio (median over the policies, smallest over the objectives) below 1.
 LOW_SNR_SHARE = 0.75
-
-
-@dataclass(frozen=True)
-class GymProtocol(Config):
-    """Sampling protocol of a gym domain: the policy is the domain's (``features``, ``variance``,
-    ``sigma``, ``tau`` are domain options), learning budgets in environment steps."""
-
-    estimator: Estimator = param("gpomdp", "gradient estimator (docs/methods.md §4)")
-    episodes: int = param(20, "episodes per gradient estimate", ge=2)
-    horizon: int | None = param(
-        None, "steps per learning episode, at most the domain's horizon (null: the domain's)", ge=1
-    )
-    max_steps: int | None = param(
-        None, "learning budget in environment steps; then the gradients are 0 (null: none)", ge=1
-    )
-    eval_episodes: int = param(100, "episodes per evaluation of a learned policy", ge=1)
-    eval_deterministic: bool = param(
-        False, "evaluate the mean action (no exploration noise) instead of the learned Gaussian"
-    )
-
-
-@dataclass(frozen=True)
-class GymPMGAProtocol(GymProtocol):
-    """PMGA on a gym domain: the manifold is pinned at single-objective optima found first
-    (``vertex_iters`` unit-gradient steps per objective from θ0) unless ``vertex_theta`` is given."""
-
-    vertex_iters: int = param(30, "single-objective gradient steps per vertex policy", ge=0)
-    vertex_alpha: float = param(0.2, "step length of the vertex search (unit gradients)", gt=0)
-    vertex_seed: int = param(0, "random stream of the vertex search", ge=0)
 
 
 @dataclass

@@ -28,8 +28,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mopg.config import Config, param
-from mopg.domains.base import DomainBase, Estimator
+from mopg.domains.base import DomainBase
+from mopg.params import param
+from mopg.policies import LinearGaussianPolicy
 from mopg.simplex import simplex_grid
 
 Structure = Literal["diagonal", "full"]
@@ -41,100 +42,6 @@ class UnstableGainError(ValueError):
 
 #: Paper values (reward form) of the utopia and antiutopia points, docs/methods.md §1.
 _PAPER_POINTS = {2: (-150.0, -310.0), 3: (-195.0, -360.0)}
-
-
-@dataclass(frozen=True)
-class LQGSampling(Config):
-    """Sampled setting on the LQG: ``episodes`` rollouts of ``horizon`` steps per estimate."""
-
-    estimator: Estimator = param("gpomdp", "gradient estimator (docs/methods.md §4)")
-    episodes: int = param(200, "episodes per estimate", ge=2)
-    horizon: int = param(50, "steps per episode", ge=1)
-
-
-def _theta0(q: int) -> list[float]:
-    """``vec(−0.5 I)``: Fig. 6's start for RA and PFA (column-major full gain)."""
-    return (-0.5 * np.eye(q)).reshape(-1, order="F").tolist()
-
-
-def _presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, Any]:
-    """RA/PFA/PMGA defaults on ``lqgQ``. The paper gives θ0 (Fig. 6) and the numbers of
-    directions; step sizes and tolerances are not printed and were tuned on the exact LQG."""
-    sampled = setting == "sampled"
-    natural = {"gradient": "natural", "fisher_reg": 1e-6}
-    if algorithm == "ra":
-        # natural steps (the Fisher of the discounted state distribution when exact, the
-        # estimated trajectory Fisher when sampled); tuned on the exact LQG and, sampled, on
-        # seeds 100-101 (docs/results.md reports seeds 0-9)
-        cfg: dict[str, Any] = {
-            "theta0": _theta0(q), "directions": {2: 100, 3: 100}.get(q, 10), "alpha": 0.5,
-            "tol": 0.01, "step_tol": 0.0, "max_iter": 1000, "unit_gradients": False, **natural,
-        }  # fmt: skip
-        if sampled:
-            # a chain stops when its Pareto direction is within 0.5 standard errors of zero
-            cfg.update(stop_z=0.5, max_iter=30, episodes=400, horizon=horizon)
-            if q == 3:
-                # retuned on seeds 100-109 (issue 10): 7.10e-4 → 2.3e-4 with 1.19e8 samples. The
-                # Pareto test stopped ~30% of the chains at θ0, far from their λ-optimum; each
-                # chain now tests its own direction (stop_on="direction": three consecutive
-                # estimates within 0.5 standard errors of zero; on seeds 100-101 it does not fire
-                # within max_iter) and returns the average of its iterates (the end-point noise,
-                # mostly off-diagonal gains, moves points inside the front). 20-step episodes buy
-                # 2.5× the episodes per sample: the truncation moves the weighted-sum optima by
-                # ~1e-6 regret
-                cfg.update(
-                    directions=43, tol=0.0, stop_on="direction", stop_z=0.5, stop_patience=3,
-                    max_iter=20, episodes=300, average=0.97, horizon=min(horizon, 20),
-                )  # fmt: skip
-            elif q > 3:
-                cfg.update(directions=43, episodes=250)
-        return cfg
-    if algorithm == "pfa":
-        cfg = {
-            "theta0": _theta0(q), "alpha_opt": 0.3, "alpha": 0.05 if q == 2 else 0.3,
-            "alpha_corr": 0.3, "tol_opt": 0.01, "tol_corr": 0.01, "unit_step": True,
-            "unit_gradients": False, "require_improvement": True, "max_opt_iter": 10_000,
-            "max_corr_iter": 100, "max_points": 20_000, **natural,
-        }  # fmt: skip
-        if sampled:
-            cfg.update(
-                stop_z=0.7, improve_z=3.0, max_corr_iter=5, max_points=400 if q == 2 else 2_000,
-                episodes=400 if q == 2 else 550, horizon=horizon,
-            )  # fmt: skip
-            if q == 3:  # retuned on seeds 100-101: 3.71e-4 (1.40e8 samples) → 3.22e-4 (1.43e8)
-                cfg.update(stop_z=0.6, max_points=1_700, episodes=500)
-        return cfg
-    if algorithm == "pmga":
-        if q not in (2, 3):
-            raise ValueError(f"PMGA presets exist for lqg2 and lqg3, not lqg{q}")
-        # Fig. 7: ρ0 = [2, 2]ᵀ (2-obj, pinned form with one ρ per gain), ρ0 = 0 (3-obj). The
-        # exact runs stop on the relative-improvement test (iterations is only a cap); 3-obj
-        # uses D_AU(1 − β D_U), which stays positive, instead of the mixed indicator, whose
-        # negative values make I·Vol fold the manifold (docs/methods.md §9)
-        cfg = {
-            "rho0": [2.0, 2.0] if q == 2 else [0.0] * 9, "alpha": 1.0, "iterations": 1000,
-            "rel_tol": 1e-6, "integration": "quadrature",
-            "n_points": 512 if q == 2 else 1326, "quadrature": "trapezoid" if q == 2 else "grid",
-            "step": "unit", "tuning": "revert_halve",
-        }  # fmt: skip
-        if q == 3:
-            cfg.update(indicator="antiutopia_utopia", beta=1.0)
-        if sampled and q == 2:
-            # tuned on seeds 100-129: 10 fixed trapezoid nodes × 5 episodes, decaying unit
-            # steps; reuse=importance pools the last 6 iterations (docs/methods.md §9)
-            cfg.update(
-                iterations=400, rel_tol=0.0, integration="quadrature", n_points=10,
-                quadrature="trapezoid", tuning="none", alpha=0.5, alpha_decay=0.2,
-                episodes=5, horizon=horizon, reuse_iterations=6,
-            )  # fmt: skip
-        elif sampled:
-            # tuned on seeds 100-102: small steps and 100 episodes (fewer bias the volume)
-            cfg.update(
-                iterations=200, rel_tol=0.0, integration="monte_carlo", n_points=5,
-                quadrature="", tuning="none", alpha=0.02, episodes=100, horizon=horizon,
-            )  # fmt: skip
-        return cfg
-    return {}
 
 
 @dataclass(frozen=True)
@@ -293,8 +200,7 @@ class LQG(DomainBase):
         ``None`` where it does not apply (numpy steps then): a subclass of the LQG, a policy other
         than a :class:`~mopg.policies.LinearGaussianPolicy` on the raw state with ``q`` actions,
         or eight components or more (numpy then sums them pairwise)."""
-        from mopg.domains._lqg_kernel import policy_step
-        from mopg.policies import LinearGaussianPolicy
+        from mopg.domains._lqg_kernel import policy_step  # deferred: numba, compiled on use
 
         if type(self) is not LQG or type(policy) is not LinearGaussianPolicy:
             return None  # a subclass may step differently; a wrapped policy may score differently
@@ -579,82 +485,14 @@ class LQG(DomainBase):
         J = self.exact(k, "diagonal", order=0)[0]
         return w, k, J
 
-    # ----------------------------------------------------------------------------- experiments
-    #: RA and PFA learn full gains; PMGA's manifolds give diagonal ones
-    exact_structure = "full"
+    # ----------------------------------------------------------------------------- metadata
+    hidden_options = ("q",)  # the domain's name says it
 
     def options(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("name", "q")}
-
-    def exact_oracle(self, structure: str) -> Any:
-        from mopg.oracles import ExactLQGOracle
-
-        return ExactLQGOracle(self, structure)  # type: ignore[arg-type]
-
-    def settings(self, algorithm: str) -> tuple[str, ...]:
-        if algorithm == "ws":
-            return ("exact",)
-        return super().settings(algorithm)
-
-    def protocol_config(self, algorithm: str, setting: str) -> type[Config] | None:
-        return LQGSampling if setting == "sampled" and algorithm != "ws" else None
-
-    def algorithm_defaults(self, algorithm: str, setting: str) -> dict[str, Any]:
-        if algorithm == "ws":
-            return {"divisions": self.default_ws_divisions()}
-        return {
-            **super().algorithm_defaults(algorithm, setting),
-            **_presets(self.q, algorithm, setting, self.horizon),
-        }
-
-    def _sampling_policy(self, cfg: Any, structure: str) -> Any:
-        from mopg.oracles import lqg_policy
-
-        return lqg_policy(self, structure)  # type: ignore[arg-type]
-
-    def evaluate(self, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:
-        """The exact infinite-horizon returns of the learned gains (docs/methods.md §1)."""
-        del cfg, seed
-        return self.exact(theta, structure, order=0)[0]  # type: ignore[arg-type]
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name not in ("name", *self.hidden_options)}  # fmt: skip
 
     def reference_front(self) -> tuple[np.ndarray, np.ndarray]:
         """The exact weighted-sum front (docs/methods.md §10)."""
         w, _, J = self.weighted_sum_front()
         return w, J
-
-    def manifold(self, cfg: Any) -> tuple[Any, str]:
-        """PMGA's pinned sigmoid manifolds of diagonal gains (paper VI-A-1, Fig. 7)."""
-        from mopg import manifolds
-
-        if self.q not in (2, 3):
-            raise ValueError(f"PMGA manifolds exist for lqg2 and lqg3, not lqg{self.q}")
-        if cfg.degree != 2:
-            raise ValueError(
-                f"degree has no effect on {self.name}: its manifolds are the paper's pinned "
-                "sigmoid families (degree 2); leave degree = 2"
-            )
-        V = None if cfg.vertex_theta is None else np.asarray(cfg.vertex_theta, dtype=float)
-        make = manifolds.lqg2_pinned if self.q == 2 else manifolds.lqg3_pinned
-        return make(V), "diagonal"
-
-    def policy_oracle(
-        self, n_params: int, *, exact: bool, episodes: int, horizon: int | None
-    ) -> tuple[Any, dict[str, Any]]:
-        """A diagonal (``q`` values) or full (``q²``, column-major) gain."""
-        from mopg.oracles import SampledOracle, lqg_policy
-
-        if n_params == self.q:
-            structure = "diagonal"
-        elif n_params == self.q * self.q:
-            structure = "full"
-        else:
-            raise ValueError(
-                f"--theta has {n_params} values; {self.name} takes {self.q} (diagonal K) or "
-                f"{self.q * self.q} (full K, column-major)"
-            )
-        if exact:
-            return self.exact_oracle(structure), {"structure": structure, "setting": "exact"}
-        h = horizon or self.horizon
-        oracle = SampledOracle(self, lqg_policy(self, structure), episodes=episodes, horizon=h)
-        info = {"structure": structure, "setting": "sampled", "episodes": episodes, "horizon": h}
-        return oracle, info

@@ -28,8 +28,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mopg.config import Config, param
-from mopg.domains.base import DomainBase, Estimator
+from mopg.domains.base import DomainBase
+from mopg.estimators import Batch, rollout
 from mopg.policies import LinearGaussianPolicy
 
 EVALUATION_S0 = np.array(
@@ -53,75 +53,9 @@ _POINTS = {
     4: ((-0.5, -9.0, -0.001, -0.5), (-65.0, -12.0, -0.7, -40.0)),
 }
 
-Protocol = Literal["learning", "evaluation"]
+ProtocolName = Literal["learning", "evaluation"]
 Penalty = Literal["none", "printed", "hinge"]
 FeatureSet = Literal["paper", "alt"]
-
-
-@dataclass(frozen=True)
-class ReservoirSampling(Config):
-    """Learning protocol shared by the gradient algorithms (docs/methods.md §2): ``s0 ~ U(0, 160)``
-    rollouts, then every learned policy evaluated under the evaluation protocol."""
-
-    estimator: Estimator = param("gpomdp", "gradient estimator (docs/methods.md §4)")
-    episodes: int = param(1000, "learning episodes per estimate", ge=2)
-    horizon: int = param(10, "steps per learning episode", ge=1)
-    eval_episodes: int = param(10_000, "evaluation episodes per learned policy", ge=1)
-    eval_crn: bool = param(
-        True, "common random numbers: one draw of storages and inflows for every evaluated policy"
-    )
-
-    def learning_policy(self, domain: Reservoir) -> LinearGaussianPolicy:
-        """The policy the oracle explores with: the evaluated ``policy`` unless a protocol
-        says otherwise (PMGA's ``learn_sigma``)."""
-        return self.policy(domain)  # type: ignore[attr-defined]
-
-
-@dataclass(frozen=True)
-class ReservoirLearning(ReservoirSampling):
-    """RA/PFA on the reservoir: logistic-variance policy, penalised and scaled learning rewards."""
-
-    penalty: Literal["none", "printed", "hinge"] = param(
-        "hinge", "penalty on infeasible releases during learning (docs/methods.md §2)"
-    )
-    reward_scale: bool = param(
-        True, "divide the learning rewards by the reference code's (20, 20, 2, 1)"
-    )
-    tau: float = param(50.0, "maximum policy variance of the logistic variance", gt=0)
-
-    def policy(self, domain: Reservoir) -> LinearGaussianPolicy:
-        return domain.policy(variance="logistic", tau=self.tau)
-
-    def learning_domain(self, domain: Reservoir) -> Reservoir:
-        return domain.learning(
-            penalty=self.penalty, normalise=self.reward_scale, horizon=self.horizon
-        )
-
-
-@dataclass(frozen=True)
-class ReservoirPMGALearning(ReservoirSampling):
-    """PMGA on the reservoir: fixed-σ policy, raw unpenalised learning rewards, 100 steps."""
-
-    sigma: float = param(0.1, "standard deviation of the release policy", gt=0)
-    learn_sigma: float = param(
-        0.0,
-        "standard deviation of the releases while learning (0: sigma); evaluation uses sigma",
-        ge=0,
-    )
-
-    def policy(self, domain: Reservoir) -> LinearGaussianPolicy:
-        return domain.policy(sigma=self.sigma)
-
-    def learning_policy(self, domain: Reservoir) -> LinearGaussianPolicy:
-        """The policy the oracle explores with: the same mean weights with ``σ = learn_sigma``.
-
-        The likelihood-ratio gradient's noise grows as ``1/σ``; at the paper's σ = 0.1 the
-        estimate of PMGA's ``∇L`` on the reservoir is pure noise (docs/methods.md §9), while
-        the gradient of the slightly smoothed objective at σ = 3 is estimated well."""
-        return domain.policy(sigma=self.learn_sigma or self.sigma)
-
-    def learning_domain(self, domain: Reservoir) -> Reservoir:
-        return domain.learning(penalty="none", normalise=False, horizon=self.horizon)
 
 
 #: Reservoir policy start of the reference code: bias 50, radial weights (−50, 0, 0, 50), and the
@@ -154,95 +88,12 @@ VERTICES: dict[int, list[list[float]]] = {
 }
 
 
-def _presets(q: int, algorithm: str) -> dict[str, Any]:
-    """RA/PFA/PMGA defaults on ``damQ`` (learning protocols of docs/methods.md §2)."""
-    if algorithm == "ra":
-        # natural steps from eNAC with the estimated Fisher, KL-bounded; each chain runs to the
-        # stationary point of its own λ-weighted objective (stop_on="direction", eight consecutive
-        # estimates within 0.6 standard errors of zero), with preferences on the SDP's
-        # box-normalised objectives so that the chains are the reference front's weights; no
-        # learning penalty (the hinge slows the chains: 0.065 against 0.029 on dam2). Tuned on
-        # seeds 100-105 (docs/results.md reports seeds 0-9); the budgets stay within the
-        # previous presets' samples (dam2 1.79e7, dam3 3.56e7).
-        cfg: dict[str, Any] = {
-            "theta0": list(THETA0), "gradient": "natural", "step": "kl", "estimator": "enac",
-            "unit_gradients": False, "tol": 0.0, "stop_on": "direction", "stop_z": 0.6,
-            "stop_patience": 8, "step_tol": 0.0, "penalty": "none", "tau": 50.0,
-            "preferences": "box", "episodes": 250,
-        }  # fmt: skip
-        if q == 2:
-            cfg.update(directions=10, max_iter=650, alpha=0.3, horizon=10)
-        else:  # longer episodes: with 10 steps the hydropower trade-off is out of reach
-            # dam3 retuned on seeds 100-109 (third session): 15-step episodes, 300 of them and a
-            # wider start (τ = 100) against 20 × 250 and τ = 50: 0.0159 -> 0.0142 at 3.55e7
-            cfg.update(directions=6 if q == 3 else 4, max_iter=282, alpha=0.5, horizon=15,
-                       episodes=300, tau=100.0)  # fmt: skip
-        return cfg
-    if algorithm == "pfa":
-        # the weighted correction (docs/methods.md §7): a walk over the SDP's box-normalised
-        # weight grid from the irrigation (dam2) / hydropower (dam3) optimum — from the flooding
-        # optimum every release is clipped and nothing moves — each point a warm-started,
-        # eNAC/KL natural chain on its own weight, the variance reset to θ0's before every
-        # correction (the policy phase 1 leaves is nearly deterministic, so KL steps would not
-        # move its mean). Tuned on seeds 100-109 (dam2) / 100-103 (dam3); budgets within the
-        # previous presets' samples (dam2 9.9e6, dam3 6.59e7).
-        cfg = {
-            "theta0": list(THETA0), "correction": "weighted", "preferences": "box",
-            "gradient": "natural", "estimator": "enac", "step": "kl", "unit_gradients": False,
-            "unit_step": True, "alpha": 0.1, "tol_opt": 0.0, "tol_corr": 0.0, "stop_z": 0.6,
-            "stop_patience": 8, "require_improvement": False, "widen_variance": True,
-            "widen_every": True, "sigma_min": 0.01, "penalty": "none", "tau": 50.0,
-            "episodes": 250, "max_opt_iter": 300, "max_points": 100 if q == 2 else 1_000,
-        }  # fmt: skip
-        if q == 2:
-            cfg.update(first=2, divisions=10, alpha_opt=0.3, alpha_corr=0.5, max_corr_iter=330,
-                       horizon=10)  # fmt: skip
-        else:
-            cfg.update(first=3, divisions=7, alpha_opt=0.5, alpha_corr=0.5, max_corr_iter=356,
-                       horizon=20)  # fmt: skip
-        return cfg
-    if algorithm == "pmga":
-        if q not in VERTICES:
-            raise ValueError(f"PMGA presets exist for dam2 and dam3, not dam{q}")
-        # the hypervolume of the manifold's nodes (docs/methods.md §9): the integral of the
-        # paper's indicators rewards a folded, oscillating front here, and at the paper's
-        # σ = 0.1 the likelihood-ratio estimate of ∇L is pure noise (its sign is random at 1,000
-        # episodes a node), so the updates did not move the loss (0.0456 after 250 updates,
-        # 0.0456 with none). Exploring with σ = 3 while learning (evaluation keeps σ = 0.1) the
-        # estimate agrees with the finite difference (cos 0.97-1.0), and natural KL steps follow
-        # the ill-conditioned radial features. Tuned on seeds 100-109 (full evaluation):
-        # dam2 0.0192 ± 0.0037 and dam3 0.0132 ± 0.0028, against 0.0456 / 0.0218 for the
-        # mixed-indicator preset. The paper's ρ0, vertex policies and σ = 0.1 are kept.
-        cfg = {
-            "vertex_theta": [list(r) for r in VERTICES[q]],
-            "rho0": [-20.0] * 5 if q == 2 else [0.0] * 15,  # paper VI-B
-            "indicator": "hypervolume", "integration": "quadrature", "gradient": "natural",
-            "step": "kl", "tuning": "none", "learn_sigma": 3.0, "horizon": 100,
-        }  # fmt: skip
-        if q == 2:  # 21 trapezoid nodes x 500 episodes x 100 steps, 30 updates: 3.26e7 steps
-            cfg.update(quadrature="trapezoid", n_points=21, episodes=500, iterations=30,
-                       alpha=0.2)  # fmt: skip
-        else:  # the 28-node grid of step 1/6 x 1,000 episodes, 60 updates: 1.71e8 steps
-            cfg.update(quadrature="grid", n_points=28, episodes=1000, iterations=60, alpha=0.3,
-                       alpha_decay=0.05)  # fmt: skip
-        return cfg
-    if algorithm == "sdp":
-        from mopg.algorithms import sdp
-
-        return {k: v for k, v in sdp.defaults(q).items() if k != "seed"}  # the run's seed
-    if algorithm in ("fqi", "mofqi"):
-        from mopg.algorithms import fqi
-
-        return fqi.defaults(q, algorithm)
-    return {}
-
-
 @dataclass(frozen=True)
 class Reservoir(DomainBase):
     """The ``q``-objective reservoir (``q`` = 2, 3, 4) as a batched, stateless simulator."""
 
     q: int = 2
-    protocol: Protocol = "evaluation"
+    protocol: ProtocolName = "evaluation"
     penalty: Penalty = "none"
     normalise: bool = False
     horizon: int = 100
@@ -292,83 +143,14 @@ class Reservoir(DomainBase):
         if not self.name:
             object.__setattr__(self, "name", f"dam{self.q}")
 
-    # ----------------------------------------------------------------------------- experiments
+    #: chosen per algorithm by its protocol (docs/methods.md §2), not run options
+    hidden_options = ("q", "protocol", "penalty", "normalise")
+
+    # ----------------------------------------------------------------------------- metadata
     def options(self) -> dict[str, Any]:
         """Physics and features; the protocol, penalty and scaling are chosen per algorithm."""
-        hidden = ("name", "q", "protocol", "penalty", "normalise")
+        hidden = ("name", *self.hidden_options)
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in hidden}
-
-    def settings(self, algorithm: str) -> tuple[str, ...]:
-        if algorithm == "sdp":
-            return ("exact",)
-        if algorithm in ("ra", "pfa", "pmga", "fqi", "mofqi", "limit"):
-            return ("sampled",)
-        return ()
-
-    def protocol_config(self, algorithm: str, setting: str) -> type[Config] | None:
-        return {"ra": ReservoirLearning, "pfa": ReservoirLearning,
-                "pmga": ReservoirPMGALearning}.get(algorithm)  # fmt: skip
-
-    def algorithm_defaults(self, algorithm: str, setting: str) -> dict[str, Any]:
-        return {
-            **super().algorithm_defaults(algorithm, setting),
-            **_presets(self.q, algorithm),
-        }
-
-    def reference_front(self) -> tuple[np.ndarray, np.ndarray]:
-        """The SDP front (docs/methods.md §10), cached on disk."""
-        from mopg.algorithms.sdp import reference_front
-
-        return reference_front(self)
-
-    def oracle(self, cfg: Any, setting: str, structure: str | None = None) -> tuple[Any, str]:
-        from mopg.oracles import SampledOracle
-
-        if setting == "exact":
-            raise ValueError(f"{self.name} has no exact oracle; use --setting sampled")
-        oracle = SampledOracle(
-            cfg.learning_domain(self), cfg.learning_policy(self), episodes=cfg.episodes,
-            horizon=cfg.horizon, estimator=cfg.estimator,
-        )  # fmt: skip
-        return oracle, "policy"
-
-    def evaluate(self, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:
-        """The evaluation protocol (docs/methods.md §2), on its own random stream ``[seed, 1]``;
-        with ``cfg.eval_crn`` every policy sees the same initial storages and inflows (issue 15:
-        the differences between the points of a front have a smaller variance, and a
-        1001-point PMGA front costs one draw of the inflows instead of 1001)."""
-        del structure
-        return self.evaluate_policies(
-            cfg.policy(self), theta, episodes=cfg.eval_episodes,
-            rng=np.random.default_rng([seed, 1]), crn=cfg.eval_crn,
-        )  # fmt: skip
-
-    def manifold(self, cfg: Any) -> tuple[Any, str]:
-        """Polynomial manifolds of the mean weights pinned at ``vertex_theta`` (paper VI-B)."""
-        from mopg import manifolds
-
-        V = None if cfg.vertex_theta is None else np.asarray(cfg.vertex_theta, dtype=float)
-        degree = cfg.degree if V is not None else None
-        return manifolds.reservoir(self.q, V, degree=degree), "policy"
-
-    def policy_oracle(
-        self, n_params: int, *, exact: bool, episodes: int, horizon: int | None
-    ) -> tuple[Any, dict[str, Any]]:
-        """The fixed-σ release policy under this domain's (evaluation) protocol."""
-        from mopg.oracles import SampledOracle
-
-        if exact:
-            raise ValueError(f"{self.name} has no closed form; use --episodes N (Monte Carlo)")
-        if n_params != 5:
-            raise ValueError(
-                f"--theta has {n_params} values; {self.name} takes 5 (the mean weights of the "
-                "bias and the 4 radial features; sigma = 0.1 is fixed)"
-            )
-        h = horizon or self.horizon
-        oracle = SampledOracle(self, self.policy(), episodes=episodes, horizon=h)
-        info = {"setting": "sampled", "protocol": "evaluation", "returns": "per-step average",
-                "episodes": episodes, "horizon": h}  # fmt: skip
-        return oracle, info
 
     # ----------------------------------------------------------------------------- metadata
     @property
@@ -474,8 +256,6 @@ class Reservoir(DomainBase):
         (``tests/test_reservoir_crn.py``); differences between policies have a smaller variance,
         and the inflows are drawn once per batch instead of once per policy.
         """
-        from mopg.estimators import rollout
-
         ev = self.evaluation()
         theta = policy.check_theta(np.atleast_2d(theta))
         if episodes < 1:
@@ -593,9 +373,9 @@ class Reservoir(DomainBase):
         (the noise and inflow scaling, the physics, the rewards, their sums, the next features'
         exponents) with the same operations in the same order.
         """
+        # deferred: the compiled kernels import numba, which only a simulation needs
         from mopg._gpomdp_kernel import gpomdp_step
         from mopg.domains import _reservoir_kernel as kernel
-        from mopg.estimators import Batch
 
         P, N, H, q = theta.shape[0], int(episodes), self.horizon, self.q
         shared = noise is not None

@@ -2,7 +2,7 @@
 
 A run's configuration is a nested mapping ``{"domain": {...}, "algorithm": {...}, "setting": ...,
 "seed": ...}`` (what ``mopg run ... --show-config`` prints and ``--config FILE`` reads). The
-``algorithm`` section holds the fields of a typed config (:mod:`mopg.config`): the algorithm's own
+``algorithm`` section holds the fields of a typed config (:mod:`mopg.params`): the algorithm's own
 dataclass below, plus, where the domain has one, the dataclass of its sampling protocol
 (:meth:`~mopg.domains.base.Domain.protocol_config`). Defaults come from the dataclasses and from
 the domain (:meth:`~mopg.domains.base.Domain.algorithm_defaults`); every change is validated by
@@ -11,19 +11,18 @@ building the typed config again, so a run never sees an unchecked value.
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import functools
-import importlib
 import json
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from mopg.config import Config, coerce, combine, param, parse_text
-from mopg.domains import make_domain
-from mopg.results import Result
+from mopg.domains import domain_class, make_domain
+from mopg.experiments import defaults
+from mopg.params import Config, coerce, combine, param, parse_text
 
 SETTINGS = ("exact", "sampled")
 
@@ -261,61 +260,25 @@ class PMGAConfig(Config):
 
 
 # ------------------------------------------------------------------------------ algorithms
-@dataclass(frozen=True)
-class AlgorithmSpec:
-    """What the runner needs to know about one algorithm.
-
-    ``config`` is its typed config class; ``run(domain, cfg, setting=, seed=)`` returns a
-    :class:`Result`; ``evaluates`` says whether the learned policies are then measured with
-    :meth:`~mopg.domains.base.Domain.evaluate` (RA, PFA, PMGA) rather than by the algorithm.
-    Where an algorithm runs, and in which settings, is the domain's to say.
-    """
-
-    name: str
-    description: str
-    config: type[Config]
-    run: Callable[..., Result]
-    evaluates: bool = False
+#: Every algorithm: its typed config and a one-line description (the runners are
+#: :data:`mopg.experiments.algorithms.RUNNERS`).
+ALGORITHMS: dict[str, tuple[type[Config], str]] = {
+    "ws": (WSConfig, "exact weighted-sum reference front (Riccati gain per weight)"),
+    "sdp": (SDPConfig, "stochastic dynamic programming reference front of the reservoir"),
+    "limit": (LimitConfig, "policy-class limit: the best linear release per SDP weight"),
+    "ra": (RAConfig, "Radial algorithm (paper Algorithm 1)"),
+    "pfa": (PFAConfig, "Pareto-following algorithm (paper Algorithm 2)"),
+    "fqi": (FQIConfig, "fitted Q-iteration with Extra-Trees, one run per weight"),
+    "mofqi": (MOFQIConfig, "multi-objective FQI, one regressor with the weight as input"),
+    "pmga": (PMGAConfig, "Policy-manifold gradient algorithm (paper V, equation (2))"),
+}
 
 
-def _lazy(module: str, name: str) -> Callable[..., Any]:
-    """The function ``name`` of ``module``, imported on first call (keeps the CLI start fast)."""
-
-    def call(*args: Any, **kwargs: Any) -> Any:
-        return getattr(importlib.import_module(module), name)(*args, **kwargs)
-
-    return call
-
-
-_PRESETS = "mopg.experiments.presets"
-
-ALGORITHMS: dict[str, AlgorithmSpec] = {
-    spec.name: spec
-    for spec in (
-        AlgorithmSpec("ws", "exact weighted-sum reference front (Riccati gain per weight)",
-                      WSConfig, _lazy(_PRESETS, "run_ws")),
-        AlgorithmSpec("sdp", "stochastic dynamic programming reference front of the reservoir",
-                      SDPConfig, _lazy(_PRESETS, "run_sdp")),
-        AlgorithmSpec("limit", "policy-class limit: the best linear release per SDP weight",
-                      LimitConfig, _lazy(_PRESETS, "run_limit")),
-        AlgorithmSpec("ra", "Radial algorithm (paper Algorithm 1)", RAConfig,
-                      _lazy(_PRESETS, "run_ra"), evaluates=True),
-        AlgorithmSpec("pfa", "Pareto-following algorithm (paper Algorithm 2)", PFAConfig,
-                      _lazy(_PRESETS, "run_pfa"), evaluates=True),
-        AlgorithmSpec("fqi", "fitted Q-iteration with Extra-Trees, one run per weight",
-                      FQIConfig, _lazy(_PRESETS, "run_fqi")),
-        AlgorithmSpec("mofqi", "multi-objective FQI, one regressor with the weight as input",
-                      MOFQIConfig, _lazy(_PRESETS, "run_mofqi")),
-        AlgorithmSpec("pmga", "Policy-manifold gradient algorithm (paper V, equation (2))",
-                      PMGAConfig, _lazy(_PRESETS, "run_pmga"), evaluates=True),
-    )
-}  # fmt: skip
-
-
-def algorithm_spec(name: str) -> AlgorithmSpec:
+def check_algorithm(name: str) -> str:
+    """``name`` if it is an algorithm, else a one-line error listing them."""
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; valid algorithms: {', '.join(ALGORITHMS)}")
-    return ALGORITHMS[name]
+    return name
 
 
 @functools.cache
@@ -326,137 +289,219 @@ def _combined(algorithm: type[Config], protocol: type[Config] | None) -> type[Co
                    protocol)  # fmt: skip
 
 
-def config_class(domain: Any, algorithm: str, setting: str) -> type[Config]:
-    """The typed config of ``algorithm`` on ``domain`` in ``setting`` (algorithm + protocol)."""
-    return _combined(algorithm_spec(algorithm).config, domain.protocol_config(algorithm, setting))
+def config_class(domain_cls: type, algorithm: str, setting: str) -> type[Config]:
+    """The typed config of ``algorithm`` on domains of class ``domain_cls`` in ``setting``
+    (the algorithm's config combined with the domain's sampling protocol)."""
+    protocol = defaults.protocol_config(domain_cls, check_algorithm(algorithm), setting)
+    return _combined(ALGORITHMS[algorithm][0], protocol)
 
 
-def check_setting(domain: Any, algorithm: str, setting: str | None) -> str:
+def check_setting(domain_cls: type, name: str, algorithm: str, setting: str | None) -> str:
     """The setting of a run (``None``: the algorithm's default on the domain), validated."""
-    allowed = domain.settings(algorithm_spec(algorithm).name)
+    allowed = defaults.settings(domain_cls, check_algorithm(algorithm))
     if not allowed:
         runs_on = "the domains that list it" if algorithm != "ws" else "lqgQ"
-        raise ValueError(f"algorithm {algorithm!r} does not run on {domain.name!r} ({runs_on})")
+        raise ValueError(f"algorithm {algorithm!r} does not run on {name!r} ({runs_on})")
     if setting is None:
         return allowed[0]
     if setting not in SETTINGS:
         raise ValueError(f"unknown setting {setting!r}; valid settings: {', '.join(SETTINGS)}")
     if setting not in allowed:
         raise ValueError(
-            f"algorithm {algorithm!r} supports --setting {' or '.join(allowed)} only on "
-            f"{domain.name!r}"
+            f"algorithm {algorithm!r} supports --setting {' or '.join(allowed)} only on {name!r}"
         )
     return setting
 
 
-def typed(config: Mapping[str, Any], domain: Any | None = None) -> tuple[Any, Config]:
-    """``(domain, algorithm config)`` of a configuration mapping, both validated."""
-    if domain is None:
-        domain = build_domain(config)
-    name = config["algorithm"]["name"]
-    setting = check_setting(domain, name, config["setting"])
-    params = {k: v for k, v in config["algorithm"].items() if k != "name"}
-    return domain, config_class(domain, name, setting).from_mapping(params, where="algorithm")
+def domain_option_types(domain_cls: type) -> dict[str, Any]:
+    """The options of a domain class (its ``domain`` config section) and their types: its
+    dataclass fields but ``name`` and the class's ``hidden_options``."""
+    hidden = {"name", *getattr(domain_cls, "hidden_options", ())}  # a class attribute, optional
+    if not dataclasses.is_dataclass(domain_cls):
+        return {}
+    hints = typing.get_type_hints(domain_cls)
+    return {f.name: hints.get(f.name, Any) for f in dataclasses.fields(domain_cls)
+            if f.name not in hidden}  # fmt: skip
 
 
-def build_domain(config: Mapping[str, Any]) -> Any:
-    """The domain a configuration names, built with its options."""
-    options = {k: v for k, v in config["domain"].items() if k != "name"}
-    return make_domain(config["domain"]["name"], **options)
+# ------------------------------------------------------------------------------ the route
+@dataclass(frozen=True)
+class RunConfig:
+    """One run, fully typed: the domain (built once), the algorithm and its validated config
+    (``params``), the setting and the seed. :meth:`to_dict` is the nested mapping."""
+
+    domain: Any
+    algorithm: str
+    setting: str
+    seed: int
+    params: Config
+
+    def to_dict(self) -> dict[str, Any]:
+        """The run's configuration as ``--show-config`` prints it and ``result.json`` keeps it."""
+        return {
+            "domain": {"name": self.domain.name, **self.domain.options()},
+            "algorithm": {"name": self.algorithm, **self.params.to_dict()},
+            "setting": self.setting,
+            "seed": self.seed,
+        }
 
 
-def default_config(domain: str, algorithm: str, setting: str | None = None, seed: int = 0) -> dict:
-    """The full default configuration of a run; ``setting=None`` picks the algorithm's first."""
-    dom = make_domain(domain)
-    setting = check_setting(dom, algorithm, setting)
-    params = algorithm_config(dom, algorithm, setting)
-    return {
-        "domain": {"name": domain, **dom.options()},
-        "algorithm": {"name": algorithm_spec(algorithm).name, **params.to_dict()},
-        "setting": setting,
-        "seed": int(seed),
-    }
-
-
-def algorithm_config(
-    domain: Any, algorithm: str, setting: str | None = None, **overrides: Any
-) -> Any:
-    """The typed config of ``algorithm`` on ``domain``: its defaults there, then ``overrides``."""
-    setting = check_setting(domain, algorithm, setting)
-    cls = config_class(domain, algorithm, setting)
-    values = {**domain.algorithm_defaults(algorithm, setting), **overrides}
-    return cls.from_mapping(values, where="algorithm")
-
-
-def validate(config: dict[str, Any]) -> dict[str, Any]:
-    """``config`` with every value checked (and normalised) by its typed config."""
-    _check_seed(config["seed"])
-    _, params = typed(config)
-    return {**config, "algorithm": {"name": config["algorithm"]["name"], **params.to_dict()}}
-
-
-def _field_types(config: Mapping[str, Any]) -> Callable[[str, str], Any]:
-    """``types(section, key)``: the annotation of a config field. The domain is built once, on
-    first use, from ``config`` as given (its class and the run's algorithm and setting fix the
-    fields; changed option values do not)."""
-    cache: dict[str, Any] = {}
-
-    def types(section: str, key: str) -> Any:
-        if "domain" not in cache:
-            cache["domain"] = build_domain(config)
-        domain = cache["domain"]
-        if section == "algorithm":
-            cls = config_class(domain, config["algorithm"]["name"], config["setting"])
-            return cls.field_types()[key]
-        return typing.get_type_hints(type(domain)).get(key, Any)
-
-    return types
-
-
-def _resolve_key(config: Mapping[str, Any], key: str) -> tuple[str | None, str]:
-    """Map ``section.key`` or a bare key to (section, key); ``None`` section for top-level keys."""
-    sections = ("domain", "algorithm")
+def _sort_key(key: str, domain_keys: Mapping[str, Any], alg_keys: Mapping[str, Any]) -> tuple:
+    """``(section, key)`` of an override key: ``section.key``, a bare key found in one section
+    only, or ``seed``; a one-line error naming the valid keys otherwise."""
+    sections = {"domain": domain_keys, "algorithm": alg_keys}
     if "." in key:
         section, sub = key.split(".", 1)
-        if section in sections and sub in config[section] and sub != "name":
+        if section in sections and sub in sections[section]:
             return section, sub
-    elif key in ("seed",):
+    elif key == "seed":
         return None, key
     else:
-        hits = [s for s in sections if key in config[s] and key != "name"]
+        hits = [s for s, keys in sections.items() if key in keys]
         if len(hits) == 1:
             return hits[0], key
         if len(hits) > 1:
             raise ValueError(
                 f"ambiguous config key {key!r}; write {' or '.join(f'{s}.{key}' for s in hits)}"
             )
-    valid = ["seed"] + [f"{s}.{k}" for s in sections for k in config[s] if k != "name"]
+    valid = ["seed"] + [f"{s}.{k}" for s, keys in sections.items() for k in keys]
     raise ValueError(f"unknown config key {key!r}; valid keys: {', '.join(valid)}")
 
 
-def apply_sets(config: dict, assignments: list[str]) -> dict:
-    """Apply ``key=value`` overrides (``--set``) to a copy of ``config``; the result is validated.
+def _check_seed(seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    return seed
 
-    Each value is parsed by the type of its field (:func:`mopg.config.parse_text`).
-    """
-    out = copy.deepcopy(config)
-    field_type = _field_types(config)
-    for item in assignments:
+
+def resolve(
+    domain: str,
+    algorithm: str,
+    *,
+    setting: str | None = None,
+    seed: int | None = None,
+    values: Mapping[str, Any] | None = None,
+    sets: Sequence[str] = (),
+) -> RunConfig:
+    """The run ``algorithm`` on the domain named ``domain``: its defaults there, then ``values``
+    (a mapping in the layout of ``--show-config``: typed values, e.g. a config file's), then
+    ``seed``, then ``sets`` (``key=value`` texts, each parsed by the type of its field). The
+    domain is built once, with its final options; every value is validated once."""
+    cls = domain_class(domain)
+    check_algorithm(algorithm)
+    values = dict(values or {})
+    setting = check_setting(cls, domain, algorithm, setting or values.get("setting"))
+    domain_keys = domain_option_types(cls)
+    alg_keys = config_class(cls, algorithm, setting).field_types()
+    options: dict[str, Any] = {}
+    params: dict[str, Any] = {}
+    run_seed = 0 if seed is None else _check_seed(seed)
+    for key, value in values.items():
+        if key in ("domain", "algorithm"):
+            if not isinstance(value, Mapping):
+                raise ValueError(f"config section {key!r} must be a mapping")
+            for sub, v in value.items():
+                if sub == "name":
+                    expected = domain if key == "domain" else algorithm
+                    if v != expected:
+                        raise ValueError(f"the config names {key} {v!r} but the command line "
+                                         f"says {expected!r}")  # fmt: skip
+                    continue
+                section, sub = _sort_key(f"{key}.{sub}", domain_keys, alg_keys)
+                tp = (domain_keys if section == "domain" else alg_keys)[sub]
+                target = options if section == "domain" else params
+                target[sub] = v if tp is Any else coerce(v, tp, f"{key}.{sub}")
+        elif key == "seed":
+            if seed is None:
+                run_seed = _check_seed(value)
+        elif key == "setting":
+            if value not in SETTINGS:
+                raise ValueError(
+                    f"unknown setting {value!r}; valid settings: {', '.join(SETTINGS)}"
+                )
+        else:
+            _sort_key(key, domain_keys, alg_keys)  # raises with the valid keys
+            raise ValueError(f"config key {key!r} belongs in a section: write it as "
+                             f"domain.{key} or algorithm.{key}")  # fmt: skip
+    for item in sets:
         if "=" not in item:
             raise ValueError(f"malformed --set {item!r}: expected key=value")
         key, text = item.split("=", 1)
-        key = key.strip()
-        section, sub = _resolve_key(out, key)
+        section, sub = _sort_key(key.strip(), domain_keys, alg_keys)
         if section is None:
-            out[sub] = parse_text(text, int, key)
-            continue
-        out[section][sub] = parse_text(text, field_type(section, sub), key)
-    return validate(out) if assignments else out
+            run_seed = _check_seed(parse_text(text, int, sub))
+        elif section == "domain":
+            options[sub] = parse_text(text, domain_keys[sub], key.strip())
+        else:
+            params[sub] = parse_text(text, alg_keys[sub], key.strip())
+    dom = make_domain(domain, **options)
+    cfg = algorithm_config(dom, algorithm, setting, **params)
+    return RunConfig(domain=dom, algorithm=algorithm, setting=setting, seed=run_seed, params=cfg)
 
 
-def _check_seed(seed: Any) -> None:
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+def from_dict(config: Mapping[str, Any]) -> RunConfig:
+    """The :class:`RunConfig` of a configuration mapping (``result.json``'s, a cache entry's):
+    every value of it taken as given, the domain built once."""
+    section = config.get("algorithm")
+    if not isinstance(section, Mapping) or not isinstance(config.get("domain"), Mapping):
+        raise ValueError("a run configuration needs 'domain' and 'algorithm' sections")
+    return resolve(config["domain"]["name"], section["name"], setting=config.get("setting"),
+                   seed=config.get("seed", 0), values=config)  # fmt: skip
+
+
+def default_config(domain: str, algorithm: str, setting: str | None = None, seed: int = 0) -> dict:
+    """The full default configuration of a run; ``setting=None`` picks the algorithm's first."""
+    rc = resolve(domain, algorithm, setting=setting, seed=seed)
+    rc.domain.close()
+    return rc.to_dict()
+
+
+def algorithm_config(
+    domain: Any, algorithm: str, setting: str | None = None, **overrides: Any
+) -> Any:
+    """The typed config of ``algorithm`` on the built ``domain``: its defaults there, then
+    ``overrides`` (Python values), validated."""
+    setting = check_setting(type(domain), domain.name, algorithm, setting)
+    cls = config_class(type(domain), algorithm, setting)
+    values = {**defaults.algorithm_defaults(domain, algorithm, setting), **overrides}
+    return cls.from_mapping(values, where="algorithm")
+
+
+def apply_sets(config: Mapping[str, Any], assignments: Sequence[str]) -> dict:
+    """``config`` with ``key=value`` overrides (``--set``) applied, validated."""
+    rc = resolve(config["domain"]["name"], config["algorithm"]["name"],
+                 setting=config["setting"], values=config, sets=assignments)  # fmt: skip
+    rc.domain.close()
+    return rc.to_dict()
+
+
+def apply_file(config: Mapping[str, Any], data: Mapping[str, Any]) -> dict:
+    """Merge the mapping of a config file into ``config``, validating every key and type."""
+    merged = _merge(config, data)
+    return validate(merged)
+
+
+def _merge(config: Mapping[str, Any], data: Mapping[str, Any]) -> dict[str, Any]:
+    out = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in config.items()}
+    for key, value in data.items():
+        if key in ("domain", "algorithm") and isinstance(value, Mapping):
+            out[key] = {**out[key], **value}
+        elif key != "setting":
+            out[key] = value
+    return out
+
+
+def validate(config: Mapping[str, Any]) -> dict[str, Any]:
+    """``config`` with every value checked (and normalised) by its typed config."""
+    rc = from_dict(config)
+    rc.domain.close()
+    return rc.to_dict()
+
+
+def build_domain(config: Mapping[str, Any]) -> Any:
+    """The domain a configuration names, built with its options."""
+    options = {k: v for k, v in config["domain"].items() if k != "name"}
+    return make_domain(config["domain"]["name"], **options)
 
 
 def load_config_file(path: str | Path) -> dict[str, Any]:
@@ -481,38 +526,3 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ValueError(f"config file {str(p)!r} must hold a mapping at the top level")
     return data
-
-
-def apply_file(config: dict, data: Mapping[str, Any]) -> dict:
-    """Merge the mapping of a config file into ``config``, validating every key and type.
-
-    ``setting`` in the file is read by the caller before the defaults are built; names must agree.
-    """
-    out = copy.deepcopy(config)
-    field_type = _field_types(config)
-    for key, value in data.items():
-        if key in ("domain", "algorithm"):
-            if not isinstance(value, dict):
-                raise ValueError(f"config file section {key!r} must be a mapping")
-            for sub, v in value.items():
-                if sub == "name":
-                    if v != out[key]["name"]:
-                        raise ValueError(
-                            f"config file names {key} {v!r} but the command line says "
-                            f"{out[key]['name']!r}"
-                        )
-                    continue
-                section, sub = _resolve_key(out, f"{key}.{sub}")
-                tp = field_type(section, sub)
-                out[section][sub] = v if tp is Any else coerce(v, tp, f"{key}.{sub}")
-        elif key == "seed":
-            _check_seed(value)
-            out["seed"] = value
-        elif key == "setting":
-            if value not in SETTINGS:
-                raise ValueError(
-                    f"unknown setting {value!r}; valid settings: {', '.join(SETTINGS)}"
-                )
-        else:
-            _resolve_key(out, key)  # raises with the valid keys
-    return validate(out)

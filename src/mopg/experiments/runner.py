@@ -1,16 +1,17 @@
-"""Run one configuration: config → Result → metrics against the domain's reference front.
+"""Run one configuration: :class:`~mopg.experiments.configs.RunConfig` → Result → metrics against
+the domain's reference front.
 
-Before a run starts its memory budget is checked (:func:`check_budget`); while it runs every
-estimate its algorithm asks of the domain's oracle is checked for size (before the rollout) and
-for finiteness after it (:func:`check_estimate`: a diverging LQG policy stops with the
-unstable-gain error of docs/methods.md §1). :func:`write_run` writes a run directory whole
-(:func:`mopg.io.write_directory_atomically`).
+Before a run starts its memory budget is checked (:func:`~mopg.experiments.guards.check_budget`);
+while it runs every estimate its algorithm asks of an oracle is guarded
+(:mod:`mopg.experiments.guards`). ``wall_seconds`` times the algorithm alone: the gradient
+algorithms' modules are imported with this one, before the clock starts (the fitted-Q and SDP
+baselines import theirs inside their run, and a compiled kernel compiles on its first call).
+:func:`write_run` writes a run directory whole (:func:`mopg.io.write_directory_atomically`).
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
 import platform
 import re
 import sys
@@ -22,22 +23,25 @@ from typing import Any
 import numpy as np
 
 from mopg import __version__, metrics
-from mopg.experiments.configs import algorithm_spec, build_domain, typed
+from mopg.domains.lqg import LQG
+from mopg.experiments import bindings
+from mopg.experiments.algorithms import EVALUATED, RUNNERS
+from mopg.experiments.configs import RunConfig, from_dict
+from mopg.experiments.fronts import MANIFOLD_FILE, manifold_record
+from mopg.experiments.guards import BudgetError, DivergenceError, check_budget
+from mopg.experiments.references import reference_front
+from mopg.experiments.rundirs import load_run
 from mopg.io import MANIFEST_FILE, front_csv, to_json, write_directory_atomically
 from mopg.results import Result
+from mopg.simplex import simplex_grid
+from mopg.simulator import Diagnosed, RefPoint, RunState
+
+__all__ = ["BudgetError", "DivergenceError", "RunOutput", "run", "run_config", "write_run"]
 
 #: The files of a run directory (:func:`write_run`).
 RUN_FILES = ("result.json", "front.csv", "manifold.json", MANIFEST_FILE)
 #: Plots of a run (``mopg plot``) that may sit in its directory and go when it is replaced.
 _PLOT_RE = re.compile(r"^fronts?\.(png|svg|pdf)$")
-
-
-class BudgetError(ValueError):
-    """A run or an evaluation that needs more memory than the machine has."""
-
-
-class DivergenceError(ArithmeticError):
-    """Estimates that became non-finite: the policy diverged."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +71,7 @@ def evaluate_front(domain: Any, J: np.ndarray) -> dict[str, Any]:
     :func:`reference_key`."""
     nd = metrics.nondominated(J) if len(J) else J
     out: dict[str, Any] = {"solutions": len(nd)}
-    ref = domain.reference_front()
+    ref = reference_front(domain)
     out["reference_key"] = reference_key(ref)
     if ref is not None and len(nd):
         weights, Jref = ref
@@ -105,14 +109,12 @@ def _raw_metrics(domain: Any, nd: np.ndarray) -> dict[str, Any]:
     """Metrics in raw units (docs/methods.md §12): the hypervolume from the domain's
     ``ref_point`` alone (``None`` when it has none), the sparsity and the expected utility over
     the weights ``simplex_grid(q, 10)`` (MORL-Baselines' conventions)."""
-    from mopg.simplex import simplex_grid
-
-    ref = getattr(domain, "ref_point", None)
+    ref = domain.ref_point if isinstance(domain, RefPoint) else None
     out: dict[str, Any] = {
         "hypervolume_ref": None if ref is None else metrics.hypervolume_ref(nd, ref),
         "ref_point": None if ref is None else np.asarray(ref, dtype=float).tolist(),
     }
-    if getattr(domain, "cannot_move", None) is None:  # keep the built-in domains' summaries
+    if not isinstance(domain, Diagnosed):  # keep the built-in domains' summaries
         return out
     out["sparsity"] = metrics.sparsity(nd)
     q = nd.shape[1] if nd.ndim == 2 else domain.n_obj
@@ -130,19 +132,17 @@ def cannot_move_flags(domain: Any, algorithm: str, result: Result) -> dict[str, 
         flags["converged_at_start"] = "every direction stopped at its first iteration"
     if algorithm == "pmga" and int(result.iterations) == 0:
         flags["converged_at_start"] = "the manifold made no update"
-    diagnose = getattr(domain, "cannot_move", None)
-    if diagnose is not None:
-        flags.update(diagnose())
+    if isinstance(domain, Diagnosed):
+        flags.update(domain.cannot_move())
     return flags
 
 
 def _domain_notes(domain: Any, algorithm: str, result: Result) -> dict[str, Any]:
     """Summary fields of domains that keep run state (gym: observation statistics, vertex
     policies, setup samples) and the ``cannot_move`` flags, with a one-line warning on stderr."""
-    state = getattr(domain, "run_state", None)
-    if state is None:
+    if not isinstance(domain, RunState):
         return {}
-    notes: dict[str, Any] = {"domain_state": state()}
+    notes: dict[str, Any] = {"domain_state": domain.run_state()}
     flags = cannot_move_flags(domain, algorithm, result)
     notes["cannot_move"] = flags or None
     if flags:
@@ -153,173 +153,32 @@ def _domain_notes(domain: Any, algorithm: str, result: Result) -> dict[str, Any]
     return notes
 
 
-def memory_limit() -> int | None:
-    """Bytes of memory this machine has (physical memory, or a smaller cgroup limit); ``None``
-    when unknown."""
-    total: int | None = None
-    try:
-        total = int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        pass
-    for name in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
-        try:
-            text = Path(name).read_text().strip()
-        except OSError:
-            continue
-        if text.isdigit() and (total is None or int(text) < total):
-            total = int(text)
-    return total
-
-
-def rollout_bytes(
-    policies: int,
-    episodes: int,
-    *,
-    n_obj: int,
-    dim: int,
-    hessian: bool = False,
-    contributions: bool = False,
-) -> int:
-    """A lower bound of the memory one batched rollout (``mopg.estimators.rollout``) holds at
-    once: for each of the ``policies × episodes`` episodes, ``8·2·(q + d)`` bytes (returns and
-    states, score sum and per-step score), ``8·2·d²`` more with the Hessian estimator (its sum
-    and per-step term) and ``8·q·d`` with per-episode gradient terms."""
-    per = (
-        2 * (n_obj + dim)
-        + (2 * dim * dim if hessian else 0)
-        + (n_obj * dim if contributions else 0)
-    )
-    return 8 * int(policies) * int(episodes) * per
-
-
-def _size(n: float) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if n < 1024 or unit == "PiB":
-            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
-        n /= 1024
-    raise AssertionError  # pragma: no cover
-
-
-def check_memory(nbytes: int, what: str) -> None:
-    """Raise :class:`BudgetError` when ``nbytes`` exceed :func:`memory_limit`."""
-    limit = memory_limit()
-    if limit is not None and nbytes > limit:
-        raise BudgetError(
-            f"{what} needs at least {_size(nbytes)} of memory, more than this machine has "
-            f"({_size(limit)}); use fewer episodes"
-        )
-
-
-def check_budget(domain: Any, cfg: Any) -> None:
-    """Refuse, before it starts, a run whose sampling protocol cannot fit in memory: one policy's
-    gradient estimate (``episodes``) or evaluation (``eval_episodes``)."""
-    for key, what in (("episodes", "a gradient estimate"), ("eval_episodes", "an evaluation")):
-        n = getattr(cfg, key, None)
-        if isinstance(n, int) and not isinstance(n, bool):
-            check_memory(rollout_bytes(1, n, n_obj=domain.n_obj, dim=1), f"{what} of {key}={n}")
-
-
-def check_estimate(domain: Any, theta: np.ndarray, structure: str, est: Any) -> None:
-    """Raise a one-line error when an estimate holds nan or inf: the unstable-gain error when the
-    domain can tell (the LQG's ``check_stable``, docs/methods.md §1), else :class:`DivergenceError`."""
-    arrays = [
-        a for a in (est.J, getattr(est, "DJ", None), getattr(est, "HJ", None)) if a is not None
-    ]
-    if all(np.isfinite(a).all() for a in arrays):
-        return
-    theta = np.atleast_2d(np.asarray(theta, dtype=float))
-    check, gain = getattr(domain, "check_stable", None), getattr(domain, "gain", None)
-    if check is not None and gain is not None and structure in ("diagonal", "full"):
-        check(gain(theta, structure))
-    bad = [p for p in range(len(theta)) if not all(np.isfinite(a[p]).all() for a in arrays)]
-    row = ", ".join(f"{v:.6g}" for v in theta[bad[0] if bad else 0])
-    raise DivergenceError(
-        f"the estimates became non-finite (nan or inf) at theta = [{row}]: the policy diverged; "
-        "lower alpha or start from another theta0"
-    )
-
-
-class _GuardedOracle:
-    """An oracle whose every call is checked: memory before a sampled rollout, finiteness after."""
-
-    def __init__(self, oracle: Any, domain: Any, structure: str) -> None:
-        self._oracle, self._domain, self._structure = oracle, domain, structure
-        self._started = False
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("_"):
-            raise AttributeError(name)
-        value = getattr(self._oracle, name)
-        if name == "replace":  # a copy with other options is guarded too
-
-            def replace(**changes: Any) -> _GuardedOracle:
-                return _GuardedOracle(value(**changes), self._domain, self._structure)
-
-            return replace
-        return value
-
-    def __call__(
-        self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
-    ) -> Any:
-        episodes = getattr(self._oracle, "episodes", None)
-        if not self._started:  # the start of a sampled LQG run: refuse an unstable gain
-            self._started = True
-            check, gain = (
-                getattr(self._domain, "check_stable", None),
-                getattr(self._domain, "gain", None),
-            )
-            if isinstance(episodes, int) and check is not None and gain is not None:
-                check(gain(np.atleast_2d(theta), self._structure))
-        if isinstance(episodes, int):
-            P = len(np.atleast_2d(theta))
-            nbytes = rollout_bytes(
-                P, episodes, n_obj=self._oracle.n_obj, dim=self._oracle.dim, hessian=order >= 2,
-                contributions=order >= 1 and bool(getattr(self._oracle, "contributions", False)),
-            )  # fmt: skip
-            check_memory(nbytes, f"an estimate of {P} policies × {episodes} episodes")
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            est = self._oracle(theta, order=order, rng=rng)
-        check_estimate(self._domain, theta, self._structure, est)
-        return est
-
-
-class _GuardedDomain:
-    """The domain as an algorithm sees it during :func:`run_config`: its oracles are guarded."""
-
-    def __init__(self, domain: Any) -> None:
-        self._domain = domain
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("__"):
-            raise AttributeError(name)
-        return getattr(self._domain, name)
-
-    def oracle(self, *args: Any, **kwargs: Any) -> tuple[Any, str]:
-        oracle, structure = self._domain.oracle(*args, **kwargs)
-        return _GuardedOracle(oracle, self._domain, structure), structure
-
-
 def run_config(config: dict[str, Any]) -> RunOutput:
-    """Run the algorithm a (validated) configuration names and measure its front.
+    """Run the algorithm a configuration mapping names (built once, :func:`~mopg.experiments.
+    configs.from_dict`) and measure its front."""
+    return run(from_dict(config))
 
-    The memory budget is checked first (:func:`check_budget`) and every oracle call is guarded
-    (memory before, :func:`check_estimate` after); the numbers are those of the bare oracle.
+
+def run(rc: RunConfig) -> RunOutput:
+    """Run ``rc`` and measure its front.
+
+    The memory budget is checked first (:func:`~mopg.experiments.guards.check_budget`) and every
+    oracle call is guarded; the numbers are those of the bare oracle.
     """
-    domain, cfg = typed(config, build_domain(config))
-    spec = algorithm_spec(config["algorithm"]["name"])
-    seed = int(config["seed"])
+    domain, cfg, seed, name = rc.domain, rc.params, rc.seed, rc.algorithm
+    config = rc.to_dict()
     check_budget(domain, cfg)
     t0 = time.perf_counter()
-    result = spec.run(_GuardedDomain(domain), cfg, setting=config["setting"], seed=seed)
+    result = RUNNERS[name](domain, cfg, setting=rc.setting, seed=seed)
     wall = time.perf_counter() - t0
-    if spec.evaluates:
+    if name in EVALUATED:
         structure = str(result.extra.get("structure", "policy"))
-        J = np.asarray(domain.evaluate(result.theta, cfg, seed=seed, structure=structure))
+        J = np.asarray(bindings.evaluate(domain, result.theta, cfg, seed=seed, structure=structure))
         result = replace(result, J=J, extra={**result.extra, "learning_J": result.J})
     measured = evaluate_front(domain, result.J)
     summary = {
         "domain": config["domain"]["name"],
-        "algorithm": spec.name,
+        "algorithm": name,
         "setting": config["setting"],
         "seed": int(config["seed"]),
         "loss": measured["loss"],
@@ -343,7 +202,7 @@ def run_config(config: dict[str, Any]) -> RunOutput:
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
-    notes = _domain_notes(domain, spec.name, result)
+    notes = _domain_notes(domain, name, result)
     summary["structure"] = result.extra.get("structure")
     summary["hypervolume_kind"] = measured.get("hypervolume_kind")
     summary.update({k: measured[k] for k in ("hypervolume_ref", "ref_point", "sparsity",
@@ -375,7 +234,7 @@ def rescore(summary: dict[str, Any], J: np.ndarray, domain: Any | None = None) -
     depend on the reference, so a more precise reference (e.g. the SDP front evaluated with more
     episodes, docs/sdp.md) needs no new run. ``rescored_from`` then records the run's key.
     Otherwise ``summary`` itself is returned."""
-    domain = build_domain(summary["config"]) if domain is None else domain
+    domain = from_dict(summary["config"]).domain if domain is None else domain
     if not reference_changed(summary, domain):
         return summary
     measured = evaluate_front(domain, np.asarray(J, dtype=float))
@@ -392,38 +251,37 @@ def reevaluate_run(
     own domain, features, policy variance and saved domain state (gym observation statistics),
     with ``episodes`` episodes (default: the run's ``eval_episodes``) on the stream
     ``[seed, 1]``; with ``deterministic`` the mean action (gym domains)."""
-    from mopg.plotting import load_run
-
-    run = load_run(run_dir)
-    domain, cfg = typed(run.config, build_domain(run.config))
-    state = run.summary.get("domain_state")
-    if state is not None and hasattr(domain, "load_state"):
+    saved = load_run(run_dir)
+    rc = from_dict(saved.config)
+    domain, cfg = rc.domain, rc.params
+    state = saved.summary.get("domain_state")
+    if state is not None and isinstance(domain, RunState):
         domain.load_state(state)
     changes: dict[str, Any] = {}
     if episodes is not None:
-        if not hasattr(cfg, "eval_episodes"):
+        if "eval_episodes" not in cfg.keys():
             raise ValueError(f"{domain.name} is evaluated exactly; --episodes does not apply")
         changes["eval_episodes"] = int(episodes)
     if deterministic:
-        if not hasattr(cfg, "eval_deterministic"):
+        if "eval_deterministic" not in cfg.keys():
             raise ValueError("--deterministic applies to runs on gym:ENV_ID domains only")
         changes["eval_deterministic"] = True
     if changes:
         cfg = cfg.replace(**changes)
-    structure = run.summary.get("structure")
+    structure = saved.summary.get("structure")
     if structure is None:  # runs before the field: the LQG's gains by their size
-        d, q = run.theta.shape[1], run.q
-        structure = {q: "diagonal", q * q: "full"}.get(d, "policy") if domain.exact_structure \
+        d, q = saved.theta.shape[1], saved.q
+        structure = {q: "diagonal", q * q: "full"}.get(d, "policy") if isinstance(domain, LQG) \
             else "policy"  # fmt: skip
-    J = np.asarray(domain.evaluate(run.theta, cfg, seed=seed, structure=structure))
+    J = np.asarray(bindings.evaluate(domain, saved.theta, cfg, seed=seed, structure=structure))
     domain.close()
-    out: dict[str, Any] = {"run": str(run_dir), "domain": run.summary["domain"],
+    out: dict[str, Any] = {"run": str(run_dir), "domain": saved.summary["domain"],
                            "policies": len(J), "seed": seed}  # fmt: skip
     for key in ("eval_episodes", "eval_deterministic"):
-        if hasattr(cfg, key):
+        if key in cfg.keys():
             out[key] = getattr(cfg, key)
     out["J"] = J.tolist()
-    out["J_saved"] = run.J.tolist()
+    out["J_saved"] = saved.J.tolist()
     return out
 
 
@@ -452,8 +310,6 @@ def run_files(output: RunOutput) -> dict[str, str]:
         "front.csv": front_csv(res.J, res.theta),
     }
     if "manifold" in res.extra:  # a continuous front: keep φ_ρ so it can be queried at any t
-        from mopg.fronts import MANIFOLD_FILE, manifold_record
-
         files[MANIFOLD_FILE] = (
             to_json(manifold_record(res.extra, output.config, res.history)) + "\n"
         )

@@ -196,7 +196,7 @@ def front_settings(
     :func:`defaults` except ``divisions`` (which only generates ``weights``);
     ``settings_key(front_settings(...))`` is the cache key, computed without solving anything.
     """
-    if "exact" not in getattr(domain, "settings", lambda _: ())("sdp"):
+    if not isinstance(domain, Reservoir):
         raise TypeError(f"the SDP front needs a Reservoir domain, got {type(domain).__name__}")
     unknown = sorted(set(settings) - set(SOLVER_KEYS))
     if unknown:

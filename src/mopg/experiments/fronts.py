@@ -21,8 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from mopg.experiments.configs import build_domain, typed
+from mopg.experiments import bindings
+from mopg.experiments.configs import from_dict
+from mopg.experiments.manifolds import manifold as pmga_manifold
 from mopg.io import MANIFEST_FILE, check_manifest
+from mopg.manifolds import manifold_from_description
+from mopg.params import Config
 
 MANIFOLD_FILE = "manifold.json"
 
@@ -36,6 +40,8 @@ class ContinuousFront:
     domain: Any
     config: dict[str, Any]
     structure: str = "policy"
+    #: the run's typed algorithm config (its evaluation protocol)
+    params: Config | None = None
 
     @property
     def b(self) -> int:
@@ -64,10 +70,11 @@ class ContinuousFront:
     def J(self, t: Any, *, episodes: int = 10_000, seed: int = 0) -> np.ndarray:
         """Returns of the policies at ``t``: the domain's evaluation of the run (exact on the
         LQG; on sampled domains ``episodes`` episodes on the random stream ``[seed, 1]``)."""
-        _, cfg = typed(self.config, self.domain)
-        if hasattr(cfg, "eval_episodes"):
+        cfg = self.params if self.params is not None else from_dict(self.config).params
+        if "eval_episodes" in cfg.keys():
             cfg = cfg.replace(eval_episodes=int(episodes))
-        return self.domain.evaluate(self.theta(t), cfg, seed=seed, structure=self.structure)
+        theta = self.theta(t)
+        return bindings.evaluate(self.domain, theta, cfg, seed=seed, structure=self.structure)
 
 
 def rho_history(history: Sequence[Mapping[str, Any]]) -> list[list[float]]:
@@ -151,8 +158,6 @@ def load_front(run_dir: str | Path, iteration: int | None = None) -> ContinuousF
     ``iteration=j`` gives the front after ``j`` accepted updates (``0``: ``ρ0``; negative
     counts from the end, ``-1`` the final front) from the saved ``rho_history``.
     """
-    from mopg.manifolds import manifold_from_description
-
     record = _read_record(run_dir)
     rho = np.asarray(record["rho"], dtype=float)
     if iteration is not None:
@@ -165,10 +170,12 @@ def load_front(run_dir: str | Path, iteration: int | None = None) -> ContinuousF
         rho = rhos[iteration]
     config = record["config"]
     try:
-        domain = build_domain(config)
+        if not isinstance(config, dict) or not {"domain", "algorithm"} <= set(config):
+            raise KeyError("config")
+        run = from_dict(config)
         manifold = manifold_from_description(record["manifold"])
-        structure = str(record.get("structure") or domain.manifold(typed(config, domain)[1])[1])
+        structure = str(record.get("structure") or pmga_manifold(run.domain, run.params)[1])
     except (KeyError, TypeError, IndexError, AttributeError) as exc:
         path = Path(run_dir) / MANIFOLD_FILE
         raise ValueError(f"{str(path)!r} is not a valid PMGA manifold record ({exc!r})") from None
-    return ContinuousFront(manifold, rho, domain, config, structure)
+    return ContinuousFront(manifold, rho, run.domain, config, structure, run.params)

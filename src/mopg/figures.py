@@ -25,8 +25,23 @@ from typing import Any
 
 import numpy as np
 
-from mopg.experiments.configs import apply_sets, default_config
+from mopg import metrics
+from mopg.experiments.configs import apply_sets, build_domain, default_config
+from mopg.experiments.fronts import load_front, load_rho_history, rho_history
+from mopg.experiments.references import reference_front
+from mopg.experiments.runner import run_config
 from mopg.experiments.tables import TABLES, cell_configs, config_key, run_many
+from mopg.plotting import (
+    REFERENCE_COLOR,
+    Series,
+    draw_series,
+    load_run,
+    objective_names,
+    plot_fronts,
+    reference_series,
+    run_series,
+    save_figure,
+)
 
 FIGURES = ("fig6a", "fig6b", "fig6c", "fig6d", "fig7a", "fig7b", "fig7c", "fig7d", "fig8")
 
@@ -125,26 +140,22 @@ def pick_iterations(last: int) -> list[int]:
 
 # ------------------------------------------------------------------------------ drawing
 def _reference(config: dict[str, Any], q: int) -> Any:
-    from mopg.plotting import reference_series
 
     return reference_series(config, q)
 
 
 def _draw(series: list[Any], q: int, run: Any, title: str, caption: str) -> Any:
     """The fronts of ``series`` over the objectives of ``run``'s domain."""
-    from mopg.plotting import objective_names, plot_fronts
 
     return plot_fronts(series, q=q, names=objective_names(run.domain, q), title=title,
                        caption=caption)  # fmt: skip
 
 
 def _fig6(fig: str, run: Any) -> tuple[Any, str]:
-    from mopg.experiments.configs import build_domain
-    from mopg.plotting import run_series
 
     alg = run.algorithm.upper()
     q = run.q
-    weights, Jref = build_domain(run.config).reference_front()
+    weights, Jref = reference_front(build_domain(run.config))
     if q == 2:
         share = middle_share(run.J, Jref)
         density = (f"{100 * share:.0f} % of the points lie in the middle third of the front's "
@@ -181,8 +192,6 @@ def _density_inset(ax: Any, positions: np.ndarray, color: str | None) -> None:
 
 def _fig7_iterations(fig: str, run: Any, rhos: np.ndarray) -> tuple[Any, str]:
     """A 2-objective PMGA run redrawn at a few iterations from its ρ history."""
-    from mopg.fronts import load_front
-    from mopg.plotting import Series
 
     base = load_front(run.path)
     t = np.linspace(0.0, 1.0, 201)[:, None]
@@ -223,7 +232,6 @@ def _fig7_iterations(fig: str, run: Any, rhos: np.ndarray) -> tuple[Any, str]:
 
 def _zoom_inset(ax: Any, series: Sequence[Any]) -> None:
     """An inset around the knee of a 2-objective front, where the iterations differ most."""
-    from mopg.plotting import draw_series
 
     ref = series[0].J
     mid = ref[len(ref) // 2]
@@ -258,10 +266,8 @@ def uncovered(J: np.ndarray, reference: np.ndarray, radius: float = 0.05) -> np.
 
 
 def _fig7b(run: Any) -> tuple[Any, str]:
-    from mopg.experiments.configs import build_domain
-    from mopg.plotting import REFERENCE_COLOR, Series
 
-    _, Jref = build_domain(run.config).reference_front()
+    _, Jref = reference_front(build_domain(run.config))
     tol = 1e-3 * float(np.ptp(Jref, axis=0).max())
     dominated = dominance_margins(run.J, Jref) > tol
     missed = uncovered(run.J, Jref)
@@ -293,8 +299,6 @@ def _fig7b(run: Any) -> tuple[Any, str]:
 
 
 def _fig8(runs: Sequence[Any]) -> tuple[Any, str]:
-    from mopg import metrics
-    from mopg.plotting import objective_names, plot_fronts, run_series
 
     ref = _reference(runs[0].config, 2)
     lo, hi = ref.J.min(axis=0), ref.J.max(axis=0)
@@ -331,13 +335,10 @@ def _fig8(runs: Sequence[Any]) -> tuple[Any, str]:
 # ------------------------------------------------------------------------------ driver
 def _rho_history(run_dir: Path, config: dict[str, Any]) -> np.ndarray:
     """The ρ history of a cached PMGA run, rerun in-process when the entry predates it."""
-    from mopg.fronts import load_rho_history, rho_history
 
     try:
         return load_rho_history(run_dir)
     except ValueError:
-        from mopg.experiments.runner import run_config
-
         return np.asarray(rho_history(run_config(config).result.history), dtype=float)
 
 
@@ -349,7 +350,6 @@ def reproduce_figures(table: str = "figures", **options: Any) -> str:
     ``seeds`` is ignored, each figure draws one run (seed 0) per algorithm. ``only``: the
     figures whose name contains one of the strings (e.g. ``fig7``). ``workers``, ``backend``,
     ``address`` and ``progress`` go to :func:`~mopg.experiments.tables.run_many`."""
-    from mopg.plotting import load_run, save_figure
 
     out_dir = options.get("out_dir", "runs")
     only: Sequence[str] = options.get("only", ())

@@ -1,20 +1,33 @@
-"""Runners of every algorithm from a typed config, through the domain interface only.
+"""How each algorithm is called from a run's typed config: :data:`RUNNERS`, one function each.
 
-Each ``run_*`` takes ``(domain, cfg, *, setting, seed)``: the domain (:class:`~mopg.domains.base.
-Domain`) supplies the oracle, the manifold and the policy structure; the defaults of each domain
-are its own (:meth:`~mopg.domains.base.Domain.algorithm_defaults`). Every value is visible with
-``mopg run ... --show-config`` and can be changed with ``--set``.
+Each ``run_*`` takes ``(domain, cfg, *, setting, seed)`` and calls the algorithm with the typed
+fields of ``cfg``; the oracle, the evaluation and PMGA's manifold of the domain come from
+:mod:`mopg.experiments.bindings` and :mod:`mopg.experiments.manifolds`, and every oracle a run
+learns with is guarded (:func:`mopg.experiments.guards.guarded`). Every value is visible with
+``mopg run ... --show-config`` and can be changed with ``--set``. The algorithm modules are
+imported when their runner is called, so that a run imports only its own algorithm's
+dependencies (the fitted-Q baselines import scikit-learn and numba, the SDP scipy.sparse).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from mopg import indicators as ind
+from mopg import metrics
+from mopg.algorithms.pareto_following import Geometry, pareto_following
+from mopg.algorithms.pmga import ImportanceOracle, front_nodes, pmga
+from mopg.algorithms.radial import radial
+from mopg.experiments import bindings
+from mopg.experiments.guards import guarded
+from mopg.experiments.manifolds import manifold as pmga_manifold
+from mopg.experiments.references import reference_front
 from mopg.results import Result
 from mopg.simplex import simplex_grid
+from mopg.steps import step_rule
 
 
 def _theta0(cfg: Any, dim: int) -> np.ndarray:
@@ -29,7 +42,7 @@ def _theta0(cfg: Any, dim: int) -> np.ndarray:
 
 def run_ws(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """Exact weighted-sum front (docs/methods.md §10)."""
-    from mopg.algorithms.weighted_sum import weighted_sum
+    from mopg.algorithms.weighted_sum import weighted_sum  # deferred: see the module docstring
 
     del setting, seed
     return weighted_sum(domain, divisions=cfg.divisions)
@@ -37,7 +50,7 @@ def run_ws(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
 def run_sdp(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """SDP front of the reservoir (docs/methods.md §10)."""
-    from mopg.algorithms.sdp import sdp_front
+    from mopg.algorithms.sdp import sdp_front  # deferred: scipy.sparse
 
     del setting
     return sdp_front(domain, **cfg.to_dict(), seed=seed)
@@ -45,7 +58,7 @@ def run_sdp(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
 def run_limit(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """Policy-class limit of the reservoir (docs/methods.md §10)."""
-    from mopg.algorithms.policy_limit import policy_class_front
+    from mopg.algorithms.policy_limit import policy_class_front  # deferred: the SDP reference
 
     del setting
     return policy_class_front(domain, **cfg.to_dict(), seed=seed)
@@ -53,7 +66,7 @@ def run_limit(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
 def run_fqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """FQI, one Extra-Trees fitted-Q run per weight (docs/methods.md §11)."""
-    from mopg.algorithms import fqi
+    from mopg.algorithms import fqi  # deferred: scikit-learn and numba
 
     del setting
     return fqi.run(domain, cfg.to_dict(), algorithm="fqi", seed=seed)
@@ -61,7 +74,7 @@ def run_fqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
 def run_mofqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """MOFQI, one regressor with the weight as input (docs/methods.md §11)."""
-    from mopg.algorithms import fqi
+    from mopg.algorithms import fqi  # deferred: scikit-learn and numba
 
     del setting
     return fqi.run(domain, cfg.to_dict(), algorithm="mofqi", seed=seed)
@@ -70,7 +83,8 @@ def run_mofqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 def learning_oracle(domain: Any, cfg: Any, setting: str) -> tuple[Any, str]:
     """The domain's oracle, asked for the Fisher information (natural gradients) and the
     per-episode gradient terms (statistical stopping) when ``cfg`` needs them."""
-    oracle, structure = domain.oracle(cfg, setting)
+    oracle, structure = bindings.oracle(domain, cfg, setting)
+    oracle = guarded(oracle, domain, structure)
     changes: dict[str, bool] = {}
     if cfg.gradient == "natural":
         changes["fisher"] = True
@@ -86,12 +100,9 @@ def oracle_with(oracle: Any, domain: Any, setting: str, changes: dict[str, bool]
     if not changes:
         return oracle
     what = ", ".join(changes)
-    if not hasattr(oracle, "replace"):
-        raise ValueError(f"the {setting} oracle of {domain.name} takes no options and cannot "
-                         f"give {what}; {hint}")  # fmt: skip
     try:
         return oracle.replace(**changes)
-    except TypeError:
+    except (TypeError, AttributeError):  # no such option, or an oracle that takes none
         raise ValueError(
             f"the {setting} oracle of {domain.name} cannot give {what}; {hint}"
         ) from None
@@ -125,9 +136,6 @@ def learning_weights(domain: Any, oracle: Any, kind: str) -> Any:
 
 def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """RA along the preferences ``simplex_grid(q, directions)`` (docs/methods.md §6)."""
-    from mopg.algorithms.radial import radial
-    from mopg.steps import step_rule
-
     oracle, structure = learning_oracle(domain, cfg, setting)
     lam = preferences(domain, oracle, cfg.directions, cfg.preferences)
     res = radial(
@@ -145,9 +153,6 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
 def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """PFA from ``theta0`` (docs/methods.md §7)."""
-    from mopg.algorithms.pareto_following import Geometry, pareto_following
-    from mopg.steps import step_rule
-
     if cfg.widen_every and not cfg.widen_variance:
         raise ValueError("widen_every has no effect without widen_variance=true")
     if cfg.first > domain.n_obj:
@@ -246,17 +251,15 @@ def loss_monitor(domain: Any, manifold: Any, cfg: Any, structure: str, *, seed: 
     """``ρ ↦`` the loss (docs/methods.md §12) of the front PMGA would write at ``ρ`` (the
     manifold at :func:`~mopg.algorithms.pmga.front_nodes`, measured by ``domain.evaluate``, its
     non-dominated points) against the domain's reference front; ``None`` without a reference."""
-    from mopg import metrics
-    from mopg.algorithms.pmga import front_nodes
-
-    ref = domain.reference_front()
+    ref = reference_front(domain)
     if ref is None:
         return None
     weights, Jref = ref
     t = front_nodes(manifold.b)
 
     def monitor(rho: np.ndarray) -> float:
-        J = np.asarray(domain.evaluate(manifold.phi(rho, t), cfg, seed=seed, structure=structure))
+        theta = manifold.phi(rho, t)
+        J = np.asarray(bindings.evaluate(domain, theta, cfg, seed=seed, structure=structure))
         return float(metrics.loss(metrics.nondominated(J), Jref, weights))
 
     return monitor
@@ -265,11 +268,9 @@ def loss_monitor(domain: Any, manifold: Any, cfg: Any, structure: str, *, seed: 
 def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """PMGA on the domain's manifold (docs/methods.md §9); ``target_loss > 0`` stops it once the
     loss of its front against the domain's reference front is below (paper §VI-C)."""
-    from mopg.algorithms.pmga import ImportanceOracle, pmga
-    from mopg.steps import step_rule
-
-    manifold, structure = domain.manifold(cfg)
-    oracle, _ = domain.oracle(cfg, setting, structure)
+    manifold, structure = pmga_manifold(domain, cfg)
+    oracle, _ = bindings.oracle(domain, cfg, setting, structure)
+    oracle = guarded(oracle, domain, structure)
     natural = cfg.gradient == "natural"
     if cfg.step == "kl" and not natural:
         raise ValueError("step=kl measures the step in the Fisher metric: use gradient=natural")
@@ -297,3 +298,14 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     )  # fmt: skip
     res.extra["structure"] = structure
     return res
+
+
+#: Every algorithm's runner (the configs and descriptions: :data:`mopg.experiments.configs.
+#: ALGORITHMS`).
+RUNNERS: dict[str, Callable[..., Result]] = {
+    "ws": run_ws, "sdp": run_sdp, "limit": run_limit, "ra": run_ra, "pfa": run_pfa,
+    "fqi": run_fqi, "mofqi": run_mofqi, "pmga": run_pmga,
+}  # fmt: skip
+#: The algorithms whose learned policies are then measured by the domain's evaluation
+#: (:func:`mopg.experiments.bindings.evaluate`) rather than by the algorithm itself.
+EVALUATED = frozenset({"ra", "pfa", "pmga"})

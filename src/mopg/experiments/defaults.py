@@ -1,0 +1,349 @@
+"""Where each algorithm runs and with which values: the one table of defaults per (domain
+family, algorithm, setting).
+
+Three questions, each answered per domain class (:func:`functools.singledispatch`; a new family
+answers them with :func:`register_family`; the generic answers serve any simulator with a
+fixed-σ policy, such as a :class:`~mopg.domains.base.DomainBase`):
+
+* :func:`settings` — the settings (``exact``, ``sampled``) an algorithm runs in, first the default;
+* :func:`protocol_config` — the typed sampling protocol (:mod:`mopg.experiments.protocols`);
+* :func:`algorithm_defaults` — the values that differ from the config classes' own defaults
+  (which are those of a generic domain).
+
+What ``mopg run ... --show-config`` prints is the config class's defaults overridden by these,
+and that is exactly what the algorithm receives (tests/test_defaults.py). The presets were tuned
+on seeds 100 and above; docs/results.md reports seeds 0-9.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from mopg.domains.gym import GymDomain, default_budget
+from mopg.domains.lqg import LQG
+from mopg.domains.reservoir import THETA0, VERTICES, Reservoir
+from mopg.experiments import protocols as P
+from mopg.params import Config
+from mopg.simulator import ExactOracle
+
+GRADIENT_ALGORITHMS = ("ra", "pfa", "pmga")
+
+
+def settings(domain_cls: type, algorithm: str) -> tuple[str, ...]:
+    """Settings ``algorithm`` runs in on domains of class ``domain_cls``, first the default;
+    ``()`` when it does not run there."""
+    return _settings.dispatch(domain_cls)(domain_cls, algorithm)
+
+
+def protocol_config(domain_cls: type, algorithm: str, setting: str) -> type[Config] | None:
+    """The config class of the domain-specific part of a run (sampling, policy, evaluation), or
+    ``None`` when the algorithm's own config is complete."""
+    return _protocol.dispatch(domain_cls)(domain_cls, algorithm, setting)
+
+
+def algorithm_defaults(domain: Any, algorithm: str, setting: str) -> dict[str, Any]:
+    """Defaults on the built ``domain`` for fields of the algorithm's and the protocol's configs."""
+    return _defaults(domain, algorithm, setting)
+
+
+def register_family(
+    domain_cls: type,
+    *,
+    settings: Callable[[type, str], tuple[str, ...]] | None = None,
+    protocol: Callable[[type, str, str], type[Config] | None] | None = None,
+    defaults: Callable[[Any, str, str], dict[str, Any]] | None = None,
+) -> None:
+    """Answer the three questions for ``domain_cls`` (and its subclasses); ``None`` keeps the
+    generic answer. ``defaults(domain, algorithm, setting)`` may start from
+    :func:`generic_defaults`."""
+    for table, fn in ((_settings, settings), (_protocol, protocol), (_defaults, defaults)):
+        if fn is not None:
+            table.register(domain_cls, fn)
+
+
+# ------------------------------------------------------------------------------ settings
+@functools.singledispatch
+def _settings(domain_cls: Any, algorithm: str) -> tuple[str, ...]:
+    """Generic domains: the gradient algorithms, exact too when the class has closed forms."""
+    if algorithm not in GRADIENT_ALGORITHMS:
+        return ()
+    # the class object itself carries the capability's members
+    return ("exact", "sampled") if isinstance(domain_cls, ExactOracle) else ("sampled",)
+
+
+@_settings.register
+def _(domain_cls: LQG, algorithm: str) -> tuple[str, ...]:
+    if algorithm == "ws":
+        return ("exact",)
+    return ("exact", "sampled") if algorithm in GRADIENT_ALGORITHMS else ()
+
+
+@_settings.register
+def _(domain_cls: Reservoir, algorithm: str) -> tuple[str, ...]:
+    if algorithm == "sdp":
+        return ("exact",)
+    if algorithm in ("ra", "pfa", "pmga", "fqi", "mofqi", "limit"):
+        return ("sampled",)
+    return ()
+
+
+@_settings.register
+def _(domain_cls: GymDomain, algorithm: str) -> tuple[str, ...]:
+    """RA, PFA and PMGA, sampled (PMGA pinned at single-objective optima found first)."""
+    return ("sampled",) if algorithm in GRADIENT_ALGORITHMS else ()
+
+
+# ------------------------------------------------------------------------------ protocols
+@functools.singledispatch
+def _protocol(domain_cls: Any, algorithm: str, setting: str) -> type[Config] | None:
+    return P.SampledProtocol if setting == "sampled" else None
+
+
+@_protocol.register
+def _(domain_cls: LQG, algorithm: str, setting: str) -> type[Config] | None:
+    return P.LQGSampling if setting == "sampled" and algorithm != "ws" else None
+
+
+@_protocol.register
+def _(domain_cls: Reservoir, algorithm: str, setting: str) -> type[Config] | None:
+    return {"ra": P.ReservoirLearning, "pfa": P.ReservoirLearning,
+            "pmga": P.ReservoirPMGALearning}.get(algorithm)  # fmt: skip
+
+
+@_protocol.register
+def _(domain_cls: GymDomain, algorithm: str, setting: str) -> type[Config] | None:
+    return P.GymPMGAProtocol if algorithm == "pmga" else P.GymProtocol
+
+
+# ------------------------------------------------------------------------------ defaults
+def _points(domain: Any, algorithm: str) -> dict[str, Any]:
+    """PMGA's indicator points default to the domain's utopia and antiutopia."""
+    if algorithm == "pmga" and domain.utopia is not None and domain.antiutopia is not None:
+        return {"p_U": np.asarray(domain.utopia, float).tolist(),
+                "p_AU": np.asarray(domain.antiutopia, float).tolist()}  # fmt: skip
+    return {}
+
+
+def generic_defaults(domain: Any, algorithm: str, setting: str) -> dict[str, Any]:
+    """Generic domains: PMGA's indicator points from the domain's utopia and antiutopia."""
+    return _points(domain, algorithm)
+
+
+_defaults = functools.singledispatch(generic_defaults)
+
+
+@_defaults.register
+def _(domain: LQG, algorithm: str, setting: str) -> dict[str, Any]:
+    if algorithm == "ws":
+        return {"divisions": domain.default_ws_divisions()}
+    return {**_points(domain, algorithm),
+            **_lqg_presets(domain.q, algorithm, setting, domain.horizon)}  # fmt: skip
+
+
+@_defaults.register
+def _(domain: Reservoir, algorithm: str, setting: str) -> dict[str, Any]:
+    return {**_points(domain, algorithm), **_reservoir_presets(domain.q, algorithm)}
+
+
+@_defaults.register
+def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
+    out = {**_points(domain, algorithm), **_gym_presets(domain.n_obj, algorithm)}
+    if algorithm == "pmga" and 0.0 in (domain.utopia or ()):
+        out.pop("p_U", None)  # the indicators divide by p_U: a zero entry is no default
+    out["max_steps"] = default_budget(domain.horizon)
+    return out
+
+
+# ------------------------------------------------------------------------------ the presets
+def _theta0(q: int) -> list[float]:
+    """``vec(−0.5 I)``: Fig. 6's start for RA and PFA (column-major full gain)."""
+    return (-0.5 * np.eye(q)).reshape(-1, order="F").tolist()
+
+
+def _lqg_presets(q: int, algorithm: str, setting: str, horizon: int) -> dict[str, Any]:
+    """RA/PFA/PMGA defaults on ``lqgQ``. The paper gives θ0 (Fig. 6) and the numbers of
+    directions; step sizes and tolerances are not printed and were tuned on the exact LQG."""
+    sampled = setting == "sampled"
+    natural = {"gradient": "natural", "fisher_reg": 1e-6}
+    if algorithm == "ra":
+        # natural steps (the Fisher of the discounted state distribution when exact, the
+        # estimated trajectory Fisher when sampled); tuned on the exact LQG and, sampled, on
+        # seeds 100-101 (docs/results.md reports seeds 0-9)
+        cfg: dict[str, Any] = {
+            "theta0": _theta0(q), "directions": {2: 100, 3: 100}.get(q, 10), "alpha": 0.5,
+            "tol": 0.01, "step_tol": 0.0, "max_iter": 1000, "unit_gradients": False, **natural,
+        }  # fmt: skip
+        if sampled:
+            # a chain stops when its Pareto direction is within 0.5 standard errors of zero
+            cfg.update(stop_z=0.5, max_iter=30, episodes=400, horizon=horizon)
+            if q == 3:
+                # retuned on seeds 100-109 (issue 10): 7.10e-4 → 2.3e-4 with 1.19e8 samples. The
+                # Pareto test stopped ~30% of the chains at θ0, far from their λ-optimum; each
+                # chain now tests its own direction (stop_on="direction": three consecutive
+                # estimates within 0.5 standard errors of zero; on seeds 100-101 it does not fire
+                # within max_iter) and returns the average of its iterates (the end-point noise,
+                # mostly off-diagonal gains, moves points inside the front). 20-step episodes buy
+                # 2.5× the episodes per sample: the truncation moves the weighted-sum optima by
+                # ~1e-6 regret
+                cfg.update(
+                    directions=43, tol=0.0, stop_on="direction", stop_z=0.5, stop_patience=3,
+                    max_iter=20, episodes=300, average=0.97, horizon=min(horizon, 20),
+                )  # fmt: skip
+            elif q > 3:
+                cfg.update(directions=43, episodes=250)
+        return cfg
+    if algorithm == "pfa":
+        cfg = {
+            "theta0": _theta0(q), "alpha_opt": 0.3, "alpha": 0.05 if q == 2 else 0.3,
+            "alpha_corr": 0.3, "tol_opt": 0.01, "tol_corr": 0.01, "unit_step": True,
+            "unit_gradients": False, "require_improvement": True, "max_opt_iter": 10_000,
+            "max_corr_iter": 100, "max_points": 20_000, **natural,
+        }  # fmt: skip
+        if sampled:
+            cfg.update(
+                stop_z=0.7, improve_z=3.0, max_corr_iter=5, max_points=400 if q == 2 else 2_000,
+                episodes=400 if q == 2 else 550, horizon=horizon,
+            )  # fmt: skip
+            if q == 3:  # retuned on seeds 100-101: 3.71e-4 (1.40e8 samples) → 3.22e-4 (1.43e8)
+                cfg.update(stop_z=0.6, max_points=1_700, episodes=500)
+        return cfg
+    if algorithm == "pmga":
+        if q not in (2, 3):
+            raise ValueError(f"PMGA presets exist for lqg2 and lqg3, not lqg{q}")
+        # Fig. 7: ρ0 = [2, 2]ᵀ (2-obj, pinned form with one ρ per gain), ρ0 = 0 (3-obj). The
+        # exact runs stop on the relative-improvement test (iterations is only a cap); 3-obj
+        # uses D_AU(1 − β D_U), which stays positive, instead of the mixed indicator, whose
+        # negative values make I·Vol fold the manifold (docs/methods.md §9)
+        cfg = {
+            "rho0": [2.0, 2.0] if q == 2 else [0.0] * 9, "alpha": 1.0, "iterations": 1000,
+            "rel_tol": 1e-6, "integration": "quadrature",
+            "n_points": 512 if q == 2 else 1326, "quadrature": "trapezoid" if q == 2 else "grid",
+            "step": "unit", "tuning": "revert_halve",
+        }  # fmt: skip
+        if q == 3:
+            cfg.update(indicator="antiutopia_utopia", beta=1.0)
+        if sampled and q == 2:
+            # tuned on seeds 100-129: 10 fixed trapezoid nodes × 5 episodes, decaying unit
+            # steps; reuse=importance pools the last 6 iterations (docs/methods.md §9)
+            cfg.update(
+                iterations=400, rel_tol=0.0, integration="quadrature", n_points=10,
+                quadrature="trapezoid", tuning="none", alpha=0.5, alpha_decay=0.2,
+                episodes=5, horizon=horizon, reuse_iterations=6,
+            )  # fmt: skip
+        elif sampled:
+            # tuned on seeds 100-102: small steps and 100 episodes (fewer bias the volume)
+            cfg.update(
+                iterations=200, rel_tol=0.0, integration="monte_carlo", n_points=5,
+                quadrature="", tuning="none", alpha=0.02, episodes=100, horizon=horizon,
+            )  # fmt: skip
+        return cfg
+    return {}
+
+
+def _reservoir_presets(q: int, algorithm: str) -> dict[str, Any]:
+    """RA/PFA/PMGA defaults on ``damQ`` (learning protocols of docs/methods.md §2)."""
+    if algorithm == "ra":
+        # natural steps from eNAC with the estimated Fisher, KL-bounded; each chain runs to the
+        # stationary point of its own λ-weighted objective (stop_on="direction", eight consecutive
+        # estimates within 0.6 standard errors of zero), with preferences on the SDP's
+        # box-normalised objectives so that the chains are the reference front's weights; no
+        # learning penalty (the hinge slows the chains: 0.065 against 0.029 on dam2). Tuned on
+        # seeds 100-105 (docs/results.md reports seeds 0-9); the budgets stay within the
+        # previous presets' samples (dam2 1.79e7, dam3 3.56e7).
+        cfg: dict[str, Any] = {
+            "theta0": list(THETA0), "gradient": "natural", "step": "kl", "estimator": "enac",
+            "unit_gradients": False, "tol": 0.0, "stop_on": "direction", "stop_z": 0.6,
+            "stop_patience": 8, "step_tol": 0.0, "penalty": "none", "tau": 50.0,
+            "preferences": "box", "episodes": 250,
+        }  # fmt: skip
+        if q == 2:
+            cfg.update(directions=10, max_iter=650, alpha=0.3, horizon=10)
+        else:  # longer episodes: with 10 steps the hydropower trade-off is out of reach
+            # dam3 retuned on seeds 100-109 (third session): 15-step episodes, 300 of them and a
+            # wider start (τ = 100) against 20 × 250 and τ = 50: 0.0159 -> 0.0142 at 3.55e7
+            cfg.update(directions=6 if q == 3 else 4, max_iter=282, alpha=0.5, horizon=15,
+                       episodes=300, tau=100.0)  # fmt: skip
+        return cfg
+    if algorithm == "pfa":
+        # the weighted correction (docs/methods.md §7): a walk over the SDP's box-normalised
+        # weight grid from the irrigation (dam2) / hydropower (dam3) optimum — from the flooding
+        # optimum every release is clipped and nothing moves — each point a warm-started,
+        # eNAC/KL natural chain on its own weight, the variance reset to θ0's before every
+        # correction (the policy phase 1 leaves is nearly deterministic, so KL steps would not
+        # move its mean). Tuned on seeds 100-109 (dam2) / 100-103 (dam3); budgets within the
+        # previous presets' samples (dam2 9.9e6, dam3 6.59e7).
+        cfg = {
+            "theta0": list(THETA0), "correction": "weighted", "preferences": "box",
+            "gradient": "natural", "estimator": "enac", "step": "kl", "unit_gradients": False,
+            "unit_step": True, "alpha": 0.1, "tol_opt": 0.0, "tol_corr": 0.0, "stop_z": 0.6,
+            "stop_patience": 8, "require_improvement": False, "widen_variance": True,
+            "widen_every": True, "sigma_min": 0.01, "penalty": "none", "tau": 50.0,
+            "episodes": 250, "max_opt_iter": 300, "max_points": 100 if q == 2 else 1_000,
+        }  # fmt: skip
+        if q == 2:
+            cfg.update(first=2, divisions=10, alpha_opt=0.3, alpha_corr=0.5, max_corr_iter=330,
+                       horizon=10)  # fmt: skip
+        else:
+            cfg.update(first=3, divisions=7, alpha_opt=0.5, alpha_corr=0.5, max_corr_iter=356,
+                       horizon=20)  # fmt: skip
+        return cfg
+    if algorithm == "pmga":
+        if q not in VERTICES:
+            raise ValueError(f"PMGA presets exist for dam2 and dam3, not dam{q}")
+        # the hypervolume of the manifold's nodes (docs/methods.md §9): the integral of the
+        # paper's indicators rewards a folded, oscillating front here, and at the paper's
+        # σ = 0.1 the likelihood-ratio estimate of ∇L is pure noise (its sign is random at 1,000
+        # episodes a node), so the updates did not move the loss (0.0456 after 250 updates,
+        # 0.0456 with none). Exploring with σ = 3 while learning (evaluation keeps σ = 0.1) the
+        # estimate agrees with the finite difference (cos 0.97-1.0), and natural KL steps follow
+        # the ill-conditioned radial features. Tuned on seeds 100-109 (full evaluation):
+        # dam2 0.0192 ± 0.0037 and dam3 0.0132 ± 0.0028, against 0.0456 / 0.0218 for the
+        # mixed-indicator preset. The paper's ρ0, vertex policies and σ = 0.1 are kept.
+        cfg = {
+            "vertex_theta": [list(r) for r in VERTICES[q]],
+            "rho0": [-20.0] * 5 if q == 2 else [0.0] * 15,  # paper VI-B
+            "indicator": "hypervolume", "integration": "quadrature", "gradient": "natural",
+            "step": "kl", "tuning": "none", "learn_sigma": 3.0, "horizon": 100,
+        }  # fmt: skip
+        if q == 2:  # 21 trapezoid nodes x 500 episodes x 100 steps, 30 updates: 3.26e7 steps
+            cfg.update(quadrature="trapezoid", n_points=21, episodes=500, iterations=30,
+                       alpha=0.2)  # fmt: skip
+        else:  # the 28-node grid of step 1/6 x 1,000 episodes, 60 updates: 1.71e8 steps
+            cfg.update(quadrature="grid", n_points=28, episodes=1000, iterations=60, alpha=0.3,
+                       alpha_decay=0.05)  # fmt: skip
+        return cfg
+    if algorithm == "sdp":
+        # deferred: the SDP package imports scipy.sparse, which other runs do not need
+        from mopg.algorithms import sdp
+
+        return {k: v for k, v in sdp.defaults(q).items() if k != "seed"}  # the run's seed
+    if algorithm in ("fqi", "mofqi"):
+        # deferred: the fitted-Q package imports scikit-learn and numba
+        from mopg.algorithms import fqi
+
+        return fqi.defaults(q, algorithm)
+    return {}
+
+
+def _gym_presets(q: int, algorithm: str) -> dict[str, Any]:
+    """RA/PFA/PMGA defaults on gym domains (θ0 from :meth:`GymDomain.theta0`). The tolerances
+    are 0, so chains and corrections run their fixed iteration counts within the ``max_steps``
+    budget: estimated Pareto norms are noise-dominated, and a zero gradient at θ0 (no episode
+    reached a sparse reward yet) would otherwise stop every chain at once (docs/methods.md §15)."""
+    if algorithm == "ra":
+        return {"directions": {2: 10, 3: 5}.get(q, 3), "alpha": 0.2, "tol": 0.0,
+                "step_tol": 0.0, "max_iter": 30, "unit_gradients": True}  # fmt: skip
+    if algorithm == "pfa":
+        return {
+            "alpha_opt": 0.2, "alpha": 0.2, "alpha_corr": 0.2, "tol_opt": 0.0, "tol_corr": 0.0,
+            "unit_step": True, "unit_gradients": True, "max_opt_iter": 30, "max_corr_iter": 5,
+            "max_points": 30, "require_improvement": False,
+        }  # fmt: skip
+    if algorithm == "pmga":
+        return {"alpha": 0.1, "iterations": 30, "integration": "monte_carlo", "n_points": 5,
+                "quadrature": "", "step": "unit", "tuning": "none"}  # fmt: skip
+    return {}

@@ -1,0 +1,72 @@
+"""Markdown of the paper's tables: ours (mean ± sample std over seeds) beside the paper's
+numbers (:func:`format_table` for Tables I-II, :func:`format_table3` for Table III)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mopg.experiments.tables.cells import Cell
+
+
+def _fmt(values: Sequence[float], kind: str) -> str:
+    x = np.asarray([v for v in values if v is not None], dtype=float)
+    if x.size == 0:
+        return "-"
+    if kind == "loss":
+        return f"{x.mean():.4e}" if x.size == 1 else f"{x.mean():.4e} ± {x.std(ddof=1):.2e}"
+    return f"{x.mean():,.1f}" if x.size == 1 else f"{x.mean():,.1f} ± {x.std(ddof=1):,.1f}"
+
+
+def format_table(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, Any]]]) -> str:
+    """Markdown: ours (mean ± sample std over seeds) beside the paper's values."""
+    lines = [
+        "| cell | seeds | loss (mopg) | loss (paper) | iterations (mopg) | iterations (paper) "
+        "| solutions (mopg) | solutions (paper) | samples (mopg) | wall s / run |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for cell, runs in zip(cells, summaries, strict=True):
+
+        def get(key: str, runs: Sequence[dict[str, Any]] = runs) -> list[Any]:
+            return [r[key] for r in runs]
+
+        lines.append(
+            f"| {cell.label} | {len(runs)} | {_fmt(get('loss'), 'loss')} | {cell.paper['loss']} "
+            f"| {_fmt(get('iterations'), 'n')} | {cell.paper['iterations']} "
+            f"| {_fmt(get('solutions'), 'n')} | {cell.paper['solutions']} "
+            f"| {_fmt(get('samples'), 'n')} | {np.mean(get('wall_seconds')):.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _samples_e5(values: Sequence[float]) -> str:
+    x = np.asarray(values, dtype=float) / 1e5
+    if x.size == 0:
+        return "⊥"
+    return f"{x.mean():.2f}" if x.size == 1 else f"{x.mean():.2f} ± {x.std(ddof=1):.2f}"
+
+
+def format_table3(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, Any]]]) -> str:
+    """Markdown of Table III: iterations and samples (×10⁵) to reach the target loss, mean ±
+    sample std over the runs that reached it, beside the paper's; ``⊥`` when no run did."""
+    lines = [
+        "| cell | reached | iterations (mopg) | iterations (paper) | samples ×10⁵ (mopg) "
+        "| samples ×10⁵ (paper) | final loss (mopg) | wall s / run |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for cell, runs in zip(cells, summaries, strict=True):
+        if cell.skip:
+            lines.append(f"| {cell.label} | - | ⊥ ({cell.skip}) | {cell.paper['iterations']} "
+                         f"| ⊥ | {cell.paper['samples']} | - | - |")  # fmt: skip
+            continue
+        hit = [r for r in runs if r.get("reached_target")]
+        its = _fmt([r["iterations_to_target"] for r in hit], "n") if hit else "⊥"
+        lines.append(
+            f"| {cell.label} | {len(hit)}/{len(runs)} | {its} | {cell.paper['iterations']} "
+            f"| {_samples_e5([r['samples_to_target'] for r in hit])} | {cell.paper['samples']} "
+            f"| {_fmt([r['loss'] for r in runs], 'loss')} "
+            f"| {np.mean([r['wall_seconds'] for r in runs]) if runs else 0.0:.1f} |"
+        )
+    return "\n".join(lines)

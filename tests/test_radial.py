@@ -1,0 +1,235 @@
+"""RA (``mopg.algorithms.radial``) on concave quadratics, where every chain's path is known in
+closed form.
+
+With ``J_i = −a_i ‖θ − c_i‖²`` the chain of ``λ`` follows ``S(λ, θ) = −2 s (θ − θ*)``,
+``s = Σ λ_i a_i`` and ``θ* = Σ λ_i a_i c_i / s`` the weighted-sum optimum: a fixed step ``α``
+gives ``θ_k = θ* + r^k (θ0 − θ*)`` with ``r = 1 − 2αs``, a straight line that meets the Pareto set
+(the segment, or the simplex, spanned by the centres) only at ``θ*``. The min-norm Pareto
+direction at ``θ`` is ``−2 (θ − proj(θ))`` for identity curvatures, so its norm is twice the
+distance to the Pareto set, and the number of steps every stopping rule takes is known.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from _toy import Quadratics, project_to_simplex
+from mopg.algorithms.radial import radial
+from mopg.simplex import simplex_grid
+from mopg.steps import KL, Unit
+
+C2 = np.array([[1.0, 0.0], [0.0, 1.0]])
+LAM2 = np.array([[1.0, 0.0], [0.75, 0.25], [0.5, 0.5], [0.25, 0.75], [0.0, 1.0]])
+THETA0 = np.array([-1.0, -1.0])
+
+
+def _iterates(theta0: np.ndarray, star: np.ndarray, r: float, n: int) -> np.ndarray:
+    """``θ_1 … θ_n`` of the fixed-step chain, ``θ_k = θ* + r^k (θ0 − θ*)``."""
+    k = np.arange(1, n + 1)[:, None]
+    return star + r**k * (theta0 - star)
+
+
+def test_each_chain_ends_at_its_weighted_optimum_after_the_predicted_number_of_steps() -> None:
+    """Identity curvatures: ``‖d_Pareto(θ_k)‖ = 2 dist(θ_k, segment) = 3√2 · 0.6^k`` for every
+    ``λ`` from ``θ0 = (−1, −1)`` with ``α = 0.2``, so all chains stop after the first ``k`` with
+    ``3√2 · 0.6^k < tol``, at ``θ* = λ`` (the λ-weighted mean of the centres)."""
+    oracle = Quadratics(C2)
+    tol = 1e-6
+    res = radial(oracle, THETA0, LAM2, alpha=0.2, tol=tol)
+    k = math.ceil(math.log(tol / (3.0 * math.sqrt(2.0))) / math.log(0.6))
+    np.testing.assert_array_equal(res.extra["steps"], np.full(len(LAM2), k))
+    assert res.extra["converged"].all()
+    np.testing.assert_allclose(res.theta, LAM2, atol=tol)
+    # every chain is evaluated once per step and once more where it stops
+    assert res.iterations == len(LAM2) * (k + 1) == sum(oracle.calls[:-1])
+    assert oracle.calls[-1] == len(LAM2)  # the final order-0 evaluation of the solutions
+    assert res.samples == 0 and res.algorithm == "ra"
+    assert len(res.history) == k + 1 and all(h["active"] == len(LAM2) for h in res.history)
+    np.testing.assert_array_equal(res.J, oracle(res.theta, order=0).J)
+    np.testing.assert_array_equal(res.extra["lam"], LAM2)
+
+
+@pytest.mark.parametrize("stop_on", ["pareto", "direction"])
+def test_unequal_curvatures_end_at_the_weighted_sum_optimum_not_the_weighted_mean(
+    stop_on: str,
+) -> None:
+    """``a = (1, 4)``: chain ``λ`` maximises ``λ1 J1 + λ2 J2`` at ``(λ1 c1 + 4 λ2 c2)/(λ1 + 4λ2)``
+    (``(0.2, 0.8)`` for equal weights), whichever stopping test ends it."""
+    oracle = Quadratics.scaled(C2, [1.0, 4.0])
+    star = oracle.optimum(LAM2)
+    np.testing.assert_allclose(star[2], [0.2, 0.8], rtol=1e-12)
+    res = radial(oracle, THETA0, LAM2, alpha=0.1, tol=1e-6, stop_on=stop_on)
+    assert res.extra["converged"].all()
+    np.testing.assert_allclose(res.theta, star, atol=1e-6)
+    # the contraction r = 1 − 2αs is faster for the chains that weigh the steeper objective
+    assert np.all(np.diff(res.extra["steps"]) < 0)
+
+
+def test_three_objectives_reach_the_simplex_at_their_preference() -> None:
+    """Centres ``e_1, e_2, e_3``: ``θ*(λ) = λ`` and the Pareto set is the probability simplex;
+    ``‖d_Pareto‖ = 2 · dist = (8/√3) · 0.6^k`` from ``θ0 = −1``, for every ``λ`` of the grid
+    (vertices, edges and interior)."""
+    oracle = Quadratics(np.eye(3))
+    lam = simplex_grid(3, 3)
+    tol = 1e-6
+    res = radial(oracle, -np.ones(3), lam, alpha=0.2, tol=tol)
+    k = math.ceil(math.log(tol * math.sqrt(3.0) / 8.0) / math.log(0.6))
+    np.testing.assert_array_equal(res.extra["steps"], np.full(len(lam), k))
+    np.testing.assert_allclose(res.theta, lam, atol=tol)
+    np.testing.assert_allclose(project_to_simplex(res.theta), res.theta, atol=tol)
+
+
+def test_max_iter_cuts_every_chain_at_the_closed_form_iterate() -> None:
+    oracle = Quadratics(C2)
+    res = radial(oracle, THETA0, LAM2, alpha=0.2, tol=1e-6, max_iter=3)
+    np.testing.assert_array_equal(res.extra["steps"], np.full(len(LAM2), 3))
+    assert not res.extra["converged"].any()
+    assert res.iterations == 3 * len(LAM2) and len(res.history) == 3
+    expected = np.array([_iterates(THETA0, s, 0.6, 3)[-1] for s in LAM2])
+    np.testing.assert_allclose(res.theta, expected, rtol=1e-12, atol=1e-15)
+
+
+def test_step_tol_stops_each_chain_before_its_first_short_step() -> None:
+    """``tol = 0`` (the Pareto test never passes): chain ``λ`` stops at the first ``k`` with
+    ``‖Δ_k‖ = 2αs · |r|^k ‖θ0 − θ*‖ < step_tol`` and does not take that step."""
+    oracle = Quadratics.scaled(C2, [1.0, 4.0])
+    alpha, step_tol = 0.1, 1e-3
+    star = oracle.optimum(LAM2)
+    s = LAM2 @ np.array([1.0, 4.0])
+    r = 1.0 - 2.0 * alpha * s
+    D = np.linalg.norm(THETA0 - star, axis=1)
+    expected = np.ceil(np.log(step_tol / (2.0 * alpha * s * D)) / np.log(np.abs(r))).astype(int)
+    res = radial(oracle, THETA0, LAM2, alpha=alpha, tol=0.0, step_tol=step_tol)
+    np.testing.assert_array_equal(res.extra["steps"], expected)
+    assert len(set(expected.tolist())) == len(LAM2)  # the chains really stop at different times
+    assert res.extra["converged"].all()
+    for i in range(len(LAM2)):
+        last = _iterates(THETA0, star[i], r[i], expected[i])[-1]
+        np.testing.assert_allclose(res.theta[i], last, rtol=1e-10, atol=1e-12)
+
+
+def test_average_returns_the_bias_corrected_exponential_average_of_each_chains_iterates() -> None:
+    """``θ̄ = Σ_{t=1..n} (1 − β) β^(n−t) θ_t / (1 − β^n)`` with ``n`` the chain's own number of
+    steps (they differ here), and a chain that never moved returns ``θ0``."""
+    oracle = Quadratics.scaled(C2, [1.0, 4.0])
+    alpha, beta = 0.1, 0.6
+    star = oracle.optimum(LAM2)
+    r = 1.0 - 2.0 * alpha * (LAM2 @ np.array([1.0, 4.0]))
+    plain = radial(oracle, THETA0, LAM2, alpha=alpha, tol=0.0, step_tol=1e-3)
+    res = radial(oracle, THETA0, LAM2, alpha=alpha, tol=0.0, step_tol=1e-3, average=beta)
+    np.testing.assert_array_equal(res.extra["steps"], plain.extra["steps"])
+    for i, n in enumerate(res.extra["steps"]):
+        th = _iterates(THETA0, star[i], r[i], n)
+        w = (1.0 - beta) * beta ** (n - np.arange(1, n + 1))
+        np.testing.assert_allclose(res.theta[i], w @ th / (1.0 - beta**n), rtol=1e-10)
+    assert not np.allclose(res.theta, plain.theta, atol=1e-4)  # the average lags the last iterate
+    np.testing.assert_array_equal(res.J, oracle(res.theta, order=0).J)
+    # every step too short: no chain moves, each returns θ0 (no 0/0 from the bias correction)
+    still = radial(oracle, THETA0, LAM2, alpha=alpha, tol=0.0, step_tol=1e3, average=beta)
+    np.testing.assert_array_equal(still.extra["steps"], np.zeros(len(LAM2), dtype=int))
+    np.testing.assert_array_equal(still.theta, np.tile(THETA0, (len(LAM2), 1)))
+
+
+def test_unit_gradients_make_the_chains_blind_to_the_scale_of_each_objective() -> None:
+    """``J_2 → 10 J_2`` changes nothing when each gradient is scaled to unit length first, and
+    changes the vanilla chains (their weighted optimum moves)."""
+    kw = {"alpha": 0.05, "tol": 1e-6, "max_iter": 200}
+    one = Quadratics.scaled(C2, [1.0, 1.0])
+    ten = Quadratics.scaled(C2, [1.0, 10.0])
+    a = radial(one, THETA0, LAM2, unit_gradients=True, **kw)
+    b = radial(ten, THETA0, LAM2, unit_gradients=True, **kw)
+    np.testing.assert_array_equal(a.extra["steps"], b.extra["steps"])
+    np.testing.assert_allclose(a.theta, b.theta, rtol=1e-12, atol=1e-14)
+    va = radial(one, THETA0, LAM2, **kw)
+    vb = radial(ten, THETA0, LAM2, **kw)
+    assert np.abs(va.theta - vb.theta).max() > 0.1
+
+
+@pytest.mark.parametrize(("rule", "length"), [(Unit(), 0.1), (KL(), math.sqrt(0.1))])
+def test_step_rules_set_the_length_of_every_step(rule, length: float) -> None:
+    """``Unit``: steps of length ``α``; ``KL``: of length ``√ε`` (``F = I``), along the straight
+    line to ``θ*``."""
+    res = radial(Quadratics(C2), THETA0, LAM2, alpha=0.1, tol=0.0, max_iter=4, step=rule)
+    direction = (LAM2 - THETA0) / np.linalg.norm(LAM2 - THETA0, axis=1, keepdims=True)
+    np.testing.assert_allclose(res.theta, THETA0 + 4 * length * direction, rtol=1e-12)
+
+
+@pytest.mark.parametrize("fisher_reg", [0.0, 1.0])
+def test_natural_steps_follow_the_inverse_fisher_times_the_weighted_gradient(
+    fisher_reg: float,
+) -> None:
+    """One natural step is ``α (F + reg·(tr F/d) I)⁻¹ S(λ, θ0)``; run to the end with the
+    chain's own direction as test, it still stops at the weighted optimum (the metric moves the
+    path, not the stationary point)."""
+    F = np.diag([1.0, 4.0])
+    oracle = Quadratics(C2, fisher=F)
+    alpha = 0.1
+    one = radial(oracle, THETA0, LAM2, alpha=alpha, tol=0.0, max_iter=1, natural=True,
+                 fisher_reg=fisher_reg)  # fmt: skip
+    Fr = F + fisher_reg * (np.trace(F) / 2) * np.eye(2)
+    S = -2.0 * (THETA0 - LAM2)  # Σ λ_i ∇J_i(θ0)
+    np.testing.assert_allclose(one.theta, THETA0 + alpha * np.linalg.solve(Fr, S.T).T, rtol=1e-12)
+    full = radial(oracle, THETA0, LAM2, alpha=0.5, tol=1e-8, natural=True, stop_on="direction",
+                  fisher_reg=fisher_reg)  # fmt: skip
+    assert full.extra["converged"].all()
+    # the test is on the norm in the metric: ‖S‖_{F⁻¹} = 2 √(δᵀ F⁻¹ δ) < tol, δ = θ − θ*
+    delta = full.theta - LAM2
+    assert np.all(2.0 * np.sqrt(np.einsum("pi,ij,pj->p", delta, np.linalg.inv(Fr), delta)) < 1e-8)
+    np.testing.assert_allclose(full.theta, LAM2, atol=1e-7)
+    with pytest.raises(ValueError, match="Fisher information"):
+        radial(Quadratics(C2), THETA0, LAM2, alpha=alpha, tol=0.0, natural=True)
+
+
+def test_stop_z_widens_the_test_by_z_standard_errors_of_the_direction() -> None:
+    """Episodes ``DJ ± v`` (``N = 2``): the standard error of any direction ``Σ λ_i h_i`` with
+    ``Σ λ_i = 1`` is ``‖v‖``, so the chains stop at the first ``k`` with
+    ``3√2 · 0.6^k < tol + z ‖v‖``; without ``z`` the per-episode terms change nothing."""
+    v = np.array([3e-4, 4e-4])  # ‖v‖ = 5e-4
+    tol, z = 1e-6, 2.0
+    oracle = Quadratics(C2, noise=v, samples_per_theta=7)
+    for stop_on in ("pareto", "direction"):
+        res = radial(oracle, THETA0, LAM2, alpha=0.2, tol=tol, stop_z=z, stop_on=stop_on)
+        k = math.ceil(math.log((tol + z * 5e-4) / (3.0 * math.sqrt(2.0))) / math.log(0.6))
+        np.testing.assert_array_equal(res.extra["steps"], np.full(len(LAM2), k))
+        assert res.samples == 7 * res.iterations
+    exact = radial(Quadratics(C2), THETA0, LAM2, alpha=0.2, tol=tol)
+    noisy = radial(oracle, THETA0, LAM2, alpha=0.2, tol=tol)  # z = 0
+    np.testing.assert_array_equal(noisy.extra["steps"], exact.extra["steps"])
+    assert exact.extra["steps"][0] > k
+
+
+def test_project_is_applied_after_every_step_to_the_moving_chains_only() -> None:
+    """A cap ``x ≤ 0.2``: every chain whose optimum lies beyond it is held on it (``y`` still
+    converges to ``λ2``) and never passes the Pareto test; the one whose optimum is feasible
+    converges as without the cap."""
+    seen: list[int] = []
+
+    def cap(theta: np.ndarray) -> np.ndarray:
+        seen.append(len(theta))
+        return np.minimum(theta, [0.2, np.inf])
+
+    res = radial(Quadratics(C2), THETA0, LAM2, alpha=0.2, tol=1e-6, max_iter=60, project=cap)
+    assert res.theta[:, 0].max() <= 0.2
+    np.testing.assert_array_equal(res.extra["converged"], [False, False, False, False, True])
+    np.testing.assert_allclose(res.theta[:4], np.c_[np.full(4, 0.2), LAM2[:4, 1]], atol=1e-9)
+    np.testing.assert_allclose(res.theta[4], LAM2[4], atol=1e-6)
+    assert len(seen) == 60 and seen[0] == 5 and seen[-1] == 4  # the converged chain left
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"average": 1.0}, "average must be in"),
+        ({"average": -0.1}, "average must be in"),
+        ({"stop_patience": 0}, "stop_patience must be"),
+        ({"stop_on": "gradient"}, "unknown stop_on"),
+    ],
+)
+def test_invalid_options_are_refused_before_any_evaluation(options: dict, message: str) -> None:
+    oracle = Quadratics(C2)
+    with pytest.raises(ValueError, match=message):
+        radial(oracle, THETA0, LAM2, alpha=0.1, tol=1e-3, **options)
+    assert oracle.calls == []
