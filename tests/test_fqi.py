@@ -14,6 +14,8 @@ pytest.importorskip("sklearn")
 
 from mopg.algorithms import fqi as F
 from mopg.domains.reservoir import Reservoir
+from mopg.experiments.algorithms import run_mofqi
+from mopg.experiments.configs import algorithm_config
 
 TINY = dict(
     n_samples=1500,
@@ -277,9 +279,14 @@ def test_mofqi_returns_move_with_the_weight(seed):
 # --------------------------------------------------------------------------------------------
 # configuration
 # --------------------------------------------------------------------------------------------
+def _defaults(q: int, algo: str) -> dict:
+    """What ``mopg run damQ fqi|mofqi`` runs with (experiments.defaults over the configs)."""
+    return algorithm_config(Reservoir(q=q), algo).to_dict()
+
+
 @pytest.mark.parametrize("q", [2, 3])
 def test_defaults_hold_every_size(q):
-    f, m = F.defaults(q, "fqi"), F.defaults(q, "mofqi")
+    f, m = _defaults(q, "fqi"), _defaults(q, "mofqi")
     for key in ("n_samples", "n_iterations", "n_estimators", "min_samples_leaf", "gamma",
                 "release_step", "eval_episodes", "horizon", "storage_step", "n_jobs"):  # fmt: skip
         assert key in f and key in m
@@ -290,27 +297,25 @@ def test_defaults_hold_every_size(q):
 
 def test_dam3_fqi_defaults_are_the_faster_ones():
     # docs/fqi.md "Faster dam3 FQI": 10 iterations of 30 trees on dam3; dam2 and MOFQI unchanged
-    assert (F.defaults(3, "fqi")["n_iterations"], F.defaults(3, "fqi")["n_estimators"]) == (10, 30)
+    assert (_defaults(3, "fqi")["n_iterations"], _defaults(3, "fqi")["n_estimators"]) == (10, 30)
     for q, algo in ((2, "fqi"), (2, "mofqi"), (3, "mofqi")):
-        cfg = F.defaults(q, algo)
+        cfg = _defaults(q, algo)
         assert (cfg["n_iterations"], cfg["n_estimators"], cfg["min_samples_leaf"]) == (20, 50, 50)
 
 
 def test_dam3_mofqi_defaults_use_the_compiled_trees():
     # docs/fqi.md "Compiled trees for dam3 MOFQI": every other default keeps scikit-learn's trees
-    m3 = F.defaults(3, "mofqi")
+    m3 = _defaults(3, "mofqi")
     assert (m3["regressor"], m3["regrow_period"]) == ("compiled", 4)
     for q, algo in ((2, "fqi"), (3, "fqi"), (2, "mofqi")):
-        cfg = F.defaults(q, algo)
+        cfg = _defaults(q, algo)
         assert (cfg["regressor"], cfg["regrow_period"]) == ("sklearn", 1)
 
 
 def test_run_rejects_unknown_keys_and_bad_input():
     dom = Reservoir(q=2)
-    with pytest.raises(ValueError, match="unknown fqi option"):
-        F.run(dom, {"n_tuple": 5}, algorithm="fqi", seed=0)
-    with pytest.raises(ValueError, match="unknown fitted-Q algorithm"):
-        F.defaults(2, "dqn")
+    with pytest.raises(ValueError, match="unknown config key"):
+        algorithm_config(dom, "fqi", n_tuple=5)
     with pytest.raises(ValueError, match="strictly increasing"):
         F.fqi(dom, weights=W_EXTREMES, release_grid=np.array([5.0, 10.0, 7.0]),
               rng=np.random.default_rng(0), **TINY)  # fmt: skip
@@ -326,6 +331,6 @@ def test_run_from_config_tiny():
     dom = Reservoir(q=2)
     cfg = {"n_samples": 400, "n_iterations": 2, "n_estimators": 3, "eval_episodes": 50,
            "weight_divisions": 2, "n_tuples": 800, "storage_step": 1.0}  # fmt: skip
-    res = F.run(dom, cfg, algorithm="mofqi", seed=3)
+    res = run_mofqi(dom, algorithm_config(dom, "mofqi", **cfg), setting="sampled", seed=3)
     assert res.algorithm == "mofqi" and res.J.shape == (3, 2) and res.theta.shape == (3, 201)
     np.testing.assert_array_equal(res.extra["weights"], F.weight_grid(2, 2))

@@ -422,7 +422,7 @@ def _mountaincar(**options):
 def test_finished_episodes_are_not_stepped_and_samples_are_real_steps(mo_gym):
     """Deterministic goal-reaching policy: returns and steps equal a plain loop exactly, and
     finished environments are never stepped again."""
-    from mopg.domains.gym_protocol import MeanActionPolicy
+    from mopg.domains.gym import MeanActionPolicy
 
     dom = _mountaincar()
     calls = []

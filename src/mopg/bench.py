@@ -38,6 +38,14 @@ from typing import Any
 
 import numpy as np
 
+from mopg.domains.lqg import LQG
+from mopg.domains.lqg_oracle import ExactLQGOracle, lqg_policy
+from mopg.domains.reservoir import Reservoir
+from mopg.estimators import rollout
+from mopg.experiments.configs import apply_sets, default_config
+from mopg.experiments.runner import run_config
+from mopg.oracles import SampledOracle
+
 #: the dam3 release policy used by every reservoir path (a release that grows with the storage)
 THETA_DAM = np.array([50.0, -40.0, -10.0, 30.0, 80.0])
 SIGMA_DAM = 0.1
@@ -76,8 +84,6 @@ def run_mogym(steps: int, horizon: int, seed: int) -> tuple[float, np.ndarray, i
     """
     import mo_gymnasium as mo_gym
 
-    from mopg.domains.reservoir import Reservoir
-
     with warnings.catch_warnings():  # DamEnv's float64 reward bounds in a float32 Box
         warnings.simplefilter("ignore", UserWarning)
         env = mo_gym.make("water-reservoir-v0", nO=3, time_limit=horizon)
@@ -104,8 +110,6 @@ def run_mopg(
     episodes: int, horizon: int, seed: int, scores: bool = True
 ) -> tuple[float, np.ndarray]:
     """One :func:`mopg.estimators.rollout` of the dam3 policy: ``(wall seconds, R[N, 3])``."""
-    from mopg.domains.reservoir import Reservoir
-    from mopg.estimators import rollout
 
     dom = Reservoir(3, horizon=horizon)
     policy = dom.policy(sigma=SIGMA_DAM)
@@ -119,7 +123,6 @@ def run_mopg(
 
 def run_evaluation(episodes: int, seed: int, crn: bool = False) -> float:
     """Wall time of ``Reservoir(3).evaluate_policies`` of the dam3 policy (100-step episodes)."""
-    from mopg.domains.reservoir import Reservoir
 
     dom = Reservoir(3)
     policy = dom.policy(sigma=SIGMA_DAM)
@@ -266,8 +269,6 @@ def lqg_batched(
     domain: Any, structure: str, theta: np.ndarray, episodes: int, horizon: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """What the sampled oracle does for a first-order G(PO)MDP estimate: one batched rollout."""
-    from mopg.domains.lqg_oracle import lqg_policy
-    from mopg.estimators import rollout
 
     batch = rollout(
         domain, lqg_policy(domain, structure), theta, episodes=episodes, horizon=horizon,
@@ -278,7 +279,6 @@ def lqg_batched(
 
 def bench_lqg_sampling(quick: bool) -> dict[str, Any]:
     """Batched LQG sampling against :func:`plain_loop` (q = 2, diagonal gains, H = 50)."""
-    from mopg.domains.lqg import LQG
 
     P, H = (2, 50) if quick else (5, 50)
     n_loop, n_batch = (40, 2_000) if quick else (200, 5_000)
@@ -295,8 +295,6 @@ def bench_lqg_sampling(quick: bool) -> dict[str, Any]:
 
 def bench_exact(quick: bool) -> dict[str, Any]:
     """Exact-oracle policies per second for J (order 0), DJ (1) and HJ (2), full K."""
-    from mopg.domains.lqg import LQG
-    from mopg.domains.lqg_oracle import ExactLQGOracle
 
     P = 20 if quick else 100
     out: dict[str, Any] = {"policies": P, "structure": "full"}
@@ -319,8 +317,6 @@ def bench_exact(quick: bool) -> dict[str, Any]:
 # whole runs and scaling
 # --------------------------------------------------------------------------------------------
 def _run_wall(domain: str, algorithm: str, setting: str, sets: list[str]) -> dict[str, Any]:
-    from mopg.experiments.configs import apply_sets, default_config
-    from mopg.experiments.runner import run_config
 
     config = apply_sets(default_config(domain, algorithm, setting), sets)
     t0 = time.perf_counter()
@@ -355,9 +351,6 @@ def _slope(x: list[float], t: list[float]) -> float:
 
 def bench_scaling(quick: bool) -> dict[str, Any]:
     """Sampled LQG oracle (G(PO)MDP, diagonal K) time against q, P, N and H, one at a time."""
-    from mopg.domains.lqg import LQG
-    from mopg.domains.lqg_oracle import lqg_policy
-    from mopg.oracles import SampledOracle
 
     base = {"q": 2, "P": 4, "N": 500, "H": 50}
     grids = {

@@ -223,8 +223,8 @@ def _rollout_transposed(
     :func:`mopg._gpomdp_kernel.gpomdp_step`, which also accumulates the per-episode G(PO)MDP
     terms (``[P, N, q, d]``). Buffers are reused between steps.
     """
-    if gpomdp:  # deferred: the compiled kernel imports numba, which only G(PO)MDP needs here
-        from mopg._gpomdp_kernel import gpomdp_step
+    if gpomdp:
+        from mopg._gpomdp_kernel import gpomdp_step  # deferred: numba, for G(PO)MDP only
     P, q, d, m = theta.shape[0], domain.n_obj, policy.d, policy.n_actions
     s0 = domain.reset(P * N, rng)
     s = np.ascontiguousarray(s0.reshape(P, N, -1).transpose(0, 2, 1))

@@ -34,6 +34,9 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from mopg.directions import min_norm_weights
+from mopg.metrics import unit_box_hypervolume
+
 __all__ = [
     "Antiutopia",
     "AntiutopiaUtopia",
@@ -342,7 +345,6 @@ class Hypervolume:
 
     @staticmethod
     def _hv(z: np.ndarray) -> float:
-        from mopg.metrics import unit_box_hypervolume
 
         return unit_box_hypervolume(z)
 
@@ -408,6 +410,5 @@ def indicator_from_description(desc: Mapping[str, Any]) -> Any:
 
 def min_norm_solver(G: np.ndarray) -> np.ndarray:
     """The min-norm weights of :func:`mopg.directions.min_norm_weights` (q > 2 Pareto norm)."""
-    from mopg.directions import min_norm_weights
 
     return min_norm_weights(G)

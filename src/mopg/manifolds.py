@@ -55,8 +55,6 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
-from scipy.special import expit
-from scipy.stats import qmc
 
 Squash = Literal["none", "lqg_sigmoid"]
 
@@ -276,6 +274,8 @@ class PolynomialManifold:
         """``s(x)``, ``s'(x)``, ``s''(x)``."""
         if self.squash == "none":
             return x, np.ones_like(x), np.zeros_like(x)
+        from scipy.special import expit  # deferred: scipy.special, for the LQG's sigmoid only
+
         u = expit(-x)  # 1 / (1 + eˣ)
         ds = u * (1.0 - u)
         return -u, ds, -ds * (1.0 - 2.0 * u)
@@ -343,6 +343,8 @@ def simplex_points(b: int, n: int, kind: str | None = None) -> tuple[np.ndarray,
     if kind == "sobol":
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*balance properties.*")
+            from scipy.stats import qmc  # deferred: scipy.stats takes ~1 s to import
+
             u = qmc.Sobol(d=max(b, 1), scramble=False).random(n)
         if b == 1:
             t = u

@@ -373,9 +373,8 @@ class Reservoir(DomainBase):
         (the noise and inflow scaling, the physics, the rewards, their sums, the next features'
         exponents) with the same operations in the same order.
         """
-        # deferred: the compiled kernels import numba, which only a simulation needs
-        from mopg._gpomdp_kernel import gpomdp_step
-        from mopg.domains import _reservoir_kernel as kernel
+        from mopg._gpomdp_kernel import gpomdp_step  # deferred: numba, compiled on first use
+        from mopg.domains import _reservoir_kernel as kernel  # deferred: numba, likewise
 
         P, N, H, q = theta.shape[0], int(episodes), self.horizon, self.q
         shared = noise is not None

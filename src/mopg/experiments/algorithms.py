@@ -21,6 +21,7 @@ from mopg import metrics
 from mopg.algorithms.pareto_following import Geometry, pareto_following
 from mopg.algorithms.pmga import ImportanceOracle, front_nodes, pmga
 from mopg.algorithms.radial import radial
+from mopg.algorithms.weighted_sum import weighted_sum
 from mopg.experiments import bindings
 from mopg.experiments.guards import guarded
 from mopg.experiments.manifolds import manifold as pmga_manifold
@@ -42,8 +43,6 @@ def _theta0(cfg: Any, dim: int) -> np.ndarray:
 
 def run_ws(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """Exact weighted-sum front (docs/methods.md §10)."""
-    from mopg.algorithms.weighted_sum import weighted_sum  # deferred: see the module docstring
-
     del setting, seed
     return weighted_sum(domain, divisions=cfg.divisions)
 
@@ -64,12 +63,30 @@ def run_limit(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     return policy_class_front(domain, **cfg.to_dict(), seed=seed)
 
 
+def _fitted_q_options(domain: Any, cfg: Any, seed: int) -> dict[str, Any]:
+    """The keyword arguments of :func:`~mopg.algorithms.fqi.fqi` / ``mofqi`` from the typed
+    config (docs/methods.md §11)."""
+    from mopg.algorithms import fqi  # deferred: scikit-learn and numba
+
+    return dict(
+        weights=fqi.weight_grid(domain.q, cfg.weight_divisions), n_samples=cfg.n_samples,
+        n_iterations=cfg.n_iterations,
+        release_grid=fqi.make_release_grid(cfg.release_step, cfg.release_max),
+        n_estimators=cfg.n_estimators, min_samples_leaf=cfg.min_samples_leaf,
+        max_features=cfg.max_features, gamma=cfg.gamma, horizon=cfg.horizon,
+        normalisation=cfg.normalisation,
+        storage_grid=fqi.make_storage_grid(cfg.storage_step, cfg.storage_max),
+        eval_episodes=cfg.eval_episodes, n_jobs=cfg.n_jobs, regressor=cfg.regressor,
+        regrow_period=cfg.regrow_period, rng=np.random.default_rng(seed),
+    )  # fmt: skip
+
+
 def run_fqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """FQI, one Extra-Trees fitted-Q run per weight (docs/methods.md §11)."""
     from mopg.algorithms import fqi  # deferred: scikit-learn and numba
 
     del setting
-    return fqi.run(domain, cfg.to_dict(), algorithm="fqi", seed=seed)
+    return fqi.fqi(domain, **_fitted_q_options(domain, cfg, seed))
 
 
 def run_mofqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
@@ -77,7 +94,8 @@ def run_mofqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     from mopg.algorithms import fqi  # deferred: scikit-learn and numba
 
     del setting
-    return fqi.run(domain, cfg.to_dict(), algorithm="mofqi", seed=seed)
+    return fqi.mofqi(domain, n_tuples=cfg.n_tuples, tuple_weights=cfg.tuple_weights,
+                     **_fitted_q_options(domain, cfg, seed))  # fmt: skip
 
 
 def learning_oracle(domain: Any, cfg: Any, setting: str) -> tuple[Any, str]:

@@ -14,8 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from mopg.domains.gym import GymDomain
-from mopg.domains.gym_protocol import Budget, GymOracle, MeanActionPolicy
+from mopg.domains.gym import Budget, GymDomain, GymOracle, MeanActionPolicy
 from mopg.domains.lqg import LQG
 from mopg.domains.lqg_oracle import ExactLQGOracle, lqg_policy
 from mopg.domains.reservoir import Reservoir

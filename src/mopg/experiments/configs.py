@@ -47,7 +47,11 @@ class LimitConfig(Config):
 
 @dataclass(frozen=True)
 class SDPConfig(Config):
-    """Stochastic dynamic programming front of the reservoir (docs/methods.md §10, docs/sdp.md)."""
+    """Stochastic dynamic programming front of the reservoir (docs/methods.md §10, docs/sdp.md).
+
+    The defaults are those of dam2's reference front (``mopg.algorithms.sdp.defaults(2)``, which
+    the cached reference is computed with; tests/test_defaults.py holds them equal); dam3's
+    weight grid is set by :mod:`mopg.experiments.defaults`."""
 
     quadrature: Literal["equiprobable", "gauss-hermite"] = param(
         "equiprobable", "inflow quadrature rule"
@@ -65,13 +69,17 @@ class SDPConfig(Config):
     tie_break: float = param(1e-3, "pull of the weights towards the centroid", ge=0, lt=1)
     tolerance: float = param(1e-9, "value-iteration stop: span seminorm of the update", gt=0)
     max_iterations: int = param(20_000, "maximum value-iteration sweeps", ge=1)
-    eval_episodes: int = param(10_000, "evaluation episodes per policy", ge=1)
+    eval_episodes: int = param(200_000, "evaluation episodes per policy", ge=1)
     eval_horizon: int = param(100, "steps per evaluation episode", ge=1)
 
 
 @dataclass(frozen=True)
 class FQIConfig(Config):
-    """Fitted Q-iteration with Extra-Trees, one run per weight (docs/methods.md §11, docs/fqi.md)."""
+    """Fitted Q-iteration with Extra-Trees, one run per weight (docs/methods.md §11, docs/fqi.md).
+
+    The defaults are dam2's (the options of ``mopg.algorithms.fqi.fqi`` beside them are its
+    Python defaults, held equal by tests/test_defaults.py); more objectives change the sizes in
+    :mod:`mopg.experiments.defaults`."""
 
     n_samples: int = param(10_000, "one-step transitions collected", ge=1)
     normalisation: Literal["box", "reference", "none"] = param(

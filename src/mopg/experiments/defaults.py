@@ -317,15 +317,23 @@ def _reservoir_presets(q: int, algorithm: str) -> dict[str, Any]:
                        alpha_decay=0.05)  # fmt: skip
         return cfg
     if algorithm == "sdp":
-        # deferred: the SDP package imports scipy.sparse, which other runs do not need
-        from mopg.algorithms import sdp
+        from mopg.algorithms import sdp  # deferred: scipy.sparse, which other runs do not need
 
         return {k: v for k, v in sdp.defaults(q).items() if k != "seed"}  # the run's seed
-    if algorithm in ("fqi", "mofqi"):
-        # deferred: the fitted-Q package imports scikit-learn and numba
-        from mopg.algorithms import fqi
-
-        return fqi.defaults(q, algorithm)
+    if algorithm in ("fqi", "mofqi") and q >= 3:
+        # the config classes hold dam2's sizes (docs/fqi.md); more objectives, more data: twice
+        # the transitions, the SDP's weight grid, ten times MOFQI's tuples
+        cfg = {"n_samples": 20_000, "weight_divisions": {3: 6}.get(q, 4)}
+        if algorithm == "fqi":
+            # 10 iterations of 30 trees instead of 20 of 50: 3.3 times less work, the same loss
+            # within its noise (tuned on seeds 100+, docs/fqi.md "Faster dam3 FQI")
+            cfg.update(n_iterations=10, n_estimators=30)
+        else:
+            # the compiled Extra-Trees, each tree grown anew every 4 fits and its leaves
+            # refitted in between: MOFQI's 500,000 tuples in about 55 s instead of 270 s, the
+            # loss within its noise (tuned on seeds 100-103, docs/fqi.md "Compiled trees")
+            cfg.update(n_tuples=500_000, regressor="compiled", regrow_period=4)
+        return cfg
     return {}
 
 

@@ -9,8 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from mopg.domains.gym import GymDomain
-from mopg.domains.gym_protocol import GymOracle
+from mopg.domains.gym import GymDomain, GymOracle
 from mopg.domains.lqg import LQG
 from mopg.domains.reservoir import Reservoir
 from mopg.manifolds import PolynomialManifold

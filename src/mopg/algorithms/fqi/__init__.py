@@ -89,14 +89,11 @@ from mopg.algorithms.fqi.evaluation import evaluate_tables, greedy
 from mopg.algorithms.fqi.fitted_q import (
     OPTION_DEFAULTS,
     FittedQOptions,
-    defaults,
     fqi,
     mofqi,
-    run,
 )
 from mopg.algorithms.fqi.fitted_q import TupleWeights as TupleWeights
 from mopg.algorithms.fqi.fitted_q import _prepare as _prepare
-from mopg.algorithms.fqi.fitted_q import _RunData as _RunData
 from mopg.algorithms.fqi.forest import Regressor as Regressor
 from mopg.algorithms.fqi.forest import _CandidateRows as _CandidateRows
 from mopg.algorithms.fqi.forest import _fit as _fit
@@ -104,6 +101,7 @@ from mopg.algorithms.fqi.forest import _Forest as _Forest
 from mopg.algorithms.fqi.forest import _Groups as _Groups
 from mopg.algorithms.fqi.forest import _predict as _predict
 from mopg.algorithms.fqi.forest import _q_iteration_compiled as _q_iteration_compiled
+from mopg.algorithms.fqi.forest import _RunData as _RunData
 from mopg.algorithms.fqi.forest import _tree_seeds as _tree_seeds
 from mopg.algorithms.fqi.forest import _TreeOptions as _TreeOptions
 from mopg.algorithms.fqi.grids import _candidates as _candidates
@@ -116,7 +114,6 @@ __all__ = [
     "Transitions",
     "collect",
     "collect_from_draws",
-    "defaults",
     "evaluate_tables",
     "fqi",
     "greedy",
@@ -124,6 +121,5 @@ __all__ = [
     "make_storage_grid",
     "mofqi",
     "objective_scale",
-    "run",
     "weight_grid",
 ]

@@ -7,13 +7,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, TypedDict
 
 import numpy as np
 
 from mopg.algorithms._extra_trees import _map
-from mopg.algorithms.fqi.data import Transitions, collect
+from mopg.algorithms.fqi.data import collect
 from mopg.algorithms.fqi.evaluation import evaluate_tables
 from mopg.algorithms.fqi.forest import (
     Regressor,
@@ -23,15 +22,14 @@ from mopg.algorithms.fqi.forest import (
     _Groups,
     _predict,
     _q_iteration_compiled,
+    _RunData,
     _TreeOptions,
 )
 from mopg.algorithms.fqi.grids import (
     _check_release_grid,
-    make_release_grid,
     make_storage_grid,
-    weight_grid,
 )
-from mopg.algorithms.sdp import WEIGHT_DIVISIONS, Normalisation, objective_scale
+from mopg.algorithms.sdp import Normalisation, objective_scale
 from mopg.domains.reservoir import Reservoir
 from mopg.metrics import check_weights
 from mopg.results import Result
@@ -80,22 +78,6 @@ OPTION_DEFAULTS: FittedQOptions = {
     "regressor": "sklearn",
     "regrow_period": 1,
 }
-
-
-@dataclass(frozen=True)
-class _RunData:
-    """What one FQI or MOFQI run starts from: checked inputs, transitions, random streams."""
-
-    weights: np.ndarray
-    release_grid: np.ndarray
-    storage_grid: np.ndarray
-    scale: np.ndarray
-    data: Transitions
-    trees: _TreeOptions
-    gamma: float
-    eval_episodes: int
-    fit_rng: np.random.Generator
-    eval_rng: np.random.Generator
 
 
 def _streams(rng: np.random.Generator) -> tuple[np.random.Generator, ...]:
@@ -350,71 +332,3 @@ def mofqi(
 # --------------------------------------------------------------------------------------------
 # configuration (docs/methods.md §11; every size is a key, so `--set` changes it)
 # --------------------------------------------------------------------------------------------
-def defaults(q: int, algorithm: str = "fqi") -> dict[str, Any]:
-    """Every size and hyper-parameter of ``mopg run damQ fqi|mofqi`` (see docs/fqi.md)."""
-    if algorithm not in ("fqi", "mofqi"):
-        raise ValueError(f"unknown fitted-Q algorithm {algorithm!r}; expected 'fqi' or 'mofqi'")
-    cfg: dict[str, Any] = {
-        "n_samples": 10_000 if q == 2 else 20_000,
-        "horizon": 10,
-        "n_iterations": 20,
-        "gamma": 0.99,
-        "release_step": 10.0,
-        "release_max": 160.0,
-        "n_estimators": 50,
-        "min_samples_leaf": 50,
-        "max_features": 1.0,
-        "normalisation": "box",
-        "weight_divisions": WEIGHT_DIVISIONS.get(q, 4),
-        "storage_step": 0.5,
-        "storage_max": 200.0,
-        "eval_episodes": 10_000,
-        "n_jobs": 2,
-        "regressor": "sklearn",
-        "regrow_period": 1,
-    }
-    if algorithm == "fqi" and q >= 3:
-        # 10 iterations of 30 trees instead of 20 of 50: 3.3 times less work, the same loss within
-        # its noise (tuned on seeds 100+, docs/fqi.md "Faster dam3 FQI")
-        cfg.update(n_iterations=10, n_estimators=30)
-    if algorithm == "mofqi":
-        cfg["n_tuples"] = 50_000 if q == 2 else 500_000
-        cfg["tuple_weights"] = "random"
-    if algorithm == "mofqi" and q >= 3:
-        # the compiled Extra-Trees, each tree grown anew every 4 fits and its leaves refitted
-        # in between: MOFQI's 500,000 tuples in about 55 s instead of 270 s, the loss within its
-        # noise (tuned on seeds 100-103, docs/fqi.md "Compiled trees")
-        cfg.update(regressor="compiled", regrow_period=4)
-    return cfg
-
-
-def run(domain: Reservoir, cfg: Mapping[str, Any], *, algorithm: str, seed: int) -> Result:
-    """Run ``fqi`` or ``mofqi`` from a (validated) config mapping of :func:`defaults` keys."""
-    known = set(defaults(domain.q, algorithm))
-    unknown = sorted(set(cfg) - known)
-    if unknown:
-        raise ValueError(
-            f"unknown {algorithm} option(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}"
-        )
-    c = {**defaults(domain.q, algorithm), **cfg}
-    common = dict(
-        weights=weight_grid(domain.q, int(c["weight_divisions"])),
-        n_samples=int(c["n_samples"]),
-        n_iterations=int(c["n_iterations"]),
-        release_grid=make_release_grid(float(c["release_step"]), float(c["release_max"])),
-        n_estimators=int(c["n_estimators"]),
-        min_samples_leaf=int(c["min_samples_leaf"]),
-        max_features=float(c["max_features"]),
-        gamma=float(c["gamma"]),
-        horizon=int(c["horizon"]),
-        normalisation=c["normalisation"],
-        storage_grid=make_storage_grid(float(c["storage_step"]), float(c["storage_max"])),
-        eval_episodes=int(c["eval_episodes"]),
-        n_jobs=int(c["n_jobs"]),
-        regressor=c["regressor"],
-        regrow_period=int(c["regrow_period"]),
-        rng=np.random.default_rng(int(seed)),
-    )
-    if algorithm == "fqi":
-        return fqi(domain, **common)
-    return mofqi(domain, n_tuples=int(c["n_tuples"]), tuple_weights=c["tuple_weights"], **common)

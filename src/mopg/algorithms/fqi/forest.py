@@ -9,17 +9,15 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from mopg.algorithms import _extra_trees as _et
 from mopg.algorithms._extra_trees import _map
+from mopg.algorithms.fqi.data import Transitions
 from mopg.algorithms.fqi.grids import _candidates
 from mopg.domains.reservoir import Reservoir
-
-if TYPE_CHECKING:
-    from mopg.algorithms.fqi.fitted_q import _RunData
 
 Regressor = Literal["sklearn", "compiled"]
 
@@ -35,6 +33,22 @@ class _TreeOptions:
     n_jobs: int
     regressor: Regressor = "sklearn"
     regrow_period: int = 1
+
+
+@dataclass(frozen=True)
+class _RunData:
+    """What one FQI or MOFQI run starts from: checked inputs, transitions, random streams."""
+
+    weights: np.ndarray
+    release_grid: np.ndarray
+    storage_grid: np.ndarray
+    scale: np.ndarray
+    data: Transitions
+    trees: _TreeOptions
+    gamma: float
+    eval_episodes: int
+    fit_rng: np.random.Generator
+    eval_rng: np.random.Generator
 
 
 @dataclass

@@ -1,9 +1,12 @@
 """Learning protocol, budget and diagnostics of gym domains (docs/methods.md §15).
 
-* :class:`GymProtocol` / :class:`GymPMGAProtocol`: the ``algorithm`` keys a run on a
-  ``gym:ENV_ID`` domain adds to its algorithm's config (``--show-config``): the gradient
-  estimator, episodes per estimate, the learning horizon, the budget ``max_steps`` in
-  environment steps, the evaluation episodes and whether evaluation takes the mean action.
+The ``algorithm`` keys a run on a ``gym:ENV_ID`` domain adds to its algorithm's config (the
+gradient estimator, episodes per estimate, the learning horizon, the budget ``max_steps`` in
+environment steps, the evaluation episodes and whether evaluation takes the mean action) are
+:class:`~mopg.experiments.protocols.GymProtocol` and ``GymPMGAProtocol``; this module holds:
+
+* :class:`Budget` and :class:`Diagnostics`: the environment steps one run's learning has spent
+  and what it did, shared by the copies of its oracle.
 * :class:`GymOracle`: the sampled oracle of docs/methods.md §4 with that budget (once it is spent
   every further gradient is zero, so RA, PFA and PMGA stop at their next convergence test; an
   order-0 call, an algorithm's final ``J``, uses :data:`FINAL_EPISODES` episodes, since the run

@@ -1,0 +1,151 @@
+"""MO-Gymnasium itself, for :mod:`mopg.domains.gym`: importing it when a gym domain is built,
+checking an id, making an environment, validating its spaces, its own per-step points, and the
+presets and reference points of particular environments."""
+
+from __future__ import annotations
+
+import difflib
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+GYM_PREFIX = "gym:"
+INSTALL_HINT = "pip install 'mopg[gym]'"
+
+#: Options of particular environments, used where the option is not given (:mod:`mopg.domains.gym`).
+ENV_PRESETS: dict[str, dict[str, Any]] = {
+    # the time reward is -1 per step until the goal: with σ = 0.1 no episode of θ = 0 reaches it
+    # and its gradient is exactly 0, with σ = 0.5 none of RA's chains found the goal (seed 100);
+    # σ = 0.7 (learnable, τ = 2σ²) still explores to the goal, and its fuel chain goes to the
+    # do-nothing end of the front (seed 100, the README's long command: fuel −3.7 as learned,
+    # −0.15 as its mean action), where from σ = 1 every fuel chain pumped to the goal (−41 to −89)
+    "mo-mountaincarcontinuous-v0": {"variance": "logistic", "tau": 0.98},
+}
+#: Reference points of the hypervolume in MORL-Baselines' examples (episode sums).
+REF_POINTS: dict[str, tuple[float, ...]] = {
+    "mo-halfcheetah-v5": (-100.0, -100.0),
+    "mo-halfcheetah-v4": (-100.0, -100.0),
+    "mo-hopper-v5": (-100.0, -100.0, -100.0),
+    "mo-hopper-v4": (-100.0, -100.0, -100.0),
+}
+
+
+class MissingExtraError(ImportError, ValueError):
+    """An optional dependency is missing; the one-line message says what to install.
+
+    Also a ``ValueError``, so the command line prints it as one ``mopg: error: ...`` line.
+    """
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def _import_gym() -> tuple[Any, Any]:
+    """``(gymnasium, mo_gymnasium)``, or :class:`MissingExtraError` naming the extra."""
+    try:
+        import gymnasium  # deferred: an optional extra, imported when a gym domain is built
+        import mo_gymnasium  # deferred: an optional extra, imported when a gym domain is built
+    except ImportError as exc:
+        missing = getattr(exc, "name", None) or "mo_gymnasium"
+        raise MissingExtraError(
+            f"gym domains need MO-Gymnasium ({missing} is not importable: {_one_line(exc)}); "
+            f"install it with {INSTALL_HINT}"
+        ) from None
+    return gymnasium, mo_gymnasium
+
+
+def _mo_ids(gymnasium: Any) -> list[str]:
+    return sorted(
+        k for k, spec in gymnasium.registry.items() if "mo_gymnasium" in str(spec.entry_point)
+    )
+
+
+def _check_registered(gymnasium: Any, env_id: str) -> None:
+    if env_id in gymnasium.registry:
+        return
+    close = difflib.get_close_matches(env_id, list(gymnasium.registry), n=5, cutoff=0.5)
+    if close:
+        hint = f"close matches: {', '.join(close)}"
+    else:
+        hint = f"MO-Gymnasium environments: {', '.join(_mo_ids(gymnasium))}"
+    raise ValueError(f"unknown Gymnasium environment id {env_id!r}; {hint}")
+
+
+def _make_env(gymnasium: Any, mo_gymnasium: Any, env_id: str, env_kwargs: Mapping[str, Any]):
+    """One environment, with construction errors turned into one-line ``ValueError`` s."""
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*precision lowered by casting.*")
+            return mo_gymnasium.make(env_id, **dict(env_kwargs))
+    except gymnasium.error.DependencyNotInstalled as exc:
+        hint = (
+            " (MuJoCo environments: pip install 'mopg[mujoco]')"
+            if "mujoco" in str(exc).lower()
+            else ""
+        )
+        raise MissingExtraError(
+            f"{env_id} needs a dependency that is not installed: {_one_line(exc)}{hint}"
+        ) from None
+    except ImportError as exc:
+        raise MissingExtraError(
+            f"{env_id} needs a module that is not installed ({_one_line(exc)}); "
+            "install the environment's extra of MO-Gymnasium"
+        ) from None
+    except TypeError as exc:
+        raise ValueError(
+            f"bad env_kwargs {dict(env_kwargs)!r} for {env_id}: {_one_line(exc)}"
+        ) from None
+
+
+def _check_spaces(gymnasium: Any, env: Any, env_id: str) -> tuple[Any, Any, Any]:
+    """``(reward_space, action_space, observation_space)`` of ``env``, or a one-line
+    ``ValueError`` when it is not multi-objective, its action space is not a 1-D continuous
+    ``Box`` or its observation space not a ``Box``."""
+    Box = gymnasium.spaces.Box
+    reward_space = getattr(env.unwrapped, "reward_space", None)
+    if not isinstance(reward_space, Box) or len(reward_space.shape) != 1:
+        raise ValueError(
+            f"{env_id} is not a multi-objective environment (no 1-D Box reward_space); "
+            "use an MO-Gymnasium environment"
+        )
+    act = env.action_space
+    if not (isinstance(act, Box) and len(act.shape) == 1 and np.issubdtype(act.dtype, np.floating)):
+        raise ValueError(
+            f"{env_id} has action space {act}; gym domains need a 1-D continuous Box action "
+            "space, e.g. water-reservoir-v0, mo-mountaincarcontinuous-v0, mo-hopper-v5, "
+            "mo-halfcheetah-v5 (`mopg describe gym:ENV_ID` shows an environment's spaces)"
+        )
+    obs = env.observation_space
+    if not isinstance(obs, Box):
+        raise ValueError(
+            f"{env_id} has observation space {obs}; gym domains need a Box observation space"
+        )
+    return reward_space, act, obs
+
+
+def _per_step_points(env: Any, q: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The environment's own utopia / antiutopia, else its finite reward-space bounds."""
+    base = env.unwrapped
+
+    def attr(name: str) -> np.ndarray | None:
+        value = getattr(base, name, None)
+        if isinstance(value, Mapping):
+            value = value.get(q)
+        if value is None:
+            return None
+        try:
+            arr = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            return None
+        return arr if arr.shape == (q,) and np.all(np.isfinite(arr)) else None
+
+    u, au = attr("utopia"), attr("antiutopia")
+    space = base.reward_space
+    if u is None and np.all(np.isfinite(space.high)):
+        u = np.asarray(space.high, dtype=float).reshape(-1)
+    if au is None and np.all(np.isfinite(space.low)):
+        au = np.asarray(space.low, dtype=float).reshape(-1)
+    return u, au
