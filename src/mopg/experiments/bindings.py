@@ -73,7 +73,7 @@ def _(domain: Reservoir, cfg: Any, setting: str, structure: str | None = None) -
 
 @oracle.register
 def _(domain: GymDomain, cfg: Any, setting: str, structure: str | None = None) -> tuple[Any, str]:
-    """The budgeted sampled oracle of :class:`~mopg.domains.gym_protocol.GymOracle`."""
+    """The budgeted sampled oracle of :class:`~mopg.domains.gym.GymOracle`."""
     if setting == "exact":
         raise _no_exact(domain)
     domain.start_learning()

@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.ma  # numpy loads these two on first use: here, not inside a run's clock
+import numpy.random
 
 from mopg import __version__, metrics
 from mopg.domains.lqg import LQG
