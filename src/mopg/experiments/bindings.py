@@ -147,7 +147,12 @@ def policy_oracle(
     if exact:
         if not isinstance(domain, ExactOracle):
             raise ValueError(f"{domain.name} has no closed form; use --episodes N (Monte Carlo)")
-        return domain.exact_oracle(domain.exact_structure), {"setting": "exact"}
+        exact_oracle = domain.exact_oracle(domain.exact_structure)
+        if n_params != exact_oracle.dim:
+            raise ValueError(
+                f"--theta has {n_params} values; {domain.name} takes {exact_oracle.dim}"
+            )
+        return exact_oracle, {"setting": "exact"}
     policy = domain.policy()
     if n_params != policy.d:
         raise ValueError(f"--theta has {n_params} values; {domain.name} takes {policy.d}")

@@ -225,7 +225,7 @@ FRONT_METRICS = ("solutions", "loss", "igd", "reference_points", "reference_key"
 def reference_changed(summary: dict[str, Any], domain: Any) -> bool:
     """Whether the run ``summary`` was measured against another reference front than
     ``domain``'s current one (or recorded none, while the domain has one)."""
-    key = reference_key(domain.reference_front())
+    key = reference_key(reference_front(domain))
     return key is not None and summary.get("reference_key") != key
 
 
