@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -241,3 +241,27 @@ class LinearGaussianPolicy:
             idx = np.arange(dm, self.d)
             Hs[..., idx, idx] = ww
         return g, Hs
+
+
+@dataclass(frozen=True)
+class MeanActionPolicy:
+    """``policy`` acting with its mean action ``μ = Φ(s) θ_mean`` (no noise, no random draws);
+    for rollouts without scores (``rollout(..., scores=False)``): deterministic evaluation and
+    the deterministic controllers of parameter-space exploration (:mod:`mopg.pgpe`)."""
+
+    policy: LinearGaussianPolicy
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "policy":  # not yet set (unpickling)
+            raise AttributeError(name)
+        return getattr(self.policy, name)
+
+    def sample(
+        self, theta: np.ndarray, s: np.ndarray, rng: np.random.Generator, **options: Any
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """The mean actions; ``options`` as :meth:`LinearGaussianPolicy.sample` (``phi``,
+        ``residual``: the residual is zero; ``var_terms`` unused)."""
+        del rng
+        phi = options.get("phi")
+        mu = self.policy.action_mean(theta, self.policy.phi(s) if phi is None else phi)
+        return (mu, np.zeros_like(mu)) if options.get("residual", False) else mu

@@ -23,11 +23,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from mopg.algorithms.sdp import reference_front
-from mopg.domains.reservoir import THETA0, VERTICES, Reservoir
+from mopg.domains.reservoir import DETERMINISTIC_SIGMA, THETA0, VERTICES, Reservoir
 from mopg.results import Result
-
-#: the release policies' noise: small enough that the policy is the mean release
-DETERMINISTIC_SIGMA = 1e-6
 
 
 def policy_class_front(

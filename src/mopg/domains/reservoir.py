@@ -58,6 +58,10 @@ Penalty = Literal["none", "printed", "hinge"]
 FeatureSet = Literal["paper", "alt"]
 
 
+#: The release noise of a deterministic linear release (the policy-class limit, parameter-space
+#: exploration): small enough that the policy is its mean release, docs/methods.md §10.
+DETERMINISTIC_SIGMA = 1e-6
+
 #: Reservoir policy start of the reference code: bias 50, radial weights (−50, 0, 0, 50), and the
 #: logistic-variance parameter w = 1 with maximum variance τ = 50.
 THETA0 = [50.0, -50.0, 0.0, 0.0, 50.0, 1.0]

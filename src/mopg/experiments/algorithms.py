@@ -12,6 +12,7 @@ dependencies (the fitted-Q baselines import scikit-learn and numba, the SDP scip
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -26,19 +27,48 @@ from mopg.experiments import bindings
 from mopg.experiments.guards import guarded
 from mopg.experiments.manifolds import manifold as pmga_manifold
 from mopg.experiments.references import reference_front
+from mopg.pgpe import HyperPolicy
 from mopg.results import Result
 from mopg.simplex import simplex_grid
 from mopg.steps import step_rule
 
 
-def _theta0(cfg: Any, dim: int) -> np.ndarray:
-    """``cfg.theta0`` as an array of the oracle's dimension (``None``: zeros)."""
+def _hyper(oracle: Any) -> HyperPolicy | None:
+    """The hyper-policy of a parameter-exploring oracle (:class:`~mopg.pgpe.PGPEOracle`, maybe
+    guarded), ``None`` for the action-space oracles."""
+    hyper = getattr(oracle, "hyper", None)  # an oracle's own attribute, not a domain hook
+    return hyper if isinstance(hyper, HyperPolicy) else None
+
+
+def _theta0(cfg: Any, oracle: Any) -> np.ndarray:
+    """The start of the oracle's parameters: ``cfg.theta0`` (``None``: zeros); with parameter
+    exploration the hyper-policy ``ξ0 = (μ0, log param_sigma)``, ``μ0`` the controller part of
+    ``theta0`` (its mean parameters when ``theta0`` also holds a variance)."""
+    hyper = _hyper(oracle)
+    if hyper is not None:
+        d = hyper.d
+        mu0 = np.zeros(d) if cfg.theta0 is None else np.asarray(cfg.theta0, dtype=float)[:d]
+        if mu0.shape != (d,):
+            raise ValueError(f"theta0 must have at least {d} values, got {mu0.size}")
+        return hyper.xi0(mu0)
+    dim = oracle.dim
     if cfg.theta0 is None:
         return np.zeros(dim)
     theta0 = np.asarray(cfg.theta0, dtype=float)
     if theta0.shape != (dim,):
         raise ValueError(f"theta0 must have {dim} values, got {theta0.size}")
     return theta0
+
+
+def _controllers(res: Result, oracle: Any) -> Result:
+    """With parameter exploration, the run's policies are the hyper-policies' means (the
+    deterministic controllers that are evaluated); their ``σ`` is kept in ``extra``."""
+    hyper = _hyper(oracle)
+    if hyper is None:
+        return res
+    mu, sigma = hyper.split(res.theta)
+    extra = {**res.extra, "exploration": "parameter", "hyper_sigma": sigma.tolist()}
+    return replace(res, theta=mu, extra=extra)
 
 
 def run_ws(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
@@ -157,7 +187,7 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     oracle, structure = learning_oracle(domain, cfg, setting)
     lam = preferences(domain, oracle, cfg.directions, cfg.preferences)
     res = radial(
-        oracle, _theta0(cfg, oracle.dim), lam, alpha=cfg.alpha, tol=cfg.tol,
+        oracle, _theta0(cfg, oracle), lam, alpha=cfg.alpha, tol=cfg.tol,
         step_tol=cfg.step_tol, max_iter=cfg.max_iter, unit_gradients=cfg.unit_gradients,
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, step=step_rule(cfg.step),
         stop_z=cfg.stop_z, stop_on=cfg.stop_on,
@@ -166,7 +196,7 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         project=_variance_floor(oracle, cfg.sigma_min) if cfg.sigma_min > 0 else None,
     )  # fmt: skip
     res.extra["structure"] = structure
-    return res
+    return _controllers(res, oracle)
 
 
 def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
@@ -177,7 +207,7 @@ def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         raise ValueError(f"first must be an objective of {domain.name}, 1 to {domain.n_obj}; "
                          f"got {cfg.first}")  # fmt: skip
     oracle, structure = learning_oracle(domain, cfg, setting)
-    theta0 = _theta0(cfg, oracle.dim)
+    theta0 = _theta0(cfg, oracle)
     geometry = Geometry(
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, rule=step_rule(cfg.step),
         stop_z=cfg.stop_z, improve_z=cfg.improve_z, stop_patience=cfg.stop_patience,
@@ -195,7 +225,7 @@ def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         widen_every=cfg.widen_every, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
-    return res
+    return _controllers(res, oracle)
 
 
 def _variance_floor(oracle: Any, sigma_min: float) -> Any:
@@ -203,6 +233,18 @@ def _variance_floor(oracle: Any, sigma_min: float) -> Any:
     log(v_min / (τ − v_min))``. A single-objective optimum is deterministic, so without a floor
     ``w`` drifts to −∞ under KL-bounded steps (whose length in ``w`` does not shrink) until the
     scores ``∝ 1/v`` overflow."""
+    hyper = _hyper(oracle)
+    if hyper is not None:  # σ = exp(ω) >= sigma_min
+        if not hyper.learn_sigma:
+            raise ValueError("sigma_min needs a learned sigma (learn_param_sigma=true)")
+        low = float(np.log(sigma_min))
+
+        def floor_log(theta: np.ndarray) -> np.ndarray:
+            out = np.array(theta, dtype=float, copy=True)
+            out[:, hyper.d :] = np.maximum(out[:, hyper.d :], low)
+            return out
+
+        return floor_log
     policy = getattr(oracle, "policy", None)
     if policy is None or policy.variance != "logistic":
         raise ValueError("sigma_min needs a policy with a logistic variance (e.g. the reservoir's)")
@@ -224,6 +266,18 @@ def _variance_floor(oracle: Any, sigma_min: float) -> Any:
 def _widen(oracle: Any, theta0: np.ndarray) -> Any:
     """PFA's variance widening (paper IV-B): the variance parameters of the policy reset to
     their values in ``theta0`` after the single-objective phase."""
+    hyper = _hyper(oracle)
+    if hyper is not None:  # the hyper-policy's log sigma back to theta0's
+        if not hyper.learn_sigma:
+            raise ValueError("widen_variance needs a learned sigma (learn_param_sigma=true)")
+        var_w = slice(hyper.d, hyper.dim)
+
+        def widen_log(theta: np.ndarray) -> np.ndarray:
+            out = theta.copy()
+            out[:, var_w] = theta0[var_w]
+            return out
+
+        return widen_log
     policy = getattr(oracle, "policy", None)
     if policy is None or policy.d_var == 0:
         raise ValueError("widen_variance needs a policy with variance parameters (e.g. the "
@@ -286,6 +340,12 @@ def loss_monitor(domain: Any, manifold: Any, cfg: Any, structure: str, *, seed: 
 def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """PMGA on the domain's manifold (docs/methods.md §9); ``target_loss > 0`` stops it once the
     loss of its front against the domain's reference front is below (paper §VI-C)."""
+    if bindings.exploring_parameters(cfg):
+        if cfg.learn_param_sigma:
+            raise ValueError("PMGA's manifold gives the hyper-policy's mean: use "
+                             "learn_param_sigma=false with exploration=parameter")  # fmt: skip
+        if cfg.reuse != "none":
+            raise ValueError("reuse applies to exploration=action only (for now)")
     manifold, structure = pmga_manifold(domain, cfg)
     oracle, _ = bindings.oracle(domain, cfg, setting, structure)
     oracle = guarded(oracle, domain, structure)
@@ -315,7 +375,7 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         natural=natural, fisher_reg=cfg.fisher_reg, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
-    return res
+    return _controllers(res, oracle)
 
 
 #: Every algorithm's runner (the configs and descriptions: :data:`mopg.experiments.configs.

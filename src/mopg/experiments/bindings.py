@@ -17,10 +17,25 @@ import numpy as np
 from mopg.domains.gym import Budget, GymDomain, GymOracle, MeanActionPolicy
 from mopg.domains.lqg import LQG
 from mopg.domains.lqg_oracle import ExactLQGOracle, lqg_policy
-from mopg.domains.reservoir import Reservoir
+from mopg.domains.reservoir import DETERMINISTIC_SIGMA, Reservoir
 from mopg.estimators import rollout
 from mopg.oracles import SampledOracle
+from mopg.pgpe import HyperPolicy, PGPEOracle
 from mopg.simulator import ExactOracle
+
+
+def exploring_parameters(cfg: Any) -> bool:
+    """Whether ``cfg`` explores in parameter space (PGPE) rather than with every action."""
+    return getattr(cfg, "exploration", "action") == "parameter"  # only RA/PFA/PMGA have it
+
+
+def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str, horizon: int) -> PGPEOracle:
+    """The parameter-space oracle (:mod:`mopg.pgpe`) over ``controller``'s mean parameters."""
+    if setting != "sampled":
+        raise ValueError("exploration=parameter applies to the sampled setting only")
+    hyper = HyperPolicy(controller.d_mean, learn_sigma=cfg.learn_param_sigma, sigma=cfg.param_sigma)
+    return PGPEOracle(sim, controller, hyper, pairs=cfg.episodes // 2, horizon=horizon,
+                      crn=cfg.param_crn)  # fmt: skip
 
 
 def _no_exact(domain: Any) -> ValueError:
@@ -34,6 +49,9 @@ def oracle(domain: Any, cfg: Any, setting: str, structure: str | None = None) ->
     the policy parameterisation (``structure``) it uses."""
     exact = isinstance(domain, ExactOracle)
     structure = structure or (domain.exact_structure if exact else None) or "policy"
+    if exploring_parameters(cfg):
+        controller = domain.policy(sigma=float(cfg.sigma))
+        return _pgpe(domain, controller, cfg, setting, cfg.horizon or domain.horizon), structure
     if setting == "exact":
         if not exact:
             raise _no_exact(domain)
@@ -50,6 +68,9 @@ def _(domain: LQG, cfg: Any, setting: str, structure: str | None = None) -> tupl
     """Exact: the closed forms (docs/methods.md §1); sampled: ``a ~ N(K s, σ² I)`` rollouts.
     RA and PFA learn full gains; PMGA's manifolds give diagonal ones."""
     structure = structure or "full"
+    if exploring_parameters(cfg):
+        controller = lqg_policy(domain, structure)  # type: ignore[arg-type]
+        return _pgpe(domain, controller, cfg, setting, cfg.horizon or domain.horizon), structure
     if setting == "exact":
         return ExactLQGOracle(domain, structure), structure  # type: ignore[arg-type]
     learner = SampledOracle(
@@ -64,6 +85,11 @@ def _(domain: Reservoir, cfg: Any, setting: str, structure: str | None = None) -
     """The learning protocol of ``cfg`` (docs/methods.md §2): its domain and exploring policy."""
     if setting == "exact":
         raise _no_exact(domain)
+    if exploring_parameters(cfg):  # the release weights of the paper's features, deterministic
+        sim = cfg.learning_domain(domain)
+        return _pgpe(
+            sim, sim.policy(sigma=DETERMINISTIC_SIGMA), cfg, setting, cfg.horizon
+        ), "policy"
     learner = SampledOracle(
         cfg.learning_domain(domain), cfg.learning_policy(domain), episodes=cfg.episodes,
         horizon=cfg.horizon, estimator=cfg.estimator,
@@ -76,6 +102,8 @@ def _(domain: GymDomain, cfg: Any, setting: str, structure: str | None = None) -
     """The budgeted sampled oracle of :class:`~mopg.domains.gym.GymOracle`."""
     if setting == "exact":
         raise _no_exact(domain)
+    if exploring_parameters(cfg):
+        raise ValueError("exploration=parameter does not run on gym:ENV_ID domains yet")
     domain.start_learning()
     learner = GymOracle(
         domain.learning_domain(cfg.horizon), domain.policy(), episodes=cfg.episodes,
@@ -116,9 +144,12 @@ def _(domain: Reservoir, theta: np.ndarray, cfg: Any, *, seed: int, structure: s
     differences between the points of a front have a smaller variance, and a 1001-point PMGA
     front costs one draw of the inflows instead of 1001)."""
     del structure
+    policy = cfg.policy(domain)
+    if exploring_parameters(cfg):  # the learned means as deterministic controllers
+        policy = domain.policy(sigma=DETERMINISTIC_SIGMA)
     return domain.evaluate_policies(
-        cfg.policy(domain), theta, episodes=cfg.eval_episodes,
-        rng=np.random.default_rng([seed, 1]), crn=cfg.eval_crn,
+        policy, theta, episodes=cfg.eval_episodes, rng=np.random.default_rng([seed, 1]),
+        crn=cfg.eval_crn,
     )  # fmt: skip
 
 

@@ -132,6 +132,21 @@ class _FromTheta0(Config):
     sigma_min: float = param(
         0.0, "logistic variance: keep sigma >= sigma_min during learning (0: no floor)", ge=0
     )
+    exploration: Literal["action", "parameter"] = param(
+        "action",
+        "noise on every action, likelihood ratios over trajectories; or parameter: a Gaussian "
+        "hyper-policy over the controller's parameters, one draw per episode (PGPE, "
+        "docs/methods.md §17)",
+    )
+    param_sigma: float = param(
+        1.0, "parameter exploration: the hyper-policy's initial standard deviation", gt=0
+    )
+    learn_param_sigma: bool = param(
+        True, "parameter exploration: learn the hyper-policy's sigma (as log sigma)"
+    )
+    param_crn: bool = param(
+        True, "parameter exploration: the two episodes of an antithetic pair share their noise"
+    )
 
 
 @dataclass(frozen=True)
@@ -264,6 +279,21 @@ class PMGAConfig(Config):
     )
     reuse_iterations: int = param(
         1, "reuse: iterations whose trajectories are pooled (1: the current one)", ge=1
+    )
+    exploration: Literal["action", "parameter"] = param(
+        "action",
+        "noise on every action, likelihood ratios over trajectories; or parameter: a Gaussian "
+        "hyper-policy over the controller's parameters, one draw per episode (PGPE, "
+        "docs/methods.md §17)",
+    )
+    param_sigma: float = param(
+        1.0, "parameter exploration: the hyper-policy's initial standard deviation", gt=0
+    )
+    learn_param_sigma: bool = param(
+        False, "parameter exploration: learn the hyper-policy's sigma (as log sigma; not with PMGA)"
+    )
+    param_crn: bool = param(
+        True, "parameter exploration: the two episodes of an antithetic pair share their noise"
     )
 
 
@@ -471,8 +501,10 @@ def algorithm_config(
     ``overrides`` (Python values), validated."""
     setting = check_setting(type(domain), domain.name, algorithm, setting)
     cls = config_class(type(domain), algorithm, setting)
-    values = {**defaults.algorithm_defaults(domain, algorithm, setting), **overrides}
-    return cls.from_mapping(values, where="algorithm")
+    values = defaults.algorithm_defaults(domain, algorithm, setting)
+    if overrides.get("exploration", values.get("exploration")) == "parameter":
+        values.update(defaults.parameter_defaults(domain, algorithm, setting))
+    return cls.from_mapping({**values, **overrides}, where="algorithm")
 
 
 def apply_sets(config: Mapping[str, Any], assignments: Sequence[str]) -> dict:

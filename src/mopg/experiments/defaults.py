@@ -50,17 +50,25 @@ def algorithm_defaults(domain: Any, algorithm: str, setting: str) -> dict[str, A
     return _defaults(domain, algorithm, setting)
 
 
+def parameter_defaults(domain: Any, algorithm: str, setting: str) -> dict[str, Any]:
+    """The presets of parameter-space exploration (``exploration = parameter``), over
+    :func:`algorithm_defaults`: ``mopg run D A --set exploration=parameter`` runs them."""
+    return _parameter(domain, algorithm, setting)
+
+
 def register_family(
     domain_cls: type,
     *,
     settings: Callable[[type, str], tuple[str, ...]] | None = None,
     protocol: Callable[[type, str, str], type[Config] | None] | None = None,
     defaults: Callable[[Any, str, str], dict[str, Any]] | None = None,
+    parameter: Callable[[Any, str, str], dict[str, Any]] | None = None,
 ) -> None:
     """Answer the three questions for ``domain_cls`` (and its subclasses); ``None`` keeps the
     generic answer. ``defaults(domain, algorithm, setting)`` may start from
     :func:`generic_defaults`."""
-    for table, fn in ((_settings, settings), (_protocol, protocol), (_defaults, defaults)):
+    for table, fn in ((_settings, settings), (_protocol, protocol), (_defaults, defaults),
+                      (_parameter, parameter)):  # fmt: skip
         if fn is not None:
             table.register(domain_cls, fn)
 
@@ -156,6 +164,13 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         out.pop("p_U", None)  # the indicators divide by p_U: a zero entry is no default
     out["max_steps"] = default_budget(domain.horizon)
     return out
+
+
+# ------------------------------------------------------------------------------ parameter space
+@functools.singledispatch
+def _parameter(domain: Any, algorithm: str, setting: str) -> dict[str, Any]:
+    """Generic domains: the action-space values stand (no preset tuned)."""
+    return {"exploration": "parameter"}
 
 
 # ------------------------------------------------------------------------------ the presets

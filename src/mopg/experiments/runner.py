@@ -169,7 +169,7 @@ def run(rc: RunConfig) -> RunOutput:
     """
     domain, cfg, seed, name = rc.domain, rc.params, rc.seed, rc.algorithm
     config = rc.to_dict()
-    check_budget(domain, cfg)
+    check_budget(domain, cfg, name)
     t0 = time.perf_counter()
     result = RUNNERS[name](domain, cfg, setting=rc.setting, seed=seed)
     wall = time.perf_counter() - t0

@@ -27,7 +27,9 @@ from typing import Any
 import numpy as np
 
 from mopg.oracles import Estimate, SampledOracle
-from mopg.policies import LinearGaussianPolicy
+from mopg.policies import MeanActionPolicy
+
+__all__ = ["Budget", "Diagnostics", "GymOracle", "MeanActionPolicy", "gradient_snr"]
 
 #: Seconds between two progress lines of a learning run on stderr.
 PROGRESS_SECONDS = 15.0
@@ -158,26 +160,3 @@ class GymOracle(SampledOracle):
             file=sys.stderr,
             flush=True,
         )
-
-
-@dataclass(frozen=True)
-class MeanActionPolicy:
-    """``policy`` acting with its mean action ``μ = Φ(s) θ_mean`` (no noise, no random draws);
-    for evaluation only (``rollout(..., scores=False)``)."""
-
-    policy: LinearGaussianPolicy
-
-    def __getattr__(self, name: str) -> Any:
-        if name == "policy":  # not yet set (unpickling)
-            raise AttributeError(name)
-        return getattr(self.policy, name)
-
-    def sample(
-        self, theta: np.ndarray, s: np.ndarray, rng: np.random.Generator, **options: Any
-    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-        """The mean actions; ``options`` as :meth:`LinearGaussianPolicy.sample` (``phi``,
-        ``residual``: the residual is zero; ``var_terms`` unused)."""
-        del rng
-        phi = options.get("phi")
-        mu = self.policy.action_mean(theta, self.policy.phi(s) if phi is None else phi)
-        return (mu, np.zeros_like(mu)) if options.get("residual", False) else mu

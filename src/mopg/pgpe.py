@@ -1,0 +1,203 @@
+"""Parameter-exploring policy gradients (PGPE; Sehnke et al. 2010) behind the oracle interface
+(docs/methods.md §17).
+
+Instead of noise on every action, a Gaussian *hyper-policy* ``N(μ, diag σ²)`` draws the
+parameters ``θ`` of a deterministic controller once per episode. The learned parameters are
+``ξ = (μ, ω)`` with ``σ = exp(ω)`` (``learn_sigma``; the log keeps ``σ`` positive and makes the
+Fisher constant), or ``ξ = μ`` with ``σ`` fixed. The objectives are ``J(ξ) = E_{θ ~ N(μ, σ²)}
+J_det(θ)``, the returns of the deterministic controller averaged over the hyper-policy.
+
+Symmetric (antithetic) sampling: ``n`` perturbations ``ε_i ~ N(0, diag σ²)``, two episodes each at
+``θ_i± = μ ± ε_i`` that share their environment noise (common random numbers: the two halves are
+simulated from generators in the same state, so episode ``i`` of each half draws the same initial
+state and the same disturbances), returns ``R_i±[q]``. For every objective,
+
+* ``∂J/∂μ ≈ (1/n) Σ_i (ε_i / σ²) (R_i+ − R_i−)/2`` — the symmetric estimate, which needs no
+  baseline (the constant cancels in the difference);
+* ``∂J/∂ω ≈ (1/n) Σ_i ((ε_i² − σ²)/σ²) (m_i − b)``, ``m_i = (R_i+ + R_i−)/2``, with the optimal
+  baseline of each objective and dimension ``b = Σ_i s_i² m_i / Σ_i s_i²`` (``s_i`` the score
+  ``(ε_i² − σ²)/σ²``; Zhao et al. 2011 for PGPE's variance reduction);
+* the Fisher information of the hyper-policy in ``ξ`` is closed-form: ``diag(1/σ²)`` for ``μ``,
+  ``diag(2)`` for ``ω``, no cross terms (natural steps ``F⁻¹ ∇J``).
+
+``J`` is the mean of the ``2n`` returns, its standard error that of the ``n`` pair means; the
+per-pair terms (``Estimate.DJ_episodes``) feed the statistical stopping tests like the per-episode
+terms of the action-space estimators do.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from mopg.estimators import rollout
+from mopg.oracles import Estimate
+from mopg.policies import LinearGaussianPolicy, MeanActionPolicy
+from mopg.simulator import Simulator
+
+
+@dataclass(frozen=True)
+class HyperPolicy:
+    """``N(μ, diag σ²)`` over ``d`` controller parameters; ``ξ = (μ, ω)``, ``σ = exp(ω)`` when
+    ``learn_sigma``, else ``ξ = μ`` and ``σ = sigma``."""
+
+    d: int
+    learn_sigma: bool = True
+    sigma: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.d < 1:
+            raise ValueError(f"a hyper-policy needs d >= 1 parameters, got {self.d}")
+        if not (np.isfinite(self.sigma) and self.sigma > 0):
+            raise ValueError(f"the hyper-policy's sigma must be > 0, got {self.sigma}")
+
+    @property
+    def dim(self) -> int:
+        """Length of ``ξ``."""
+        return 2 * self.d if self.learn_sigma else self.d
+
+    def xi0(self, mu0: np.ndarray) -> np.ndarray:
+        """The start ``ξ0`` for a controller start ``μ0`` (``σ`` = ``sigma``)."""
+        mu0 = np.asarray(mu0, dtype=float).reshape(self.d)
+        if not self.learn_sigma:
+            return mu0.copy()
+        return np.concatenate([mu0, np.full(self.d, np.log(self.sigma))])
+
+    def split(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(μ[P, d], σ[P, d])`` of ``xi[P, dim]``."""
+        xi = np.atleast_2d(np.asarray(xi, dtype=float))
+        if xi.shape[1] != self.dim:
+            raise ValueError(f"hyper-policy parameters must have shape (P, {self.dim}), got "
+                             f"{xi.shape}")  # fmt: skip
+        mu = xi[:, : self.d]
+        if self.learn_sigma:
+            return mu, np.exp(xi[:, self.d :])
+        return mu, np.full_like(mu, self.sigma)
+
+    def fisher(self, xi: np.ndarray) -> np.ndarray:
+        """The Fisher information ``F[P, dim, dim]`` of ``N(μ, diag σ²)`` in ``ξ`` (closed form)."""
+        _, sigma = self.split(xi)
+        diag = 1.0 / sigma**2
+        if self.learn_sigma:
+            diag = np.concatenate([diag, np.full_like(diag, 2.0)], axis=1)
+        P, D = diag.shape
+        F = np.zeros((P, D, D))
+        F[:, np.arange(D), np.arange(D)] = diag
+        return F
+
+    def kl(self, xi: np.ndarray, xi_new: np.ndarray) -> np.ndarray:
+        """``KL(N(ξ) ‖ N(ξ_new))`` per row (the divergence whose Hessian is :meth:`fisher`)."""
+        m0, s0 = self.split(xi)
+        m1, s1 = self.split(xi_new)
+        return (np.log(s1 / s0) + (s0**2 + (m0 - m1) ** 2) / (2 * s1**2) - 0.5).sum(axis=1)
+
+
+def deterministic_returns(
+    domain: Simulator,
+    policy: LinearGaussianPolicy,
+    theta: np.ndarray,
+    *,
+    horizon: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, int]:
+    """Returns ``R[M, q]`` of one episode of the deterministic controller ``θ_m`` (the mean action
+    of ``policy``) for every row of ``theta[M, d]``, and the environment steps taken."""
+    batch = rollout(domain, MeanActionPolicy(policy), theta, episodes=1, horizon=horizon, rng=rng,
+                    scores=False)  # fmt: skip
+    steps = batch.steps if batch.steps is not None else theta.shape[0] * int(horizon)
+    return batch.returns[:, 0, :], int(steps)
+
+
+@dataclass(frozen=True)
+class PGPEOracle:
+    """PGPE estimates of ``J(ξ)`` and ``∂J/∂ξ`` from ``pairs`` antithetic pairs of episodes per
+    ``ξ`` (module docstring); the same interface as :class:`~mopg.oracles.SampledOracle`.
+
+    ``policy`` defines the controller (its mean action; its variance is not used) and ``θ``'s
+    layout; ``crn`` shares each pair's environment noise; ``fisher`` adds the closed-form Fisher
+    of the hyper-policy, ``contributions`` the per-pair gradient terms."""
+
+    domain: Simulator
+    policy: LinearGaussianPolicy
+    hyper: HyperPolicy
+    pairs: int
+    horizon: int
+    crn: bool = True
+    fisher: bool = False
+    contributions: bool = False
+
+    def __post_init__(self) -> None:
+        if self.pairs < 2 or self.horizon < 1:
+            raise ValueError(f"need pairs >= 2 and horizon >= 1, got {self.pairs} and "
+                             f"{self.horizon}")  # fmt: skip
+        if self.hyper.d != self.policy.d_mean:
+            raise ValueError(f"the hyper-policy is over {self.hyper.d} parameters; the "
+                             f"controller has {self.policy.d_mean}")  # fmt: skip
+
+    @property
+    def n_obj(self) -> int:
+        return self.domain.n_obj
+
+    @property
+    def dim(self) -> int:
+        return self.hyper.dim
+
+    @property
+    def episodes(self) -> int:
+        """Episodes per estimate (for the memory checks of the runner)."""
+        return 2 * self.pairs
+
+    def replace(self, **changes: object) -> PGPEOracle:
+        """A copy with some options changed (e.g. ``fisher=True``)."""
+        return dataclasses.replace(self, **changes)
+
+    def controller(self, xi: np.ndarray) -> np.ndarray:
+        """The deterministic controllers ``μ`` of ``xi`` (what is evaluated after learning)."""
+        return self.hyper.split(xi)[0]
+
+    def __call__(
+        self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
+    ) -> Estimate:
+        if rng is None:
+            raise ValueError("a sampled oracle needs an explicit numpy Generator (rng=...)")
+        if order >= 2:
+            raise ValueError("parameter-space exploration gives J and DJ only (order <= 1)")
+        mu, sigma = self.hyper.split(theta)
+        P, d, n = mu.shape[0], self.hyper.d, self.pairs
+        eps = sigma[:, None, :] * rng.standard_normal((P, n, d))
+        plus = (mu[:, None, :] + eps).reshape(P * n, d)
+        minus = (mu[:, None, :] - eps).reshape(P * n, d)
+        if self.crn:  # the two halves from generators in one state: pair i shares its noise
+            seed = int(rng.integers(2**63))
+            gens = (np.random.default_rng(seed), np.random.default_rng(seed))
+        else:
+            gens = (rng, rng)
+        Rp, steps_p = deterministic_returns(self.domain, self.policy, plus, horizon=self.horizon,
+                                            rng=gens[0])  # fmt: skip
+        Rm, steps_m = deterministic_returns(self.domain, self.policy, minus, horizon=self.horizon,
+                                            rng=gens[1])  # fmt: skip
+        q = Rp.shape[1]
+        Rp, Rm = Rp.reshape(P, n, q), Rm.reshape(P, n, q)
+        m = 0.5 * (Rp + Rm)  # (P, n, q)
+        J = m.mean(1)
+        J_se = m.std(1, ddof=1) / np.sqrt(n)
+        samples = steps_p + steps_m
+        if order == 0:
+            return Estimate(J=J, samples=samples, J_se=J_se)
+        # per-pair terms (P, n, q, dim): μ part symmetric, ω part with the optimal baseline
+        s_mu = eps / sigma[:, None, :] ** 2  # (P, n, d)
+        terms = s_mu[:, :, None, :] * (0.5 * (Rp - Rm))[:, :, :, None]
+        if self.hyper.learn_sigma:
+            s_w = (eps**2 - sigma[:, None, :] ** 2) / sigma[:, None, :] ** 2  # (P, n, d)
+            s2 = s_w**2
+            num = np.einsum("pnk,pni->pik", s2, m)  # Σ_i s² m, (P, q, d)
+            den = s2.sum(1)[:, None, :]
+            b = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+            terms_w = s_w[:, :, None, :] * (m[:, :, :, None] - b[:, None, :, :])
+            terms = np.concatenate([terms, terms_w], axis=3)
+        DJ = terms.mean(1)
+        F = self.hyper.fisher(theta) if self.fisher else None
+        episodes = terms if self.contributions else None
+        return Estimate(J=J, DJ=DJ, samples=samples, J_se=J_se, F=F, DJ_episodes=episodes)

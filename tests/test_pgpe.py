@@ -1,0 +1,110 @@
+"""Parameter-exploring policy gradients (mopg.pgpe) against the LQG's closed forms.
+
+The hyper-policy's gradient ``∂/∂ξ E_{θ ~ N(μ, σ²)} J_det(θ)`` is computed from the exact oracle of
+the deterministic controller (``LQG.exact(..., sigma=0)``) at many draws of ``θ`` — no episodes —
+by the reparameterisation ``θ = μ + σ z``: ``∂/∂μ = E[∇J(θ)]``, ``∂/∂ω = E[∇J(θ) ⊙ σ z]``. The PGPE
+estimate from episodes must agree within standard errors (its own, from the per-pair terms, and
+the Monte-Carlo reference's), at fixed seeds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mopg.domains.lqg import LQG
+from mopg.domains.lqg_oracle import lqg_policy
+from mopg.domains.reservoir import Reservoir
+from mopg.pgpe import HyperPolicy, PGPEOracle
+
+MU = np.array([-0.5, 0.1, 0.05, -0.4])  # vec(K), column-major, a stable gain off the diagonal
+H = 200  # γ^200 ≈ 7e-10: the finite-horizon returns equal the closed form to that
+
+
+def _reference(dom: LQG, mu: np.ndarray, sigma: np.ndarray, n: int, seed: int):
+    """Monte-Carlo ``(J, ∂J/∂μ, ∂J/∂ω)`` and their standard errors from the exact oracle."""
+    z = np.random.default_rng(seed).standard_normal((n, mu.size))
+    theta = mu + sigma * z
+    J, DJ, _ = dom.exact(theta, "full", order=1, sigma=0.0)  # (n, q), (n, q, d)
+    g_w = DJ * (sigma * z)[:, None, :]
+    se = lambda x: x.std(0, ddof=1) / np.sqrt(n)  # noqa: E731
+    return (J.mean(0), DJ.mean(0), g_w.mean(0)), (se(J), se(DJ), se(g_w))
+
+
+@pytest.mark.parametrize("learn_sigma", [True, False])
+def test_pgpe_gradient_matches_the_exact_hyper_policy_gradient(learn_sigma):
+    dom = LQG(2)
+    sigma = 0.05
+    hyper = HyperPolicy(4, learn_sigma=learn_sigma, sigma=sigma)
+    oracle = PGPEOracle(dom, lqg_policy(dom, "full"), hyper, pairs=4000, horizon=H,
+                        contributions=True)  # fmt: skip
+    xi = hyper.xi0(MU)[None]
+    est = oracle(xi, order=1, rng=np.random.default_rng(3))
+    (J, g_mu, g_w), (sJ, s_mu, s_w) = _reference(dom, MU, np.full(4, sigma), 40_000, seed=4)
+    terms = est.DJ_episodes[0]  # (pairs, q, dim)
+    se = terms.std(0, ddof=1) / np.sqrt(terms.shape[0])
+    d = 4
+    tol_mu = 4 * np.hypot(se[:, :d], s_mu)
+    assert np.all(np.abs(est.DJ[0, :, :d] - g_mu) <= tol_mu), (est.DJ[0, :, :d], g_mu, tol_mu)
+    if learn_sigma:
+        tol_w = 4 * np.hypot(se[:, d:], s_w)
+        assert np.all(np.abs(est.DJ[0, :, d:] - g_w) <= tol_w), (est.DJ[0, :, d:], g_w, tol_w)
+    assert np.all(np.abs(est.J[0] - J) <= 4 * np.hypot(est.J_se[0], sJ))
+    # the symmetric estimate is far more precise than the gradient's size: the test can fail
+    assert np.all(se[:, :d] < 0.05 * np.abs(g_mu).max())
+    assert est.samples == 2 * 4000 * H
+
+
+def test_fisher_is_the_hessian_of_the_kl():
+    hyper = HyperPolicy(3, learn_sigma=True, sigma=0.7)
+    xi = hyper.xi0(np.array([0.3, -1.0, 2.0]))
+    xi[3:] += np.array([0.1, -0.2, 0.3])
+    F = hyper.fisher(xi[None])[0]
+    h = 1e-4
+    D = xi.size
+    fd = np.empty((D, D))
+    for i in range(D):
+        for j in range(D):
+            e_i, e_j = np.eye(D)[i] * h, np.eye(D)[j] * h
+
+            def kl(delta):
+                return hyper.kl(xi[None], (xi + delta)[None])[0]
+
+            fd[i, j] = (kl(e_i + e_j) - kl(e_i - e_j) - kl(-e_i + e_j) + kl(-e_i - e_j)) / (
+                4 * h * h
+            )
+    np.testing.assert_allclose(fd, F, rtol=1e-5, atol=1e-6)
+    assert np.allclose(hyper.kl(xi[None], xi[None]), 0.0)
+
+
+def test_antithetic_pairs_share_their_environment_noise():
+    """On the reservoir (random inflows, random initial storages) a pair at ``ε → 0`` sees the
+    same episode twice when its halves share their noise."""
+    dom = Reservoir(2).learning(penalty="none", normalise=False, horizon=20)
+    policy = dom.policy(sigma=0.1)
+    hyper = HyperPolicy(5, learn_sigma=False, sigma=1e-12)
+    mu = np.array([[50.0, -50.0, 0.0, 0.0, 50.0]])
+    crn = PGPEOracle(dom, policy, hyper, pairs=50, horizon=20)
+    est = crn(mu, order=1, rng=np.random.default_rng(0))
+    free = crn.replace(crn=False)(mu, order=1, rng=np.random.default_rng(0))
+    # with shared noise a pair's difference is the controller's own (∂J/∂θ · 2ε, finite as
+    # σ → 0); without it the difference is the episodes' spread, divided by σ
+    assert np.isfinite(est.DJ).all() and np.abs(est.DJ).max() < 1e-6 * np.abs(free.DJ).max()
+    assert est.J_se[0].max() > 0 and free.J_se[0].max() > 0
+    again = crn(mu, order=1, rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(again.J, est.J)
+
+
+def test_options_are_checked():
+    dom = LQG(2)
+    with pytest.raises(ValueError, match="pairs >= 2"):
+        PGPEOracle(dom, lqg_policy(dom, "full"), HyperPolicy(4), pairs=1, horizon=10)
+    with pytest.raises(ValueError, match="4 parameters"):
+        PGPEOracle(dom, lqg_policy(dom, "diagonal"), HyperPolicy(4), pairs=2, horizon=10)
+    oracle = PGPEOracle(dom, lqg_policy(dom, "full"), HyperPolicy(4), pairs=2, horizon=10)
+    with pytest.raises(ValueError, match="order <= 1"):
+        oracle(HyperPolicy(4).xi0(MU)[None], order=2, rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="explicit numpy Generator"):
+        oracle(HyperPolicy(4).xi0(MU)[None])
+    with pytest.raises(ValueError, match="sigma must be > 0"):
+        HyperPolicy(4, sigma=0.0)
