@@ -7,12 +7,14 @@ Bad input gives one line ``mopg: error: ...`` on stderr and exit status 2, never
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
 import signal
 import sys
 import threading
+import typing
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
@@ -41,7 +43,8 @@ def _join_value_options(argv: Sequence[str]) -> list[str]:
         if tok in _VALUE_OPTIONS:
             nxt = next(it, None)
             if nxt is None or nxt.startswith("--"):
-                raise CLIError(f"{tok} needs a value, e.g. {tok} -0.5,-0.5")
+                example = "-0.5,-0.5" if tok == "--theta" else "0.25"
+                raise CLIError(f"{tok} needs a value, e.g. {tok} {example}")
             out.append(f"{tok}={nxt}")
         else:
             out.append(tok)
@@ -93,17 +96,36 @@ def _directory(text: str) -> str:
     return text
 
 
-def _parse_domain_sets(sets: Sequence[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` domain options; VALUE is read as JSON, else kept as a string."""
+def _parse_domain_sets(domain: str, sets: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` options of the domain called ``domain``, each VALUE parsed by the type of
+    its option as ``mopg run --set`` does (:func:`mopg.params.parse_text`; an untyped option:
+    JSON, else the text). A key the domain does not take is refused with the valid ones."""
+    from mopg.domains import domain_class  # deferred: the CLI's start-up
+    from mopg.experiments.configs import domain_option_types  # deferred: the CLI's start-up
+    from mopg.params import parse_text  # deferred: the CLI's start-up
+
+    if not sets:
+        return {}
+    cls = domain_class(domain)
+    valid = ", ".join(domain_option_types(cls)) or "none"
+    fixed = {"name"} | ({"q"} & set(getattr(cls, "hidden_options", ())))  # by the name
+    taken, hints = None, {}  # the constructor's keywords (a domain that is no dataclass: unknown)
+    if dataclasses.is_dataclass(cls):
+        taken = {f.name for f in dataclasses.fields(cls) if f.init} - fixed
+        hints = typing.get_type_hints(cls)
     options: dict[str, Any] = {}
     for item in sets:
         key, sep, text = item.partition("=")
-        if not sep or not key.strip():
+        key = key.strip()
+        if not sep or not key:
             raise CLIError(f"malformed --set {item!r}: expected key=value")
-        try:
-            options[key.strip()] = json.loads(text)
-        except json.JSONDecodeError:
-            options[key.strip()] = text
+        if key in fixed:
+            raise CLIError(f"--set {key}=... : the domain name {domain!r} fixes {key}; "
+                           f"valid options: {valid}")  # fmt: skip
+        if taken is not None and key not in taken:
+            raise CLIError(f"unknown option {key!r} of domain {domain!r} in --set; "
+                           f"valid options: {valid}")  # fmt: skip
+        options[key] = parse_text(text, hints.get(key, Any), key)
     return options
 
 
@@ -194,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "repeatable")  # fmt: skip
     qry.add_argument("--episodes", type=_positive_int("--episodes"), default=10_000,
                      help="evaluation episodes on sampled domains (default 10000)")  # fmt: skip
-    from mopg.plotting import add_plot_parser
+    from mopg.plotting import add_plot_parser  # deferred: the CLI's start-up
 
     add_plot_parser(sub)
     bench = sub.add_parser(
@@ -237,11 +259,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.table == "figures":  # same call as a table: one seed per run, images, cached runs
-        from mopg.figures import reproduce_figures as reproduce
+        from mopg.figures import reproduce_figures as reproduce  # deferred: the CLI's start-up
     else:
-        from mopg.experiments.tables import reproduce
+        from mopg.experiments.tables import reproduce  # deferred: the CLI's start-up
 
-    from mopg.experiments.tables import Progress
+    from mopg.experiments.tables import Progress  # deferred: the CLI's start-up
 
     if args.address and args.backend != "ray":
         raise CLIError("--address applies to --backend ray only")
@@ -271,8 +293,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_query(args: argparse.Namespace) -> int:
     from mopg.experiments.fronts import load_front  # deferred: the CLI's start-up
 
+    parsed = [_parse_theta(t, "--t") for t in args.ts]  # before the front: --t nan names --t
     front = load_front(args.run_dir)
-    parsed = [_parse_theta(t, "--t") for t in args.ts]
     if len({len(p) for p in parsed}) > 1:
         raise CLIError(f"every --t takes {front.b} value(s) for this front; they differ in length")
     points = np.array(parsed, dtype=float)
@@ -280,6 +302,10 @@ def _cmd_query(args: argparse.Namespace) -> int:
         raise CLIError(
             f"--t takes {front.b} value(s) per point for this front, got {points.shape[1]}"
         )
+    for text, t in zip(args.ts, parsed, strict=True):
+        if np.any(t < -1e-12) or t.sum() > 1 + 1e-12:  # the front's own tolerance
+            where = "[0, 1]" if front.b == 1 else f"the {front.b}-simplex (t >= 0, sum(t) <= 1)"
+            raise CLIError(f"--t {text!r} is out of range: t must lie in {where}")
     out = {
         "run": str(args.run_dir),
         "t": points.tolist(),
@@ -292,10 +318,10 @@ def _cmd_query(args: argparse.Namespace) -> int:
 
 def _cmd_describe(args: argparse.Namespace) -> int:
     from mopg.domains import make_domain  # deferred: the CLI's start-up
-    from mopg.experiments.defaults import settings
-    from mopg.simulator import Described
+    from mopg.experiments.defaults import settings  # deferred: the CLI's start-up
+    from mopg.simulator import Described  # deferred: the CLI's start-up
 
-    domain = make_domain(args.domain, **_parse_domain_sets(args.sets))
+    domain = make_domain(args.domain, **_parse_domain_sets(args.domain, args.sets))
     out = domain.describe() if isinstance(domain, Described) else {"domain": domain.name}
     if isinstance(domain, Described):
         out["algorithms"] = {a: list(settings(type(domain), a)) for a in ("ra", "pfa", "pmga")}
@@ -320,10 +346,9 @@ def _cmd_evaluate_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    # deferred: the CLI's start-up
-    from mopg.domains import make_domain
-    from mopg.experiments.bindings import policy_oracle
-    from mopg.experiments.guards import check_estimate, check_memory, rollout_bytes
+    from mopg.domains import make_domain  # deferred: the CLI's start-up
+    from mopg.experiments import guards  # deferred: the CLI's start-up
+    from mopg.experiments.bindings import policy_oracle  # deferred: the CLI's start-up
 
     if os.path.isdir(args.domain):
         return _cmd_evaluate_run(args)
@@ -331,12 +356,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         raise CLIError("evaluate DOMAIN needs --theta (its length: 'mopg describe DOMAIN')")
     if not args.exact and args.episodes is None:
         raise CLIError("evaluate DOMAIN needs --exact or --episodes N")
+    if args.episodes is not None and args.episodes < 2:  # its standard errors need two
+        raise CLIError(
+            f"evaluate DOMAIN needs --episodes >= 2 (standard errors), got {args.episodes}"
+        )
     theta = _parse_theta(args.theta)
     if args.exact and args.horizon is not None:
         raise CLIError(
             "--horizon applies to --episodes only (--exact is the infinite-horizon value)"
         )
-    options = _parse_domain_sets(args.sets)
+    options = _parse_domain_sets(args.domain, args.sets)
     domain = make_domain(args.domain, **options)
     oracle, info = policy_oracle(
         domain, theta.size, exact=args.exact, episodes=args.episodes, horizon=args.horizon,
@@ -351,13 +380,21 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         est = oracle(theta[None], order=2 if args.grad else 0)
     else:
         out["seed"] = args.seed
-        nbytes = rollout_bytes(1, args.episodes, n_obj=oracle.n_obj, dim=oracle.dim)
-        check_memory(nbytes, f"--episodes {args.episodes}")
+        horizon = out.get("horizon")  # a rollout holds 16 bytes per step of it (step weights)
+        limit = guards.memory_limit()
+        if isinstance(horizon, int) and limit is not None and 16 * horizon > limit:
+            flag = "--horizon" if args.horizon is not None else "the domain option horizon"
+            raise CLIError(
+                f"{flag} {horizon} does not fit in this machine's memory (16 bytes per step, "
+                f"at most {limit // 16} steps here); use a shorter horizon"
+            )
+        nbytes = guards.rollout_bytes(1, args.episodes, n_obj=oracle.n_obj, dim=oracle.dim)
+        guards.check_memory(nbytes, f"--episodes {args.episodes}")
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below
             est = oracle(
                 theta[None], order=1 if args.grad else 0, rng=np.random.default_rng(args.seed)
             )
-        check_estimate(domain, theta, str(out.get("structure", "policy")), est)
+        guards.check_estimate(domain, theta, str(out.get("structure", "policy")), est)
     domain.close()
     out["J"] = est.J[0].tolist()
     if est.J_se is not None:
@@ -372,10 +409,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    # deferred: the CLI's start-up (``mopg --help`` imports none of the library)
-    from mopg.experiments.configs import load_config_file, resolve
-    from mopg.experiments.runner import replaceable_run_directory, run, write_run
-    from mopg.io import check_output_directory, to_json
+    from mopg.experiments import runner  # deferred: the CLI's start-up
+    from mopg.experiments.configs import load_config_file, resolve  # deferred: the CLI's start-up
+    from mopg.io import check_output_directory, to_json  # deferred: the CLI's start-up
 
     data = load_config_file(args.config) if args.config else {}
     rc = resolve(args.domain, args.algorithm, setting=args.setting, seed=args.seed,
@@ -387,9 +423,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out_dir = args.out or os.path.join(
         "runs", f"{args.domain}-{args.algorithm}-{rc.setting}-s{rc.seed}"
     )
-    check_output_directory(out_dir, replaceable_run_directory)  # before any work
-    output = run(rc)
-    path = write_run(out_dir, output)
+    check_output_directory(out_dir, runner.replaceable_run_directory)  # before any work
+    output = runner.run(rc)
+    path = runner.write_run(out_dir, output)
     s = output.summary
     loss = "n/a" if s["loss"] is None else f"{s['loss']:.6g}"
     hv = "n/a" if s["hypervolume"] is None else f"{s['hypervolume']:.6g}"
@@ -454,13 +490,13 @@ def _dispatch(parser: argparse.ArgumentParser, argv: list[str]) -> int:
         if args.command == "query":
             return _cmd_query(args)
         if args.command == "bench":
-            from mopg.bench import main as bench_main
+            from mopg.bench import main as bench_main  # deferred: only mopg bench needs it
 
             return bench_main(quick=args.quick, as_json=args.json)
         if args.command == "describe":
             return _cmd_describe(args)
         if args.command == "plot":
-            from mopg.plotting import cmd_plot
+            from mopg.plotting import cmd_plot  # deferred: the CLI's start-up
 
             return cmd_plot(args)
         return _cmd_run(args)

@@ -29,10 +29,15 @@ def exploring_parameters(cfg: Any) -> bool:
     return getattr(cfg, "exploration", "action") == "parameter"  # only RA/PFA/PMGA have it
 
 
+def _sampled_only(setting: str) -> None:
+    if setting != "sampled":
+        raise ValueError("exploration=parameter applies to the sampled setting only "
+                         "(--setting sampled)")  # fmt: skip
+
+
 def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str, horizon: int) -> PGPEOracle:
     """The parameter-space oracle (:mod:`mopg.pgpe`) over ``controller``'s mean parameters."""
-    if setting != "sampled":
-        raise ValueError("exploration=parameter applies to the sampled setting only")
+    _sampled_only(setting)
     hyper = HyperPolicy(controller.d_mean, learn_sigma=cfg.learn_param_sigma, sigma=cfg.param_sigma)
     return PGPEOracle(sim, controller, hyper, pairs=cfg.episodes // 2, horizon=horizon,
                       crn=cfg.param_crn)  # fmt: skip
@@ -50,6 +55,7 @@ def oracle(domain: Any, cfg: Any, setting: str, structure: str | None = None) ->
     exact = isinstance(domain, ExactOracle)
     structure = structure or (domain.exact_structure if exact else None) or "policy"
     if exploring_parameters(cfg):
+        _sampled_only(setting)
         controller = domain.policy(sigma=float(cfg.sigma))
         return _pgpe(domain, controller, cfg, setting, cfg.horizon or domain.horizon), structure
     if setting == "exact":
@@ -69,6 +75,7 @@ def _(domain: LQG, cfg: Any, setting: str, structure: str | None = None) -> tupl
     RA and PFA learn full gains; PMGA's manifolds give diagonal ones."""
     structure = structure or "full"
     if exploring_parameters(cfg):
+        _sampled_only(setting)
         controller = lqg_policy(domain, structure)  # type: ignore[arg-type]
         return _pgpe(domain, controller, cfg, setting, cfg.horizon or domain.horizon), structure
     if setting == "exact":
@@ -235,7 +242,7 @@ def _(
         )
     h = horizon or domain.horizon
     learner = SampledOracle(domain, domain.policy(), episodes=episodes, horizon=h)
-    info = {"setting": "sampled", "protocol": "evaluation", "returns": "per-step average",
+    info = {"setting": "sampled", "protocol": domain.protocol, "returns": "per-step average",
             "episodes": episodes, "horizon": h}  # fmt: skip
     return learner, info
 

@@ -145,6 +145,10 @@ def _grids(domain: Any, cfg: Any, algorithm: str) -> list[tuple[str, int, int, s
         extra = 0 if episodes is None else rollout_bytes(1, episodes, n_obj=q, dim=1)
         return [(f"directions={cfg.directions} makes a preference grid",
                  grid_points(q, cfg.directions), extra, "use fewer directions")]  # fmt: skip
+    if algorithm == "pmga":  # the integration nodes: each a policy, its returns and gradients
+        per = 8 * (int(domain.n_obj) + 1) * 16
+        return [(f"n_points={cfg.n_points} makes the integration nodes", int(cfg.n_points),
+                 per, "use a smaller n_points")]  # fmt: skip
     if algorithm == "pfa" and cfg.correction == "weighted":
         # the walk never builds the grid: it visits at most max_points of its weights, and
         # keeps each point's weight and returns

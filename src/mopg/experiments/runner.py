@@ -270,6 +270,7 @@ def reevaluate_run(
         changes["eval_deterministic"] = True
     if changes:
         cfg = cfg.replace(**changes)
+    check_budget(domain, cfg, rc.algorithm)  # e.g. --episodes that cannot fit
     structure = saved.summary.get("structure")
     if structure is None:  # runs before the field: the LQG's gains by their size
         d, q = saved.theta.shape[1], saved.q

@@ -15,6 +15,10 @@ OBS_NORMS = ("none", "bounds", "running")
 VARIANCES = ("fixed", "logistic")
 
 
+#: The longest episode a gym domain runs (its per-step return weights are held in memory).
+MAX_HORIZON = 10**7
+
+
 def resolve_horizon(env: Any, horizon: Any, env_id: str) -> tuple[int, dict[str, int]]:
     """``(horizon, limit_kwargs)``: the option, else the registered time limit, else the
     environment's own ``time_limit``; ``limit_kwargs`` replace a registered limit."""
@@ -35,6 +39,12 @@ def resolve_horizon(env: Any, horizon: Any, env_id: str) -> tuple[int, dict[str,
         horizon = registered if registered is not None else own
     if horizon is None:
         raise ValueError(f"{env_id} has no episode limit; give the option horizon=H")
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ValueError(f"{env_id}'s episode limit must be a positive integer, got {horizon!r} "
+                         "(time_limit in env_kwargs?)")  # fmt: skip
+    if horizon > MAX_HORIZON:
+        raise ValueError(f"{env_id}'s episodes of {horizon} steps are longer than mopg runs "
+                         f"(at most {MAX_HORIZON:.0e}); lower time_limit or set the option horizon=H")  # fmt: skip
     return int(horizon), limit_kwargs
 
 
