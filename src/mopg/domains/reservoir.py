@@ -288,14 +288,9 @@ class Reservoir(DomainBase):
         return J
 
     def simulate_returns(
-        self,
-        policy: Any,
-        theta: np.ndarray,
-        *,
-        episodes: int,
-        horizon: int,
+        self, policy: Any, theta: np.ndarray, *, episodes: int, horizon: int,
         rng: np.random.Generator,
-    ) -> np.ndarray | None:
+    ) -> np.ndarray | None:  # fmt: skip
         """The fast path of :func:`mopg.estimators.rollout` with ``scores=False``: the returns
         ``R[P, N, q]`` of ``rollout(self, policy, theta, ...)`` bit for bit (the same draws from
         ``rng``, :meth:`_simulate`), or ``None`` when ``policy`` is not a one-action
@@ -303,16 +298,9 @@ class Reservoir(DomainBase):
         return self._fast_path(policy, theta, int(episodes), int(horizon), rng, scores=False)
 
     def simulate_with_scores(
-        self,
-        policy: Any,
-        theta: np.ndarray,
-        *,
-        episodes: int,
-        horizon: int,
-        rng: np.random.Generator,
-        gpomdp: bool = False,
-        contributions: bool = False,
-    ) -> Any:
+        self, policy: Any, theta: np.ndarray, *, episodes: int, horizon: int,
+        rng: np.random.Generator, gpomdp: bool = False, contributions: bool = False,
+    ) -> Any:  # fmt: skip
         """The fast path of :func:`mopg.estimators.rollout` with scores (no ``per_step`` or
         ``hessian``): the :class:`~mopg.estimators.Batch` of ``rollout(self, policy, theta,
         ...)`` bit for bit (returns, trajectory scores and, with ``gpomdp``, the online G(PO)MDP

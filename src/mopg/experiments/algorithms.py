@@ -267,22 +267,16 @@ def _widen(oracle: Any, theta0: np.ndarray) -> Any:
     """PFA's variance widening (paper IV-B): the variance parameters of the policy reset to
     their values in ``theta0`` after the single-objective phase."""
     hyper = _hyper(oracle)
-    if hyper is not None:  # the hyper-policy's log sigma back to theta0's
+    if hyper is not None:  # the hyper-policy's log sigma
         if not hyper.learn_sigma:
             raise ValueError("widen_variance needs a learned sigma (learn_param_sigma=true)")
-        var_w = slice(hyper.d, hyper.dim)
-
-        def widen_log(theta: np.ndarray) -> np.ndarray:
-            out = theta.copy()
-            out[:, var_w] = theta0[var_w]
-            return out
-
-        return widen_log
-    policy = getattr(oracle, "policy", None)
-    if policy is None or policy.d_var == 0:
-        raise ValueError("widen_variance needs a policy with variance parameters (e.g. the "
-                         "reservoir's logistic variance)")  # fmt: skip
-    var = slice(policy.d_mean, policy.d)
+        var = slice(hyper.d, hyper.dim)
+    else:
+        policy = getattr(oracle, "policy", None)
+        if policy is None or policy.d_var == 0:
+            raise ValueError("widen_variance needs a policy with variance parameters (e.g. the "
+                             "reservoir's logistic variance)")  # fmt: skip
+        var = slice(policy.d_mean, policy.d)
 
     def widen(theta: np.ndarray) -> np.ndarray:
         out = theta.copy()

@@ -117,21 +117,9 @@ class MOFQIConfig(FQIConfig):
 
 
 @dataclass(frozen=True)
-class _FromTheta0(Config):
-    """Gradient algorithms that start from one policy (RA, PFA): the start, the geometry of the
-    steps and the statistical stopping test (docs/methods.md §5–§7)."""
+class _Exploration(Config):
+    """How the gradient algorithms explore (docs/methods.md §4, §17)."""
 
-    theta0: tuple[float, ...] | None = param(None, "initial policy parameters (null: zeros)")
-    gradient: Literal["vanilla", "natural"] = param(
-        "vanilla", "natural: steps and Pareto directions in the Fisher metric, F⁻¹∇J"
-    )
-    fisher_reg: float = param(1e-6, "natural: Fisher regulariser, F + fisher_reg·(tr F/d)·I", ge=0)
-    stop_z: float = param(
-        0.0, "sampled: a Pareto direction counts as zero below tol + stop_z standard errors", ge=0
-    )
-    sigma_min: float = param(
-        0.0, "logistic variance: keep sigma >= sigma_min during learning (0: no floor)", ge=0
-    )
     exploration: Literal["action", "parameter"] = param(
         "action",
         "noise on every action, likelihood ratios over trajectories; or parameter: a Gaussian "
@@ -146,6 +134,24 @@ class _FromTheta0(Config):
     )
     param_crn: bool = param(
         True, "parameter exploration: the two episodes of an antithetic pair share their noise"
+    )
+
+
+@dataclass(frozen=True)
+class _FromTheta0(_Exploration):
+    """Gradient algorithms that start from one policy (RA, PFA): the start, the geometry of the
+    steps and the statistical stopping test (docs/methods.md §5–§7)."""
+
+    theta0: tuple[float, ...] | None = param(None, "initial policy parameters (null: zeros)")
+    gradient: Literal["vanilla", "natural"] = param(
+        "vanilla", "natural: steps and Pareto directions in the Fisher metric, F⁻¹∇J"
+    )
+    fisher_reg: float = param(1e-6, "natural: Fisher regulariser, F + fisher_reg·(tr F/d)·I", ge=0)
+    stop_z: float = param(
+        0.0, "sampled: a Pareto direction counts as zero below tol + stop_z standard errors", ge=0
+    )
+    sigma_min: float = param(
+        0.0, "logistic variance: keep sigma >= sigma_min during learning (0: no floor)", ge=0
     )
 
 
@@ -224,7 +230,7 @@ class PFAConfig(_FromTheta0):
 
 
 @dataclass(frozen=True)
-class PMGAConfig(Config):
+class PMGAConfig(_Exploration):
     """Policy-manifold gradient algorithm, paper V, equation (2) (docs/methods.md §9)."""
 
     indicator: Literal[
@@ -280,20 +286,8 @@ class PMGAConfig(Config):
     reuse_iterations: int = param(
         1, "reuse: iterations whose trajectories are pooled (1: the current one)", ge=1
     )
-    exploration: Literal["action", "parameter"] = param(
-        "action",
-        "noise on every action, likelihood ratios over trajectories; or parameter: a Gaussian "
-        "hyper-policy over the controller's parameters, one draw per episode (PGPE, "
-        "docs/methods.md §17)",
-    )
-    param_sigma: float = param(
-        1.0, "parameter exploration: the hyper-policy's initial standard deviation", gt=0
-    )
     learn_param_sigma: bool = param(
         False, "parameter exploration: learn the hyper-policy's sigma (as log sigma; not with PMGA)"
-    )
-    param_crn: bool = param(
-        True, "parameter exploration: the two episodes of an antithetic pair share their noise"
     )
 
 

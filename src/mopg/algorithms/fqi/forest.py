@@ -211,8 +211,28 @@ def _unsort(x: np.ndarray, order: np.ndarray | None) -> np.ndarray:
     return out
 
 
+class _Candidates:
+    """What :class:`_CandidateRows` and :class:`_Groups` are built from: the candidate releases
+    ``A(s)`` of storages ``s[m]`` (:func:`_candidates`), plus optional extra inputs ``extra[m, ·]``
+    (MOFQI's weights); ``sort`` groups similar rows."""
+
+    @classmethod
+    def build(
+        cls,
+        domain: Reservoir,
+        s: np.ndarray,
+        release_grid: np.ndarray,
+        extra: np.ndarray | None = None,
+        *,
+        sort: bool = False,
+        **options: Any,
+    ) -> Any:
+        values, n = _candidates(domain, s, release_grid)
+        return cls._from(s, values, n, extra, sort, **options)  # type: ignore[attr-defined]
+
+
 @dataclass(frozen=True)
-class _CandidateRows:
+class _CandidateRows(_Candidates):
     """The candidate pairs ``(s, a ∈ A(s))`` of storages ``s[m]`` as regressor inputs, built once.
 
     ``X[k, 2 + e]`` (float32) are the rows :func:`greedy` predicts, ``mask`` places them in the
@@ -226,17 +246,10 @@ class _CandidateRows:
     order: np.ndarray | None
 
     @classmethod
-    def build(
-        cls,
-        domain: Reservoir,
-        s: np.ndarray,
-        release_grid: np.ndarray,
-        extra: np.ndarray | None = None,
-        *,
-        sort: bool = False,
-        dtype: type = np.float32,
-    ) -> _CandidateRows:
-        values, n = _candidates(domain, s, release_grid)
+    def _from(
+        cls, s: np.ndarray, values: np.ndarray, n: np.ndarray, extra: np.ndarray | None,
+        sort: bool, dtype: type = np.float32,
+    ) -> _CandidateRows:  # fmt: skip
         mask = np.arange(values.shape[1])[None, :] < n[:, None]
         rows = np.repeat(np.arange(s.size), n)
         parts = [s[rows, None], values[mask][:, None]]
@@ -262,7 +275,7 @@ class _CandidateRows:
 
 
 @dataclass(frozen=True)
-class _Groups:
+class _Groups(_Candidates):
     """The candidate releases ``A(s)`` of storages ``s[m]`` for the compiled trees, built once.
 
     Row ``i`` (kernel order) has the inputs ``base[i]`` (storage, then the extra inputs, e.g.
@@ -278,16 +291,10 @@ class _Groups:
     order: np.ndarray | None
 
     @classmethod
-    def build(
-        cls,
-        domain: Reservoir,
-        s: np.ndarray,
-        release_grid: np.ndarray,
-        extra: np.ndarray | None = None,
-        *,
-        sort: bool = False,
-    ) -> _Groups:
-        values, n = _candidates(domain, s, release_grid)
+    def _from(
+        cls, s: np.ndarray, values: np.ndarray, n: np.ndarray, extra: np.ndarray | None,
+        sort: bool,
+    ) -> _Groups:  # fmt: skip
         values = values[:, : int(n.max())]
         base = s[:, None] if extra is None else np.column_stack([s, extra])
         order = None
