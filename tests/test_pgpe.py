@@ -108,3 +108,41 @@ def test_options_are_checked():
         oracle(HyperPolicy(4).xi0(MU)[None])
     with pytest.raises(ValueError, match="sigma must be > 0"):
         HyperPolicy(4, sigma=0.0)
+
+
+@pytest.mark.parametrize("learn_sigma", [True, False])
+def test_reuse_of_one_call_is_the_plain_estimate(learn_sigma):
+    """Multiple importance sampling over the samples of one call and one hyper-policy weighs
+    every episode 1: the plain symmetric estimate (J and DJ), with an effective size of 2n."""
+    dom = LQG(2)
+    hyper = HyperPolicy(4, learn_sigma=learn_sigma, sigma=0.1)
+    plain = PGPEOracle(dom, lqg_policy(dom, "full"), hyper, pairs=50, horizon=30)
+    reuse = plain.replace(reuse_iterations=4)
+    xi = hyper.xi0(MU)[None]
+    a = plain(xi, order=1, rng=np.random.default_rng(5))
+    b = reuse(xi, order=1, rng=np.random.default_rng(5))
+    np.testing.assert_allclose(b.J, a.J, rtol=1e-12)
+    np.testing.assert_allclose(b.DJ, a.DJ, rtol=1e-9, atol=1e-9 * np.abs(a.DJ).max())
+    assert reuse.ess == [[pytest.approx(100.0)]] and b.samples == a.samples
+
+
+def test_reuse_at_one_hyper_policy_pools_the_calls():
+    """Calls at the same ξ weigh every stored episode alike: J is the mean of the calls' J and
+    the μ-gradient the mean of their symmetric estimates; a moved ξ keeps fewer effective
+    samples."""
+    dom = LQG(2)
+    hyper = HyperPolicy(4, learn_sigma=False, sigma=0.1)
+    plain = PGPEOracle(dom, lqg_policy(dom, "full"), hyper, pairs=40, horizon=30)
+    reuse = plain.replace(reuse_iterations=3)
+    xi = hyper.xi0(MU)[None]
+    rngs = [np.random.default_rng(s) for s in (1, 2, 3)]
+    plain_est = [plain(xi, order=1, rng=np.random.default_rng(s)) for s in (1, 2, 3)]
+    for rng in rngs:
+        pooled = reuse(xi, order=1, rng=rng)
+    np.testing.assert_allclose(pooled.J, np.mean([e.J for e in plain_est], axis=0), rtol=1e-12)
+    np.testing.assert_allclose(pooled.DJ, np.mean([e.DJ for e in plain_est], axis=0),
+                               rtol=1e-9, atol=1e-9 * np.abs(pooled.DJ).max())  # fmt: skip
+    assert reuse.ess[-1][0] == pytest.approx(240.0)
+    reuse(xi + 0.05, order=1, rng=np.random.default_rng(4))  # moved: the old samples count less
+    assert 80.0 < reuse.ess[-1][0] < 240.0 * 0.99
+    assert len(reuse.memory) == 3

@@ -7,7 +7,7 @@ from mopg.experiments.tables import TABLES, cell_configs, format_table3
 
 def test_table3_cells_vary_one_size_with_the_others_at_30() -> None:
     cells = TABLES["table3"]
-    assert len(cells) == 3 * 7 + 4 + 1
+    assert len(cells) == 3 * 7 + 4 + 2  # the paper's rows, reuse, the presets (action, parameter)
     for cell in cells:
         configs = cell_configs(cell)
         if cell.skip:

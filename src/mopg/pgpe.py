@@ -28,7 +28,7 @@ terms of the action-space estimators do.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -127,11 +127,21 @@ class PGPEOracle:
     crn: bool = True
     fisher: bool = False
     contributions: bool = False
+    #: pool the samples of the last this many calls by multiple importance sampling (1: none)
+    reuse_iterations: int = 1
+    #: the samples of the last calls (:meth:`_reuse`) and the effective sample size of each row
+    #: of every call, ``(Σw)²/Σw²`` (:data:`ess`)
+    memory: list = field(default_factory=list, init=False, compare=False, repr=False)
+    ess: list = field(default_factory=list, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.pairs < 2 or self.horizon < 1:
             raise ValueError(f"need pairs >= 2 and horizon >= 1, got {self.pairs} and "
                              f"{self.horizon}")  # fmt: skip
+        if self.reuse_iterations < 1:
+            raise ValueError(f"reuse_iterations must be >= 1, got {self.reuse_iterations}")
+        if self.reuse_iterations > 1 and self.contributions:
+            raise ValueError("per-pair terms (statistical stopping) are not defined with reuse")
         if self.hyper.d != self.policy.d_mean:
             raise ValueError(f"the hyper-policy is over {self.hyper.d} parameters; the "
                              f"controller has {self.policy.d_mean}")  # fmt: skip
@@ -184,6 +194,12 @@ class PGPEOracle:
         J = m.mean(1)
         J_se = m.std(1, ddof=1) / np.sqrt(n)
         samples = steps_p + steps_m
+        if self.reuse_iterations > 1:
+            theta_all = np.concatenate([mu[:, None, :] + eps, mu[:, None, :] - eps], axis=1)
+            R_all = np.concatenate([Rp, Rm], axis=1)  # (P, 2n, q), the order of theta_all
+            J, DJ = self._reuse(mu, sigma, theta_all, R_all, order)
+            F = self.hyper.fisher(theta) if self.fisher and order >= 1 else None
+            return Estimate(J=J, DJ=DJ, samples=samples, J_se=J_se, F=F)
         if order == 0:
             return Estimate(J=J, samples=samples, J_se=J_se)
         # per-pair terms (P, n, q, dim): μ part symmetric, ω part with the optimal baseline
@@ -201,3 +217,47 @@ class PGPEOracle:
         F = self.hyper.fisher(theta) if self.fisher else None
         episodes = terms if self.contributions else None
         return Estimate(J=J, DJ=DJ, samples=samples, J_se=J_se, F=F, DJ_episodes=episodes)
+
+    def _reuse(
+        self, mu: np.ndarray, sigma: np.ndarray, theta: np.ndarray, R: np.ndarray, order: int
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Self-normalised multiple importance sampling over the hyper-policies of the last
+        ``reuse_iterations`` calls (balance heuristic, docs/methods.md §17): every stored episode
+        ``θ_i`` (return ``R_i``) drawn from one of the ``K`` hyper-policies ``ξ_k`` in memory
+        weighs ``w_i = p(θ_i | ξ) / ((1/K) Σ_k p(θ_i | ξ_k))`` for the target ``ξ``;
+        ``J = Σ w̃ R``, ``∂J/∂μ = Σ w̃ (θ − μ)/σ² (R − J)`` and ``∂J/∂ω = Σ w̃ s (R − b)`` with
+        ``s = ((θ − μ)² − σ²)/σ²`` and ``b = Σ w̃ s² R / Σ w̃ s²``, ``w̃ = w / Σ w``. With the
+        samples of one call and one ``ξ`` every ``w`` is 1 and this is the plain symmetric
+        estimate (tests/test_pgpe.py)."""
+        self.memory.append((mu, sigma, theta, R))
+        del self.memory[: -self.reuse_iterations]
+        mus = np.concatenate([m for m, _, _, _ in self.memory])  # (K, d)
+        sigmas = np.concatenate([s for _, s, _, _ in self.memory])
+        Th = np.concatenate([t.reshape(-1, t.shape[-1]) for _, _, t, _ in self.memory])  # (M, d)
+        Rs = np.concatenate([r.reshape(-1, r.shape[-1]) for _, _, _, r in self.memory])  # (M, q)
+
+        def log_density(m: np.ndarray, s: np.ndarray) -> np.ndarray:  # (targets, M)
+            z = (Th[None, :, :] - m[:, None, :]) / s[:, None, :]
+            return -0.5 * (z**2).sum(-1) - np.log(s).sum(-1)[:, None]
+
+        log_mix = log_density(mus, sigmas)  # (K, M): every episode under every sampler
+        top = log_mix.max(0)
+        log_q = top + np.log(np.exp(log_mix - top).mean(0))  # (M,)
+        log_w = log_density(mu, sigma) - log_q[None, :]  # (P, M)
+        w = np.exp(log_w - log_w.max(1, keepdims=True))
+        self.ess.append((w.sum(1) ** 2 / (w**2).sum(1)).tolist())
+        wt = w / w.sum(1, keepdims=True)  # (P, M)
+        J = wt @ Rs  # (P, q)
+        if order == 0:
+            return J, None
+        diff = Th[None, :, :] - mu[:, None, :]  # (P, M, d)
+        s_mu = diff / sigma[:, None, :] ** 2
+        DJ = np.einsum("pm,pmk,pmi->pik", wt, s_mu, Rs[None] - J[:, None, :])
+        if self.hyper.learn_sigma:
+            s_w = (diff**2 - sigma[:, None, :] ** 2) / sigma[:, None, :] ** 2
+            s2 = np.einsum("pm,pmk->pk", wt, s_w**2)  # (P, d)
+            num = np.einsum("pm,pmk,mi->pik", wt, s_w**2, Rs)
+            b = np.divide(num, s2[:, None, :], out=np.zeros_like(num), where=s2[:, None, :] > 0)
+            g_w = np.einsum("pm,pmk,pmik->pik", wt, s_w, Rs[None, :, :, None] - b[:, None, :, :])
+            DJ = np.concatenate([DJ, g_w], axis=2)
+        return J, DJ

@@ -338,8 +338,6 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         if cfg.learn_param_sigma:
             raise ValueError("PMGA's manifold gives the hyper-policy's mean: use "
                              "learn_param_sigma=false with exploration=parameter")  # fmt: skip
-        if cfg.reuse != "none":
-            raise ValueError("reuse applies to exploration=action only (for now)")
     manifold, structure = pmga_manifold(domain, cfg)
     oracle, _ = bindings.oracle(domain, cfg, setting, structure)
     oracle = guarded(oracle, domain, structure)
@@ -351,7 +349,10 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     if cfg.reuse == "importance":
         if setting != "sampled":
             raise ValueError("reuse=importance applies to the sampled setting only")
-        oracle = ImportanceOracle(oracle, memory=cfg.reuse_iterations)
+        if bindings.exploring_parameters(cfg):  # over the hyper-policies (docs/methods.md §17)
+            oracle = oracle.replace(reuse_iterations=cfg.reuse_iterations)
+        else:
+            oracle = ImportanceOracle(oracle, memory=cfg.reuse_iterations)
     indicator = make_indicator(cfg, domain.n_obj)
     rho0 = np.zeros(manifold.n_params) if cfg.rho0 is None else np.asarray(cfg.rho0, float)
     if rho0.shape != (manifold.n_params,):
@@ -369,6 +370,8 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         natural=natural, fisher_reg=cfg.fisher_reg, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
+    if _hyper(oracle) is not None and cfg.reuse == "importance":
+        res.extra["effective_sample_size"] = oracle.ess  # per call, per node
     return _controllers(res, oracle)
 
 

@@ -173,6 +173,21 @@ def _parameter(domain: Any, algorithm: str, setting: str) -> dict[str, Any]:
     return {"exploration": "parameter"}
 
 
+@_parameter.register
+def _(domain: LQG, algorithm: str, setting: str) -> dict[str, Any]:
+    out: dict[str, Any] = {"exploration": "parameter"}
+    if algorithm == "pmga" and setting == "sampled" and domain.q == 2:
+        # the hyper-policy's mean on the manifold, σ = 0.1 fixed, the nodes' hypervolume (an
+        # indicator of J and DJ alone: PGPE gives no Hessian) and its reuse over the last 6
+        # iterations' hyper-policies; the action preset's 10 trapezoid nodes, 5 episodes (2
+        # antithetic pairs) of 50 steps and decaying unit steps otherwise. Tuned on seeds
+        # 100-109 (Table III protocol, target loss 5e-4): 10/10 runs, 8,000 samples each
+        # (σ = 0.05: 8,400); docs/results.md reports seeds 0-9
+        out.update(param_sigma=0.1, learn_param_sigma=False, indicator="hypervolume",
+                   reuse="importance", reuse_iterations=6)  # fmt: skip
+    return out
+
+
 # ------------------------------------------------------------------------------ the presets
 def _theta0(q: int) -> list[float]:
     """``vec(−0.5 I)``: Fig. 6's start for RA and PFA (column-major full gain)."""

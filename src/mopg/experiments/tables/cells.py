@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mopg.experiments.configs import apply_sets, default_config
+from mopg.experiments.configs import resolve
 
 try:
     import tomllib
@@ -85,6 +85,12 @@ def table3_cells() -> list[Cell]:
         10, {"iterations": "-", "samples": "-"}, ("reuse=importance", "target_loss=5e-4",
                                                   "iterations=1000"),
     ))  # fmt: skip
+    # beyond the paper: parameter-space exploration, its preset (docs/methods.md §17)
+    cells.append(Cell(
+        "parameter exploration, reuse, preset (10 nodes × 2 antithetic pairs × 50 steps)",
+        "lqg2", "pmga", "sampled", 10, {"iterations": "-", "samples": "-"},
+        ("exploration=parameter", "target_loss=5e-4", "iterations=1000"),
+    ))  # fmt: skip
     return cells
 
 
@@ -123,7 +129,8 @@ def cell_configs(cell: Cell, seeds: int | None = None) -> list[dict[str, Any]]:
         return []
     n = cell.seeds if seeds is None or cell.setting == "exact" or cell.reference else seeds
     out = []
-    for seed in range(n):
-        cfg = default_config(cell.domain, cell.algorithm, cell.setting, seed=seed)
-        out.append(apply_sets(cfg, list(cell.sets)))
+    for seed in range(n):  # the command line's route: presets follow the cell's sets
+        rc = resolve(cell.domain, cell.algorithm, setting=cell.setting, seed=seed, sets=cell.sets)
+        rc.domain.close()
+        out.append(rc.to_dict())
     return out
