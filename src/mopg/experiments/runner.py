@@ -206,6 +206,9 @@ def run(rc: RunConfig) -> RunOutput:
     }
     notes = _domain_notes(domain, name, result)
     summary["structure"] = result.extra.get("structure")
+    for key in ("exploration", "hyper_sigma", "effective_sample_size"):  # parameter exploration
+        if key in result.extra:
+            summary[key] = result.extra[key]
     summary["hypervolume_kind"] = measured.get("hypervolume_kind")
     summary.update({k: measured[k] for k in ("hypervolume_ref", "ref_point", "sparsity",
                                              "expected_utility") if k in measured})  # fmt: skip
