@@ -247,3 +247,12 @@ def test_check_memory(monkeypatch):
 def test_memory_limit_is_positive_or_unknown():
     limit = guards.memory_limit()
     assert limit is None or (isinstance(limit, int) and limit > 0)
+
+
+def test_the_sdp_evaluation_block_is_the_solvers():
+    """guards keeps a copy of the SDP's evaluation block (importing it would load scipy.sparse
+    at every run's start): the two must agree."""
+    from mopg.algorithms.sdp import EVAL_BLOCK
+    from mopg.experiments import guards
+
+    assert guards._SDP_EVAL_BLOCK == EVAL_BLOCK

@@ -14,7 +14,6 @@ import os
 import signal
 import sys
 import threading
-import typing
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
@@ -108,11 +107,8 @@ def _parse_domain_sets(domain: str, sets: Sequence[str]) -> dict[str, Any]:
         return {}
     cls = domain_class(domain)
     valid = ", ".join(domain_option_types(cls)) or "none"
+    taken = domain_option_types(cls, hidden=True)  # a domain that is no dataclass: any key
     fixed = {"name"} | ({"q"} & set(getattr(cls, "hidden_options", ())))  # by the name
-    taken, hints = None, {}  # the constructor's keywords (a domain that is no dataclass: unknown)
-    if dataclasses.is_dataclass(cls):
-        taken = {f.name for f in dataclasses.fields(cls) if f.init} - fixed
-        hints = typing.get_type_hints(cls)
     options: dict[str, Any] = {}
     for item in sets:
         key, sep, text = item.partition("=")
@@ -122,10 +118,10 @@ def _parse_domain_sets(domain: str, sets: Sequence[str]) -> dict[str, Any]:
         if key in fixed:
             raise CLIError(f"--set {key}=... : the domain name {domain!r} fixes {key}; "
                            f"valid options: {valid}")  # fmt: skip
-        if taken is not None and key not in taken:
+        if dataclasses.is_dataclass(cls) and key not in taken:
             raise CLIError(f"unknown option {key!r} of domain {domain!r} in --set; "
                            f"valid options: {valid}")  # fmt: skip
-        options[key] = parse_text(text, hints.get(key, Any), key)
+        options[key] = parse_text(text, taken.get(key, Any), key)
     return options
 
 
@@ -381,13 +377,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         out["seed"] = args.seed
         horizon = out.get("horizon")  # a rollout holds 16 bytes per step of it (step weights)
-        limit = guards.memory_limit()
-        if isinstance(horizon, int) and limit is not None and 16 * horizon > limit:
+        if isinstance(horizon, int):
             flag = "--horizon" if args.horizon is not None else "the domain option horizon"
-            raise CLIError(
-                f"{flag} {horizon} does not fit in this machine's memory (16 bytes per step, "
-                f"at most {limit // 16} steps here); use a shorter horizon"
-            )
+            guards.check_memory(16 * horizon, f"a rollout of {flag} {horizon}",
+                                hint="use a shorter horizon")  # fmt: skip
         nbytes = guards.rollout_bytes(1, args.episodes, n_obj=oracle.n_obj, dim=oracle.dim)
         guards.check_memory(nbytes, f"--episodes {args.episodes}")
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below

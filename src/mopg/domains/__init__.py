@@ -73,36 +73,36 @@ def domain_names() -> str:
     return ", ".join(f.describe for f in _FAMILIES.values())
 
 
-def domain_class(name: str) -> type:
-    """The class of the domain called ``name`` (validated like :func:`make_domain`)."""
+def _family(name: str) -> tuple[_Family, re.Match[str]]:
+    """The registered family whose pattern ``name`` fully matches, with the match."""
     for family in _FAMILIES.values():
         m = family.pattern.fullmatch(name)
         if m:
-            if family.cls is not None:
-                return family.cls
-            domain = make_domain(name)
-            domain.close()
-            return type(domain)
+            return family, m
     raise ValueError(f"unknown domain {name!r}; valid domains: {domain_names()}")
+
+
+def domain_class(name: str) -> type:
+    """The class of the domain called ``name`` (validated like :func:`make_domain`)."""
+    family, _ = _family(name)
+    if family.cls is not None:
+        return family.cls
+    domain = make_domain(name)
+    domain.close()
+    return type(domain)
 
 
 def make_domain(name: str, **options: Any) -> Domain:
     """Build the domain called ``name`` with keyword ``options``; an unknown name is an error."""
-    for family in _FAMILIES.values():
-        m = family.pattern.fullmatch(name)
-        if m:
-            try:
-                return family.build(m, **options)
-            except TypeError as exc:  # an option the constructor does not take
-                raise ValueError(f"invalid option for domain {name!r}: {exc}") from None
-    raise ValueError(f"unknown domain {name!r}; valid domains: {domain_names()}")
+    family, m = _family(name)
+    try:
+        return family.build(m, **options)
+    except TypeError as exc:  # an option the constructor does not take
+        raise ValueError(f"invalid option for domain {name!r}: {exc}") from None
 
 
 def _lqg(m: re.Match[str], **options: Any) -> LQG:
-    q = int(m.group(1))
-    if q < 2:
-        raise ValueError(f"unknown domain {m.group(0)!r}; valid domains: {domain_names()}")
-    return LQG(q=q, name=m.group(0), **options)
+    return LQG(q=int(m.group(1)), name=m.group(0), **options)  # the pattern admits Q >= 2
 
 
 def _dam(m: re.Match[str], **options: Any) -> Reservoir:

@@ -230,34 +230,30 @@ def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
 def _variance_floor(oracle: Any, sigma_min: float) -> Any:
     """Keep a logistic variance ``v = τ/(1 + e^{−w})`` at ``v ≥ sigma_min²``: ``w ≥
-    log(v_min / (τ − v_min))``. A single-objective optimum is deterministic, so without a floor
+    log(v_min / (τ − v_min))``; with parameter exploration the hyper-policy's ``σ = exp(ω)`` at
+    ``ω ≥ log sigma_min``. A single-objective optimum is deterministic, so without a floor
     ``w`` drifts to −∞ under KL-bounded steps (whose length in ``w`` does not shrink) until the
     scores ``∝ 1/v`` overflow."""
     hyper = _hyper(oracle)
-    if hyper is not None:  # σ = exp(ω) >= sigma_min
+    if hyper is not None:
         if not hyper.learn_sigma:
             raise ValueError("sigma_min needs a learned sigma (learn_param_sigma=true)")
-        low = float(np.log(sigma_min))
-
-        def floor_log(theta: np.ndarray) -> np.ndarray:
-            out = np.array(theta, dtype=float, copy=True)
-            out[:, hyper.d :] = np.maximum(out[:, hyper.d :], low)
-            return out
-
-        return floor_log
-    policy = getattr(oracle, "policy", None)
-    if policy is None or policy.variance != "logistic":
-        raise ValueError("sigma_min needs a policy with a logistic variance (e.g. the reservoir's)")
-    v_min = sigma_min**2
-    if not v_min < policy.tau:
-        raise ValueError(f"sigma_min must be below the maximum sigma sqrt(tau) = "
-                         f"{np.sqrt(policy.tau):g}, got {sigma_min:g}")  # fmt: skip
-    w_min = float(np.log(v_min / (policy.tau - v_min)))
-    var = slice(policy.d_mean, policy.d)
+        var, low = slice(hyper.d, hyper.dim), float(np.log(sigma_min))
+    else:
+        policy = getattr(oracle, "policy", None)
+        if policy is None or policy.variance != "logistic":
+            raise ValueError(
+                "sigma_min needs a policy with a logistic variance (e.g. the reservoir's)"
+            )
+        v_min = sigma_min**2
+        if not v_min < policy.tau:
+            raise ValueError(f"sigma_min must be below the maximum sigma sqrt(tau) = "
+                             f"{np.sqrt(policy.tau):g}, got {sigma_min:g}")  # fmt: skip
+        var, low = slice(policy.d_mean, policy.d), float(np.log(v_min / (policy.tau - v_min)))
 
     def floor(theta: np.ndarray) -> np.ndarray:
         out = np.array(theta, dtype=float, copy=True)
-        out[:, var] = np.maximum(out[:, var], w_min)
+        out[:, var] = np.maximum(out[:, var], low)
         return out
 
     return floor
@@ -315,8 +311,9 @@ def make_indicator(cfg: Any, q: int) -> Any:
 
 def loss_monitor(domain: Any, manifold: Any, cfg: Any, structure: str, *, seed: int) -> Any:
     """``ρ ↦`` the loss (docs/methods.md §12) of the front PMGA would write at ``ρ`` (the
-    manifold at :func:`~mopg.algorithms.pmga.front_nodes`, measured by ``domain.evaluate``, its
-    non-dominated points) against the domain's reference front; ``None`` without a reference."""
+    manifold at :func:`~mopg.algorithms.pmga.front_nodes`, measured by
+    :func:`~mopg.experiments.bindings.evaluate`, its non-dominated points) against the domain's
+    reference front; ``None`` without a reference."""
     ref = reference_front(domain)
     if ref is None:
         return None

@@ -29,18 +29,15 @@ def exploring_parameters(cfg: Any) -> bool:
     return getattr(cfg, "exploration", "action") == "parameter"  # only RA/PFA/PMGA have it
 
 
-def _sampled_only(setting: str) -> None:
+def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str) -> PGPEOracle:
+    """The parameter-space oracle (:mod:`mopg.pgpe`) over ``controller``'s mean parameters, on
+    ``sim``'s episodes of ``cfg.horizon`` steps (``null``: the simulator's)."""
     if setting != "sampled":
         raise ValueError("exploration=parameter applies to the sampled setting only "
                          "(--setting sampled)")  # fmt: skip
-
-
-def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str, horizon: int) -> PGPEOracle:
-    """The parameter-space oracle (:mod:`mopg.pgpe`) over ``controller``'s mean parameters."""
-    _sampled_only(setting)
     hyper = HyperPolicy(controller.d_mean, learn_sigma=cfg.learn_param_sigma, sigma=cfg.param_sigma)
-    return PGPEOracle(sim, controller, hyper, pairs=cfg.episodes // 2, horizon=horizon,
-                      crn=cfg.param_crn)  # fmt: skip
+    return PGPEOracle(sim, controller, hyper, pairs=cfg.episodes // 2,
+                      horizon=cfg.horizon or sim.horizon, crn=cfg.param_crn)  # fmt: skip
 
 
 def _no_exact(domain: Any) -> ValueError:
@@ -55,9 +52,7 @@ def oracle(domain: Any, cfg: Any, setting: str, structure: str | None = None) ->
     exact = isinstance(domain, ExactOracle)
     structure = structure or (domain.exact_structure if exact else None) or "policy"
     if exploring_parameters(cfg):
-        _sampled_only(setting)
-        controller = domain.policy(sigma=float(cfg.sigma))
-        return _pgpe(domain, controller, cfg, setting, cfg.horizon or domain.horizon), structure
+        return _pgpe(domain, domain.policy(sigma=float(cfg.sigma)), cfg, setting), structure
     if setting == "exact":
         if not exact:
             raise _no_exact(domain)
@@ -75,9 +70,8 @@ def _(domain: LQG, cfg: Any, setting: str, structure: str | None = None) -> tupl
     RA and PFA learn full gains; PMGA's manifolds give diagonal ones."""
     structure = structure or "full"
     if exploring_parameters(cfg):
-        _sampled_only(setting)
         controller = lqg_policy(domain, structure)  # type: ignore[arg-type]
-        return _pgpe(domain, controller, cfg, setting, cfg.horizon or domain.horizon), structure
+        return _pgpe(domain, controller, cfg, setting), structure
     if setting == "exact":
         return ExactLQGOracle(domain, structure), structure  # type: ignore[arg-type]
     learner = SampledOracle(
@@ -93,10 +87,8 @@ def _(domain: Reservoir, cfg: Any, setting: str, structure: str | None = None) -
     if setting == "exact":
         raise _no_exact(domain)
     if exploring_parameters(cfg):  # the release weights of the paper's features, deterministic
-        sim = cfg.learning_domain(domain)
-        return _pgpe(
-            sim, sim.policy(sigma=DETERMINISTIC_SIGMA), cfg, setting, cfg.horizon
-        ), "policy"
+        sim = cfg.learning_domain(domain)  # its horizon is cfg.horizon
+        return _pgpe(sim, sim.policy(sigma=DETERMINISTIC_SIGMA), cfg, setting), "policy"
     learner = SampledOracle(
         cfg.learning_domain(domain), cfg.learning_policy(domain), episodes=cfg.episodes,
         horizon=cfg.horizon, estimator=cfg.estimator,

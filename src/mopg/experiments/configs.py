@@ -1,12 +1,18 @@
-"""Run configurations: typed algorithm configs, domain defaults, validated overrides.
+"""Run configurations: the one route from names and overrides to a :class:`RunConfig`.
 
 A run's configuration is a nested mapping ``{"domain": {...}, "algorithm": {...}, "setting": ...,
-"seed": ...}`` (what ``mopg run ... --show-config`` prints and ``--config FILE`` reads). The
-``algorithm`` section holds the fields of a typed config (:mod:`mopg.params`): the algorithm's own
-dataclass below, plus, where the domain has one, the dataclass of its sampling protocol
-(:meth:`~mopg.domains.base.Domain.protocol_config`). Defaults come from the dataclasses and from
-the domain (:meth:`~mopg.domains.base.Domain.algorithm_defaults`); every change is validated by
-building the typed config again, so a run never sees an unchecked value.
+"seed": ...}`` (what ``mopg run ... --show-config`` prints, ``--config FILE`` reads and
+``result.json`` records). The ``algorithm`` section holds the fields of a typed config
+(:mod:`mopg.params`): the algorithm's own (:mod:`mopg.experiments.algorithm_configs`) combined,
+where the domain has one, with its sampling protocol (:func:`mopg.experiments.defaults.
+protocol_config`).
+
+:func:`resolve` is the route every run takes: the overrides (``--config`` values, ``--set
+key=value`` texts) are sorted into domain options and algorithm fields by the field types of the
+domain's class and of the config class, the domain is built **once** with its final options,
+the defaults of (domain family, algorithm, setting) (:func:`mopg.experiments.defaults.
+algorithm_defaults`) are overridden, and the typed config is validated once. The mapping forms
+(:func:`from_dict`, :func:`default_config`, :func:`apply_sets`) go through it.
 """
 
 from __future__ import annotations
@@ -38,8 +44,8 @@ from mopg.params import Config, coerce, combine, parse_text
 __all__ = [
     "ALGORITHMS", "SETTINGS", "FQIConfig", "LimitConfig", "MOFQIConfig", "PFAConfig",
     "PMGAConfig", "RAConfig", "RunConfig", "SDPConfig", "WSConfig", "algorithm_config",
-    "apply_file", "apply_sets", "build_domain", "config_class", "default_config",
-    "domain_option_types", "from_dict", "load_config_file", "resolve", "validate",
+    "apply_sets", "build_domain", "config_class", "default_config",
+    "domain_option_types", "from_dict", "load_config_file", "resolve",
 ]  # fmt: skip
 
 SETTINGS = ("exact", "sampled")
@@ -84,15 +90,18 @@ def check_setting(domain_cls: type, name: str, algorithm: str, setting: str | No
     return setting
 
 
-def domain_option_types(domain_cls: type) -> dict[str, Any]:
+def domain_option_types(domain_cls: type, *, hidden: bool = False) -> dict[str, Any]:
     """The options of a domain class (its ``domain`` config section) and their types: its
-    dataclass fields but ``name`` and the class's ``hidden_options``."""
-    hidden = {"name", *getattr(domain_cls, "hidden_options", ())}  # a class attribute, optional
+    constructor's dataclass fields but ``name`` and the class's ``hidden_options`` (with
+    ``hidden``: those too, but ``q``, which the domain's name fixes — what ``mopg evaluate`` and
+    ``mopg describe`` accept)."""
+    hidden_options = set(getattr(domain_cls, "hidden_options", ()))  # a class attribute, optional
+    skip = {"name"} | (hidden_options & {"q"} if hidden else hidden_options)
     if not dataclasses.is_dataclass(domain_cls):
         return {}
     hints = typing.get_type_hints(domain_cls)
     return {f.name: hints.get(f.name, Any) for f in dataclasses.fields(domain_cls)
-            if f.name not in hidden}  # fmt: skip
+            if f.init and f.name not in skip}  # fmt: skip
 
 
 # ------------------------------------------------------------------------------ the route
@@ -244,29 +253,6 @@ def apply_sets(config: Mapping[str, Any], assignments: Sequence[str]) -> dict:
     """``config`` with ``key=value`` overrides (``--set``) applied, validated."""
     rc = resolve(config["domain"]["name"], config["algorithm"]["name"],
                  setting=config["setting"], values=config, sets=assignments)  # fmt: skip
-    rc.domain.close()
-    return rc.to_dict()
-
-
-def apply_file(config: Mapping[str, Any], data: Mapping[str, Any]) -> dict:
-    """Merge the mapping of a config file into ``config``, validating every key and type."""
-    merged = _merge(config, data)
-    return validate(merged)
-
-
-def _merge(config: Mapping[str, Any], data: Mapping[str, Any]) -> dict[str, Any]:
-    out = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in config.items()}
-    for key, value in data.items():
-        if key in ("domain", "algorithm") and isinstance(value, Mapping):
-            out[key] = {**out[key], **value}
-        elif key != "setting":
-            out[key] = value
-    return out
-
-
-def validate(config: Mapping[str, Any]) -> dict[str, Any]:
-    """``config`` with every value checked (and normalised) by its typed config."""
-    rc = from_dict(config)
     rc.domain.close()
     return rc.to_dict()
 
