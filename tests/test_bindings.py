@@ -25,17 +25,16 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 
-from mopg.domains import LQG, DomainBase, Reservoir, register_domain, unregister_domain
+from _targets import Targets, TargetsExact
+from mopg.domains import LQG, Reservoir, register_domain, unregister_domain
 from mopg.domains.lqg_oracle import ExactLQGOracle
 from mopg.estimators import rollout
 from mopg.experiments import bindings
 from mopg.experiments.configs import algorithm_config, resolve
 from mopg.experiments.manifolds import manifold as pmga_manifold
-from mopg.oracles import Estimate, SampledOracle
-from mopg.policies import LinearGaussianPolicy
+from mopg.oracles import SampledOracle
 
 THETA5 = np.array([[50.0, -40.0, -10.0, 30.0, 80.0], [29.6, -53.3, -2.4, 13.5, 82.1]])
-C = np.array([[0.0, 0.0], [1.0, 1.0]])
 
 
 def one_line(excinfo: pytest.ExceptionInfo) -> str:
@@ -277,47 +276,11 @@ def test_policy_oracle_on_gym_names_its_layout_and_takes_the_mean_action() -> No
 
 # ------------------------------------------------------------------------------ a new domain
 @dataclass(frozen=True)
-class _Exact:
-    """``J_i = −‖θ − c_i‖² − 2σ²`` of :class:`Toy` and its derivatives."""
+class Toy(Targets):
+    """The two-target domain (tests/_targets.py); it records its closes."""
 
-    sigma: float
-    structure: str
-    n_obj: int = 2
-    dim: int = 2
-
-    def __call__(self, theta: np.ndarray, *, order: int = 1, rng: Any = None) -> Estimate:
-        theta = np.atleast_2d(theta)
-        diff = theta[:, None, :] - C[None]
-        J = -(diff**2).sum(-1) - 2 * self.sigma**2
-        return Estimate(J=J, DJ=-2.0 * diff if order >= 1 else None)
-
-
-@dataclass(frozen=True)
-class Toy(DomainBase):
-    """Two objectives ``r_i = −‖a − c_i‖²`` of a one-step episode, two actions on a bias."""
-
-    sigma: float = 0.5
     name: str = field(default="toy", compare=False)
-
-    n_obj = 2
-    discount = 1.0
-    averaged = False
-    horizon = 1
-    utopia = np.array([-0.4, -0.4])
-    antiutopia = np.array([-3.0, -3.0])
     closed: ClassVar[list[str]] = []
-
-    def options(self) -> dict[str, Any]:
-        return {"sigma": self.sigma}
-
-    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        return np.ones((n, 1))
-
-    def step(self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator):
-        return s, -((a[:, None, :] - C[None]) ** 2).sum(-1)
-
-    def policy(self, sigma: float | None = None) -> LinearGaussianPolicy:
-        return LinearGaussianPolicy(1, 2, sigma=self.sigma if sigma is None else sigma)
 
     def close(self) -> None:
         self.closed.append(self.name)
@@ -330,8 +293,8 @@ class ExactToy(Toy):
     name: str = field(default="toyx", compare=False)
     exact_structure = "mean"
 
-    def exact_oracle(self, structure: str) -> _Exact:
-        return _Exact(self.sigma, structure)
+    def exact_oracle(self, structure: str) -> TargetsExact:
+        return TargetsExact(self.sigma, structure)
 
 
 @pytest.fixture
@@ -393,7 +356,7 @@ def test_a_new_domain_with_closed_forms_gets_its_exact_oracle(toys) -> None:
     assert rc.setting == "exact"  # the first setting of a domain with closed forms
     dom, cfg = rc.domain, rc.params
     oracle, structure = bindings.oracle(dom, cfg, "exact")
-    assert oracle == _Exact(0.5, "mean") and structure == "mean"
+    assert oracle == TargetsExact(0.5, "mean") and structure == "mean"
     assert bindings.oracle(dom, cfg, "exact", "other")[0].structure == "other"
     # the sampled setting simulates, under the parameterisation's name
     s = resolve("toyx", "ra", setting="sampled", sets=["episodes=4"])
@@ -404,10 +367,10 @@ def test_a_new_domain_with_closed_forms_gets_its_exact_oracle(toys) -> None:
     for seed in (0, 1):
         np.testing.assert_array_equal(
             bindings.evaluate(dom, theta, s.params, seed=seed, structure="mean"),
-            _Exact(0.5, "mean")(theta, order=0).J,
+            TargetsExact(0.5, "mean")(theta, order=0).J,
         )
     oracle, info = bindings.policy_oracle(dom, 2, exact=True, episodes=0, horizon=None)
-    assert oracle == _Exact(0.5, "mean") and info == {"setting": "exact"}
+    assert oracle == TargetsExact(0.5, "mean") and info == {"setting": "exact"}
 
 
 def test_policy_oracle_refuses_a_wrong_length_with_closed_forms_too(toys) -> None:

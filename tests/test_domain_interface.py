@@ -12,71 +12,33 @@ set is the segment ``Î¸ = t c_2``, and the weighted-sum optimum for ``w`` is ``Î
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pytest
 
+from _targets import C, Targets, TargetsExact
 from mopg import metrics
-from mopg.domains import DomainBase, make_domain, register_domain, unregister_domain
+from mopg.domains import make_domain, register_domain, unregister_domain
 from mopg.experiments.configs import apply_sets, default_config
 from mopg.experiments.defaults import generic_defaults, register_family
 from mopg.experiments.runner import run_config
-from mopg.oracles import Estimate
-from mopg.policies import LinearGaussianPolicy
 from mopg.simplex import simplex_grid
 
-C = np.array([[0.0, 0.0], [1.0, 1.0]])
-
 
 @dataclass(frozen=True)
-class _Exact:
-    sigma: float
-    n_obj: int = 2
-    dim: int = 2
-
-    def __call__(self, theta: np.ndarray, *, order: int = 1, rng: Any = None) -> Estimate:
-        theta = np.atleast_2d(theta)
-        diff = theta[:, None, :] - C[None]  # (P, q, d)
-        J = -(diff**2).sum(-1) - 2 * self.sigma**2
-        DJ = -2.0 * diff if order >= 1 else None
-        HJ = np.broadcast_to(-2.0 * np.eye(2), (len(theta), 2, 2, 2)).copy() if order >= 2 else None
-        return Estimate(J=J, DJ=DJ, HJ=HJ, samples=0)
-
-
-@dataclass(frozen=True)
-class TwoTargets(DomainBase):
-    sigma: float = 0.5
-    name: str = field(default="targets", compare=False)
+class TwoTargets(Targets):
+    """The toy domain with its closed forms and its weighted-sum front."""
 
     exact_structure = "mean"
-    n_obj = 2
-    discount = 1.0
-    averaged = False
-    horizon = 1
-    utopia = np.array([-0.4, -0.4])
-    antiutopia = np.array([-3.0, -3.0])
 
-    def options(self) -> dict[str, Any]:
-        return {"sigma": self.sigma}
-
-    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        return np.ones((n, 1))
-
-    def step(self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator):
-        r = -((a[:, None, :] - C[None]) ** 2).sum(-1)
-        return s, r
-
-    def policy(self, sigma: float | None = None) -> LinearGaussianPolicy:
-        return LinearGaussianPolicy(1, 2, sigma=self.sigma if sigma is None else sigma)
-
-    def exact_oracle(self, structure: str) -> _Exact:
-        return _Exact(self.sigma)
+    def exact_oracle(self, structure: str) -> TargetsExact:
+        return TargetsExact(self.sigma)
 
     def reference_front(self) -> tuple[np.ndarray, np.ndarray]:
         w = simplex_grid(2, 100)
-        return w, _Exact(self.sigma)(w[:, 1:2] * C[1]).J
+        return w, TargetsExact(self.sigma)(w[:, 1:2] * C[1]).J
 
 
 def targets_defaults(domain: TwoTargets, algorithm: str, setting: str) -> dict[str, Any]:
@@ -121,7 +83,7 @@ def test_new_domain_runs_every_gradient_algorithm(targets, algorithm: str, setti
     # the learned front is measured with the domain's exact oracle against its reference front
     assert s["loss"] is not None and s["hypervolume"] is not None
     w, ref = TwoTargets().reference_front()
-    J = _Exact(0.5)(out.result.theta).J
+    J = TargetsExact(0.5)(out.result.theta).J
     assert np.allclose(out.result.J, J)
     assert s["loss"] == pytest.approx(metrics.loss(metrics.nondominated(J), ref, w))
     bound = 0.02 if setting == "exact" else 0.1
