@@ -626,3 +626,48 @@ def test_hypervolume_from_a_reference_point_alone():
     assert metrics.sparsity(F[:3]) == pytest.approx((1 + 1 + 1 + 1) / 2)
     W = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])
     assert metrics.expected_utility(F, W) == pytest.approx((3 + 2 + 3) / 3)
+
+
+@pytest.mark.parametrize("algorithm", ["ra", "pfa"])
+def test_parameter_exploration_on_gym(mo_gym, algorithm, tmp_path):
+    """PGPE on a gym domain: deterministic controllers of the fixed-variance policy (``θ`` has
+    only the mean weights), the step budget holds, and the run's evaluation is the mean action
+    of the learned means, repeated exactly by ``mopg evaluate RUN_DIR``."""
+    from mopg.experiments.runner import reevaluate_run, write_run
+
+    sets = {"ra": ["directions=1", "max_iter=50"],
+            "pfa": ["max_opt_iter=20", "max_corr_iter=1", "max_points=3"]}[algorithm]  # fmt: skip
+    out = _run("gym:mo-mountaincarcontinuous-v0", algorithm,
+               ["exploration=parameter", *sets, "episodes=4", "max_steps=30000",
+                "eval_episodes=2"])  # fmt: skip
+    s = out.summary
+    assert out.result.theta.shape[1] == 3  # [1, position, velocity] -> one force, no variance
+    assert s["exploration"] == "parameter" and len(s["hyper_sigma"]) == len(out.result.theta)
+    one_call = 2 * 2 * 4 * 999  # at most 2 chains x 4 episodes (2 pairs) x the horizon
+    assert 30_000 <= s["samples"] < 30_000 + one_call
+    assert s["domain_state"]["budget_exhausted"] is True
+    path = write_run(tmp_path / "run", out)
+    again = reevaluate_run(path, episodes=2, seed=s["seed"])
+    assert np.array_equal(again["J"], out.result.J)
+
+
+def test_parameter_exploration_budget_stops_with_a_defined_fisher(mo_gym):
+    """Once the budget is spent the parameter-space oracle returns zero gradients and, for
+    natural steps, the hyper-policy's Fisher (not a singular zero matrix)."""
+    from mopg.domains.gym import Budget, GymPGPEOracle, make_gym_domain
+    from mopg.pgpe import HyperPolicy
+
+    dom = make_gym_domain("gym:mo-mountaincarcontinuous-v0")
+    try:
+        pol = dom.policy(variance="fixed")
+        hyper = HyperPolicy(pol.d_mean, sigma=0.5)
+        oracle = GymPGPEOracle(dom, pol, hyper, pairs=2, horizon=dom.horizon, fisher=True,
+                               budget=Budget(max_steps=1))  # fmt: skip
+        xi = np.tile(hyper.xi0(np.zeros(3)), (2, 1))
+        first = oracle(xi, rng=np.random.default_rng(0))
+        assert first.samples > 0 and oracle.budget.exhausted
+        spent = oracle(xi, rng=np.random.default_rng(1))
+        assert spent.samples == 0 and not spent.DJ.any()
+        assert np.array_equal(spent.F, hyper.fisher(xi))
+    finally:
+        dom.close()

@@ -146,3 +146,25 @@ def test_reuse_at_one_hyper_policy_pools_the_calls():
     reuse(xi + 0.05, order=1, rng=np.random.default_rng(4))  # moved: the old samples count less
     assert 80.0 < reuse.ess[-1][0] < 240.0 * 0.99
     assert len(reuse.memory) == 3
+
+
+def test_whitening_basis_makes_the_action_metric_the_identity():
+    """``W`` of :func:`whitening_basis`: ``Wᵀ G W = I`` for the action metric ``G`` of the states,
+    so the perturbation ``W z`` moves the mean action by ``|z|`` in root mean square over them;
+    the hyper-policy maps coordinates and controllers both ways."""
+    from mopg.pgpe import whitening_basis
+
+    dom = Reservoir(q=2, protocol="learning")
+    pol = dom.policy(sigma=1e-6)
+    states = dom.reset(2000, np.random.default_rng(3))
+    W = whitening_basis(pol, states)
+    phi = pol.phi(states)
+    for z in np.random.default_rng(4).standard_normal((5, pol.d_mean)):
+        a = pol.action_mean((W @ z)[None, :], phi)
+        assert np.sqrt(np.mean(a**2)) == pytest.approx(np.linalg.norm(z), rel=1e-9)
+    hyper = HyperPolicy(pol.d_mean, sigma=2.0, basis=W)
+    theta0 = np.array([50.0, -50.0, 0.0, 0.0, 50.0])
+    xi0 = hyper.xi0(theta0)
+    assert np.allclose(hyper.theta(hyper.split(xi0)[0])[0], theta0)
+    with pytest.raises(ValueError, match="do not span"):  # one state: a rank-one metric
+        whitening_basis(pol, states[:1])

@@ -40,18 +40,33 @@ from mopg.simulator import Simulator
 
 @dataclass(frozen=True)
 class HyperPolicy:
-    """``N(μ, diag σ²)`` over ``d`` controller parameters; ``ξ = (μ, ω)``, ``σ = exp(ω)`` when
-    ``learn_sigma``, else ``ξ = μ`` and ``σ = sigma``."""
+    """``N(μ, diag σ²)`` over ``d`` coordinates ``u``; ``ξ = (μ, ω)``, ``σ = exp(ω)`` when
+    ``learn_sigma``, else ``ξ = μ`` and ``σ = sigma``. The controller's parameters are
+    ``θ = W u`` (``basis`` ``W``, default the identity): with :func:`whitening_basis` the
+    exploration is isotropic in the controller's *actions* rather than in its raw parameters."""
 
     d: int
     learn_sigma: bool = True
     sigma: float = 1.0
+    basis: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.d < 1:
             raise ValueError(f"a hyper-policy needs d >= 1 parameters, got {self.d}")
         if not (np.isfinite(self.sigma) and self.sigma > 0):
             raise ValueError(f"the hyper-policy's sigma must be > 0, got {self.sigma}")
+        if self.basis is not None and np.shape(self.basis) != (self.d, self.d):
+            raise ValueError(f"the basis must be ({self.d}, {self.d}), got {np.shape(self.basis)}")
+
+    def theta(self, u: np.ndarray) -> np.ndarray:
+        """The controller parameters ``θ[..., d] = W u`` of coordinates ``u[..., d]``."""
+        u = np.asarray(u, dtype=float)
+        return u if self.basis is None else u @ self.basis.T
+
+    def coordinates(self, theta: np.ndarray) -> np.ndarray:
+        """``u = W⁻¹ θ`` (the inverse of :meth:`theta`)."""
+        theta = np.asarray(theta, dtype=float)
+        return theta if self.basis is None else np.linalg.solve(self.basis, theta.T).T
 
     @property
     def dim(self) -> int:
@@ -59,8 +74,8 @@ class HyperPolicy:
         return 2 * self.d if self.learn_sigma else self.d
 
     def xi0(self, mu0: np.ndarray) -> np.ndarray:
-        """The start ``ξ0`` for a controller start ``μ0`` (``σ`` = ``sigma``)."""
-        mu0 = np.asarray(mu0, dtype=float).reshape(self.d)
+        """The start ``ξ0`` for a controller start ``θ0 = μ0`` (``σ`` = ``sigma``)."""
+        mu0 = self.coordinates(np.asarray(mu0, dtype=float).reshape(self.d))
         if not self.learn_sigma:
             return mu0.copy()
         return np.concatenate([mu0, np.full(self.d, np.log(self.sigma))])
@@ -92,6 +107,26 @@ class HyperPolicy:
         m0, s0 = self.split(xi)
         m1, s1 = self.split(xi_new)
         return (np.log(s1 / s0) + (s0**2 + (m0 - m1) ** 2) / (2 * s1**2) - 0.5).sum(axis=1)
+
+
+def whitening_basis(policy: LinearGaussianPolicy, states: np.ndarray) -> np.ndarray:
+    """``W`` with ``W Wᵀ = G⁻¹``, ``G = E_s[(∂a/∂θ)ᵀ(∂a/∂θ)]`` the second moment of the mean
+    action's Jacobian over ``states[n, state_dim]`` (e.g. draws of the initial state): a
+    perturbation ``W z`` changes the action by ``|z|`` in root mean square over those states, so
+    one ``σ`` fits every direction and steps in ``u`` are steps in the controller's function
+    space (the hyper-policy's Fisher ``G/σ²`` in ``θ``: a natural gradient in action space)."""
+    phi = policy.phi(np.asarray(states, dtype=float))
+    d = policy.d_mean
+    unit = np.eye(d)  # action_mean is linear in θ: column k is the action of θ = e_k
+    A = np.stack([policy.action_mean(unit[k : k + 1], phi).reshape(len(phi), -1)
+                  for k in range(d)], axis=-1)  # fmt: skip
+    G = np.einsum("nak,nal->kl", A, A) / len(phi)
+    w = np.linalg.eigvalsh(G)
+    if not w[0] > 1e-10 * w[-1]:
+        raise ValueError("the states do not span the controller's features (their action "
+                         "metric is singular): use param_basis=identity")  # fmt: skip
+    L = np.linalg.cholesky(G)
+    return np.linalg.inv(L).T
 
 
 def deterministic_returns(
@@ -164,8 +199,9 @@ class PGPEOracle:
         return dataclasses.replace(self, **changes)
 
     def controller(self, xi: np.ndarray) -> np.ndarray:
-        """The deterministic controllers ``μ`` of ``xi`` (what is evaluated after learning)."""
-        return self.hyper.split(xi)[0]
+        """The deterministic controllers ``θ = W μ`` of ``xi`` (what is evaluated after
+        learning)."""
+        return self.hyper.theta(self.hyper.split(xi)[0])
 
     def __call__(
         self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
@@ -177,8 +213,8 @@ class PGPEOracle:
         mu, sigma = self.hyper.split(theta)
         P, d, n = mu.shape[0], self.hyper.d, self.pairs
         eps = sigma[:, None, :] * rng.standard_normal((P, n, d))
-        plus = (mu[:, None, :] + eps).reshape(P * n, d)
-        minus = (mu[:, None, :] - eps).reshape(P * n, d)
+        plus = self.hyper.theta((mu[:, None, :] + eps).reshape(P * n, d))
+        minus = self.hyper.theta((mu[:, None, :] - eps).reshape(P * n, d))
         if self.crn:  # the two halves from generators in one state: pair i shares its noise
             seed = int(rng.integers(2**63))
             gens = (np.random.default_rng(seed), np.random.default_rng(seed))

@@ -118,6 +118,11 @@ class _Exploration(Config):
     param_crn: bool = param(
         True, "parameter exploration: the two episodes of an antithetic pair share their noise"
     )
+    param_basis: Literal["identity", "whitened"] = param(
+        "identity",
+        "parameter exploration: perturb the raw parameters, or whitened ones (isotropic in the "
+        "controller's actions over the initial states; docs/methods.md §17)",
+    )
 
 
 @dataclass(frozen=True)

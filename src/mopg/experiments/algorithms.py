@@ -68,7 +68,7 @@ def _controllers(res: Result, oracle: Any) -> Result:
         return res
     mu, sigma = hyper.split(res.theta)
     extra = {**res.extra, "exploration": "parameter", "hyper_sigma": sigma.tolist()}
-    return replace(res, theta=mu, extra=extra)
+    return replace(res, theta=hyper.theta(mu), extra=extra)
 
 
 def run_ws(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
@@ -335,6 +335,9 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         if cfg.learn_param_sigma:
             raise ValueError("PMGA's manifold gives the hyper-policy's mean: use "
                              "learn_param_sigma=false with exploration=parameter")  # fmt: skip
+        if cfg.param_basis != "identity":
+            raise ValueError("PMGA's manifold is over the controller's parameters: use "
+                             "param_basis=identity")  # fmt: skip
     manifold, structure = pmga_manifold(domain, cfg)
     oracle, _ = bindings.oracle(domain, cfg, setting, structure)
     oracle = guarded(oracle, domain, structure)

@@ -14,14 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from mopg.domains.gym import Budget, GymDomain, GymOracle, MeanActionPolicy
+from mopg.domains.gym import Budget, GymDomain, GymOracle, GymPGPEOracle, MeanActionPolicy
 from mopg.domains.lqg import LQG
 from mopg.domains.lqg_oracle import ExactLQGOracle, lqg_policy
 from mopg.domains.reservoir import DETERMINISTIC_SIGMA, Reservoir
 from mopg.estimators import rollout
 from mopg.oracles import SampledOracle
-from mopg.pgpe import HyperPolicy, PGPEOracle
+from mopg.pgpe import HyperPolicy, PGPEOracle, whitening_basis
 from mopg.simulator import ExactOracle
+
+#: Initial states (and the seed of their stream) behind ``param_basis = whitened``'s metric
+WHITENING_STATES, WHITENING_SEED = 4096, 2024
 
 
 def exploring_parameters(cfg: Any) -> bool:
@@ -35,7 +38,16 @@ def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str) -> PGPEOracle:
     if setting != "sampled":
         raise ValueError("exploration=parameter applies to the sampled setting only "
                          "(--setting sampled)")  # fmt: skip
-    hyper = HyperPolicy(controller.d_mean, learn_sigma=cfg.learn_param_sigma, sigma=cfg.param_sigma)
+    basis = None
+    if cfg.param_basis == "whitened":
+        if isinstance(sim, GymDomain):
+            raise ValueError("param_basis=whitened is not available on gym:ENV_ID domains (their "
+                             "observation normalisation changes while learning)")  # fmt: skip
+        # the metric's states: WHITENING_STATES initial states from a fixed stream (no steps)
+        states = sim.reset(WHITENING_STATES, np.random.default_rng(WHITENING_SEED))
+        basis = whitening_basis(controller, states)
+    hyper = HyperPolicy(controller.d_mean, learn_sigma=cfg.learn_param_sigma, sigma=cfg.param_sigma,
+                        basis=basis)  # fmt: skip
     return PGPEOracle(sim, controller, hyper, pairs=cfg.episodes // 2,
                       horizon=cfg.horizon or sim.horizon, crn=cfg.param_crn)  # fmt: skip
 
@@ -101,9 +113,16 @@ def _(domain: GymDomain, cfg: Any, setting: str, structure: str | None = None) -
     """The budgeted sampled oracle of :class:`~mopg.domains.gym.GymOracle`."""
     if setting == "exact":
         raise _no_exact(domain)
-    if exploring_parameters(cfg):
-        raise ValueError("exploration=parameter does not run on gym:ENV_ID domains yet")
     domain.start_learning()
+    if exploring_parameters(cfg):  # deterministic controllers: the mean action, no variance
+        sim = domain.learning_domain(cfg.horizon)
+        pgpe = _pgpe(sim, domain.policy(variance="fixed"), cfg, setting)
+        learner = GymPGPEOracle(
+            sim, pgpe.policy, pgpe.hyper, pairs=pgpe.pairs, horizon=pgpe.horizon, crn=pgpe.crn,
+            budget=Budget(max_steps=cfg.max_steps), label=domain.name,
+        )  # fmt: skip
+        domain.watch(learner.diagnostics)
+        return learner, structure or "policy"
     learner = GymOracle(
         domain.learning_domain(cfg.horizon), domain.policy(), episodes=cfg.episodes,
         horizon=cfg.horizon or domain.horizon, estimator=cfg.estimator,
@@ -158,6 +177,11 @@ def _(domain: GymDomain, theta: np.ndarray, cfg: Any, *, seed: int, structure: s
     stream ``[seed, 1]`` (duplicate rows simulated once), observation statistics frozen; the
     mean action with ``eval_deterministic``."""
     del structure
+    if exploring_parameters(cfg):  # the learned means as deterministic controllers
+        return domain.evaluate_policies(
+            theta, episodes=cfg.eval_episodes, rng=np.random.default_rng([seed, 1]),
+            deterministic=True, policy=domain.policy(variance="fixed"),
+        )  # fmt: skip
     return domain.evaluate_policies(
         theta, episodes=cfg.eval_episodes, rng=np.random.default_rng([seed, 1]),
         deterministic=bool(cfg.eval_deterministic),

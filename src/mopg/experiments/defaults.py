@@ -188,6 +188,25 @@ def _(domain: LQG, algorithm: str, setting: str) -> dict[str, Any]:
     return out
 
 
+@_parameter.register
+def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
+    out: dict[str, Any] = {"exploration": "parameter"}
+    if algorithm == "ra":
+        # natural steps in the hyper-policy's metric (σ²∇J), bounded in KL: the step shrinks
+        # with σ, so a chain whose objective is best at a deterministic policy (mountain car's
+        # fuel) lets σ collapse and converges instead of jittering by a fixed step length
+        out.update(gradient="natural", unit_gradients=False, step="kl", alpha=0.4)
+        if domain.env_id == "mo-mountaincarcontinuous-v0":
+            # tuned on seeds 100-102, ~8e6 steps: the fuel chain's end is best at θ0 = 0, and
+            # from sigma 1 its first steps follow the smoothed objective into a valley of
+            # controllers that are still at rest (fuel -0.05 to -0.26 on 2 of 3 seeds); from
+            # sigma 0.5 with KL steps of 0.8, fuel >= -0.007 and time >= -71.2 on all three
+            # (sigma 0.3: fuel -0.018). docs/results.md reports seed 0
+            out.update(directions=4, episodes=20, max_iter=300, max_steps=10_000_000,
+                       alpha=0.8, param_sigma=0.5)  # fmt: skip
+    return out
+
+
 # ------------------------------------------------------------------------------ the presets
 def _theta0(q: int) -> list[float]:
     """``vec(−0.5 I)``: Fig. 6's start for RA and PFA (column-major full gain)."""

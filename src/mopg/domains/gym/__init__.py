@@ -76,6 +76,7 @@ from mopg.domains.gym.protocol import (
     Budget,
     Diagnostics,
     GymOracle,
+    GymPGPEOracle,
     MeanActionPolicy,
     gradient_snr,
 )
@@ -89,6 +90,7 @@ __all__ = [
     "GymDomain",
     "GymFeatures",
     "GymOracle",
+    "GymPGPEOracle",
     "MeanActionPolicy",
     "MissingExtraError",
     "RunningNorm",

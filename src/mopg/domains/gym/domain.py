@@ -281,13 +281,15 @@ class GymDomain(DomainBase):
         episodes: int,
         rng: np.random.Generator,
         deterministic: bool = False,
+        policy: LinearGaussianPolicy | None = None,
     ) -> np.ndarray:
-        """Mean returns ``J[n, q]`` of the policies ``theta[n, d]`` over ``episodes`` episodes."""
+        """Mean returns ``J[n, q]`` of the policies ``theta[n, d]`` over ``episodes`` episodes
+        (``policy``: the parameterisation of ``theta``, default :meth:`policy`)."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         if len(theta) == 0:
             return np.zeros((0, self.n_obj))
         unique, inverse = np.unique(theta, axis=0, return_inverse=True)
-        policy = self.policy()
+        policy = self.policy() if policy is None else policy
         if deterministic:
             policy = MeanActionPolicy(policy)
         self._norm.frozen = True

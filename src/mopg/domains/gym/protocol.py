@@ -14,6 +14,8 @@ environment steps, the evaluation episodes and whether evaluation takes the mean
   with the diagnostics behind the ``cannot_move`` flags of a run (zero gradients, gradient
   estimates whose signal-to-noise ratio is below 1), and a progress line on stderr every
   :data:`PROGRESS_SECONDS` of learning.
+* :class:`GymPGPEOracle`: the parameter-exploring oracle (:mod:`mopg.pgpe`) with the same budget,
+  diagnostics (from the per-pair gradient terms) and progress line.
 * :class:`MeanActionPolicy`: a policy that always takes its mean action (deterministic evaluation).
 """
 
@@ -27,9 +29,11 @@ from typing import Any
 import numpy as np
 
 from mopg.oracles import Estimate, SampledOracle
+from mopg.pgpe import PGPEOracle
 from mopg.policies import MeanActionPolicy
 
-__all__ = ["Budget", "Diagnostics", "GymOracle", "MeanActionPolicy", "gradient_snr"]
+__all__ = ["Budget", "Diagnostics", "GymOracle", "GymPGPEOracle", "MeanActionPolicy",
+           "gradient_snr"]  # fmt: skip
 
 #: Seconds between two progress lines of a learning run on stderr.
 PROGRESS_SECONDS = 15.0
@@ -115,48 +119,91 @@ class GymOracle(SampledOracle):
         P, q, d = theta.shape[0], self.n_obj, self.policy.d
         budget, diag = self.budget, self.diagnostics
         if budget.exhausted:  # the budget is spent: zero gradients stop every algorithm
-            diag.exhausted = True
-            J = np.zeros((P, q)) if budget.last_J is None else np.tile(budget.last_J, (P, 1))
-            return Estimate(
-                J=J, DJ=np.zeros((P, q, d)), HJ=np.zeros((P, q, d, d)) if order >= 2 else None,
-                samples=0, J_se=np.zeros((P, q)),
-                F=np.zeros((P, d, d)) if self.fisher else None,
-                DJ_episodes=np.zeros((P, self.episodes, q, d)) if self.contributions else None,
-            )  # fmt: skip
+            F = np.zeros((P, d, d)) if self.fisher else None
+            return _spent(P, q, d, self.episodes, budget, diag, F, self.contributions, order)
         inner = SampledOracle.replace(self, contributions=True)
         est = SampledOracle.__call__(inner, theta, order=order, rng=rng)
-        budget.used += est.samples
-        budget.last_J = est.J.mean(0)
-        diag.calls += 1
-        diag.steps += est.samples
-        zero = np.all(est.DJ == 0.0, axis=-1)  # (P, q)
-        snr = gradient_snr(est.DJ_episodes)
-        if not diag.zero_counts:
-            diag.zero_counts = [0] * q
-        for i in np.flatnonzero(zero.all(0)):
-            diag.zero_counts[i] += 1
-        med = np.median(snr, axis=0)
-        diag.snr_median.append(float(np.median(med)))
-        if np.min(med) < 1.0:
-            diag.low_snr_calls += 1
-        if diag.calls == 1:
-            diag.first_snr = [float(x) for x in med]
-        self._progress()
+        _record(budget, diag, est, self.label)
         if not self.contributions:
             est = Estimate(J=est.J, DJ=est.DJ, HJ=est.HJ, samples=est.samples, J_se=est.J_se,
                            F=est.F)  # fmt: skip
         return est
 
-    def _progress(self) -> None:
-        now = time.perf_counter()
-        b = self.budget
-        if now - b.last_print < PROGRESS_SECONDS:
-            return
-        b.last_print = now
-        cap = "" if b.max_steps is None else f" of {b.max_steps:,}"
-        print(
-            f"mopg: {self.label} learning: {self.diagnostics.calls} estimates, "
-            f"{b.used:,}{cap} env steps, {now - b.started:.0f} s",
-            file=sys.stderr,
-            flush=True,
-        )
+
+def _spent(P: int, q: int, dim: int, pairs: int, budget: Budget, diag: Diagnostics,
+           F: np.ndarray | None, contributions: bool, order: int) -> Estimate:  # fmt: skip
+    """The estimate once the budget is spent: zero gradients stop every algorithm."""
+    diag.exhausted = True
+    J = np.zeros((P, q)) if budget.last_J is None else np.tile(budget.last_J, (P, 1))
+    return Estimate(
+        J=J, DJ=np.zeros((P, q, dim)), HJ=np.zeros((P, q, dim, dim)) if order >= 2 else None,
+        samples=0, J_se=np.zeros((P, q)), F=F,
+        DJ_episodes=np.zeros((P, pairs, q, dim)) if contributions else None,
+    )  # fmt: skip
+
+
+def _record(budget: Budget, diag: Diagnostics, est: Estimate, label: str) -> None:
+    """Charge ``est``'s steps to the budget; record its zero gradients and signal-to-noise
+    ratio (from its per-episode or per-pair terms, when it has them); print progress."""
+    budget.used += est.samples
+    budget.last_J = est.J.mean(0)
+    diag.calls += 1
+    diag.steps += est.samples
+    q = est.J.shape[1]
+    if not diag.zero_counts:
+        diag.zero_counts = [0] * q
+    zero = np.all(est.DJ == 0.0, axis=-1)  # (P, q)
+    for i in np.flatnonzero(zero.all(0)):
+        diag.zero_counts[i] += 1
+    if est.DJ_episodes is not None:
+        med = np.median(gradient_snr(est.DJ_episodes), axis=0)
+        diag.snr_median.append(float(np.median(med)))
+        if np.min(med) < 1.0:
+            diag.low_snr_calls += 1
+        if diag.calls == 1:
+            diag.first_snr = [float(x) for x in med]
+    _progress(budget, diag, label)
+
+
+def _progress(budget: Budget, diag: Diagnostics, label: str) -> None:
+    """A progress line on stderr every :data:`PROGRESS_SECONDS` of learning."""
+    now = time.perf_counter()
+    if now - budget.last_print < PROGRESS_SECONDS:
+        return
+    budget.last_print = now
+    cap = "" if budget.max_steps is None else f" of {budget.max_steps:,}"
+    print(
+        f"mopg: {label} learning: {diag.calls} estimates, "
+        f"{budget.used:,}{cap} env steps, {now - budget.started:.0f} s",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+@dataclass(frozen=True)
+class GymPGPEOracle(PGPEOracle):
+    """:class:`~mopg.pgpe.PGPEOracle` with a step budget and learning diagnostics (as
+    :class:`GymOracle`); its controllers are the policy's mean actions."""
+
+    budget: Budget = field(default_factory=Budget)
+    diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    label: str = ""
+
+    def __call__(
+        self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
+    ) -> Estimate:
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        if order >= 1 and self.budget.exhausted:
+            F = self.hyper.fisher(theta) if self.fisher else None  # natural steps stay defined
+            return _spent(theta.shape[0], self.n_obj, self.dim, self.pairs, self.budget,
+                          self.diagnostics, F, self.contributions, order)  # fmt: skip
+        if order == 0:  # an algorithm's final J, which the run replaces by its evaluation
+            quick = PGPEOracle.replace(self, pairs=FINAL_EPISODES, reuse_iterations=1)
+            return PGPEOracle.__call__(quick, theta, order=0, rng=rng)
+        # the per-pair terms for the diagnostics (a copy has no reuse memory: only without reuse)
+        inner = self if self.reuse_iterations > 1 else PGPEOracle.replace(self, contributions=True)
+        est = PGPEOracle.__call__(inner, theta, order=order, rng=rng)
+        _record(self.budget, self.diagnostics, est, self.label)
+        if not self.contributions and est.DJ_episodes is not None:
+            est = Estimate(J=est.J, DJ=est.DJ, samples=est.samples, J_se=est.J_se, F=est.F)
+        return est
