@@ -88,6 +88,18 @@ def _positive_int(name: str):
 _seed = _int_at_least("seed", 0)
 
 
+#: ``mopg evaluate RUN_DIR --protocol``: the run's own evaluation or MORL-Baselines'
+#: (:data:`mopg.experiments.runner.PROTOCOLS`, not imported here: the CLI's start-up).
+PROTOCOLS = ("mopg", "morl")
+
+
+def _file(text: str) -> str:
+    """An argparse type: a non-empty output file name."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("--out must name a file, got ''")
+    return text
+
+
 def _directory(text: str) -> str:
     """An argparse type: a non-empty output directory (``--out ""`` is an error, not the default)."""
     if not text.strip():
@@ -154,7 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
         "Print one JSON object with the returns J of the policy theta. For lqgQ, --theta holds "
         "Q values (diagonal K) or Q*Q values (full K, column-major). With a run directory "
         "(written by 'mopg run') instead of DOMAIN, re-evaluate every policy of the run on its "
-        "own domain, features and sigma (default: the run's evaluation episodes).",
+        "own domain, features and sigma (default: the run's evaluation episodes); with "
+        "--protocol morl (gym runs), by MORL-Baselines' protocol: the mean actions, 5 episodes "
+        "each, discounted returns (gamma 0.99) and undiscounted sums, hypervolume, expected "
+        "utility and cardinality.",
     )  # fmt: skip
     ev.add_argument("--theta", help="comma-separated policy parameters (required with DOMAIN)")
     ev.add_argument("--deterministic", action="store_true",
@@ -164,7 +179,13 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument(
         "--episodes", type=_positive_int("--episodes"), help="Monte-Carlo J from N episodes"
     )
-    ev.add_argument("--seed", type=_seed, default=0, help="random seed (sampled; default 0)")
+    ev.add_argument("--seed", type=_seed, default=None,
+                    help="random seed (sampled; default 0, with --protocol morl the run's)")  # fmt: skip
+    ev.add_argument("--protocol", choices=PROTOCOLS, default=None,
+                    help="with a run directory: mopg (default), the run's own evaluation; morl, "
+                    "MORL-Baselines' (gym runs; --episodes default 5)")  # fmt: skip
+    ev.add_argument("--out", metavar="FILE", type=_file,
+                    help="also write the JSON object to FILE (whole, never half-written)")  # fmt: skip
     ev.add_argument(
         "--horizon", type=_positive_int("--horizon"), help="episode length (default: the domain's)"
     )
@@ -326,7 +347,18 @@ def _cmd_describe(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_result(out: dict[str, Any], path: str | None) -> None:
+    """Print ``out`` as one JSON line and, with ``--out``, write it to ``path`` atomically."""
+    text = json.dumps(out)
+    if path is not None:
+        from mopg.io import write_bytes_atomically  # deferred: the CLI's start-up
+
+        write_bytes_atomically(path, (text + "\n").encode("utf-8"))
+    print(text)
+
+
 def _cmd_evaluate_run(args: argparse.Namespace) -> int:
+    from mopg.experiments.rundirs import load_run  # deferred: the CLI's start-up
     from mopg.experiments.runner import reevaluate_run  # deferred: the CLI's start-up
 
     for flag, value in (("--theta", args.theta), ("--exact", args.exact or None),
@@ -334,10 +366,13 @@ def _cmd_evaluate_run(args: argparse.Namespace) -> int:
                         ("--grad", args.grad or None)):  # fmt: skip
         if value is not None:
             raise CLIError(f"{flag} does not apply to a run directory (its config fixes it)")
-    out = reevaluate_run(
-        args.domain, episodes=args.episodes, seed=args.seed, deterministic=args.deterministic
-    )
-    print(json.dumps(out))
+    protocol = args.protocol or "mopg"
+    seed = args.seed
+    if seed is None:  # MORL-Baselines' protocol repeats the run's own morl_eval by default
+        seed = int(load_run(args.domain).summary.get("seed", 0)) if protocol == "morl" else 0
+    out = reevaluate_run(args.domain, episodes=args.episodes, seed=seed,
+                         deterministic=args.deterministic, protocol=protocol)  # fmt: skip
+    _print_result(out, args.out)
     return 0
 
 
@@ -346,8 +381,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from mopg.experiments import guards  # deferred: the CLI's start-up
     from mopg.experiments.bindings import policy_oracle  # deferred: the CLI's start-up
 
+    if args.out is not None and os.path.isdir(args.out):  # before any work
+        raise CLIError(f"--out {args.out!r} is a directory; name a file")
     if os.path.isdir(args.domain):
         return _cmd_evaluate_run(args)
+    if args.protocol is not None:
+        raise CLIError("--protocol applies to a run directory only (mopg evaluate RUN_DIR "
+                       "--protocol morl)")  # fmt: skip
+    if args.seed is None:
+        args.seed = 0
     if args.theta is None:
         raise CLIError("evaluate DOMAIN needs --theta (its length: 'mopg describe DOMAIN')")
     if not args.exact and args.episodes is None:
@@ -397,7 +439,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         out["DJ"] = est.DJ[0].tolist()
     if args.grad and est.HJ is not None:
         out["HJ"] = est.HJ[0].tolist()
-    print(json.dumps(out))
+    _print_result(out, args.out)
     return 0
 
 

@@ -121,6 +121,11 @@ class GymProtocol(Config):
     eval_deterministic: bool = param(
         False, "evaluate the mean action (no exploration noise) instead of the learned Gaussian"
     )
+    morl_eval: bool = param(
+        False,
+        "also evaluate the front by MORL-Baselines' protocol (mean actions, 5 episodes, discounted "
+        "returns γ = 0.99: hypervolume, EUM, cardinality): result.json's morl_eval",
+    )
 
 
 @dataclass(frozen=True)

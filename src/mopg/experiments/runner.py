@@ -25,6 +25,7 @@ import numpy.ma  # numpy loads these two on first use: here, not inside a run's 
 import numpy.random
 
 from mopg import __version__, metrics
+from mopg.domains.gym import GymDomain, check_morl_protocol, morl_evaluate
 from mopg.domains.lqg import LQG
 from mopg.experiments import bindings
 from mopg.experiments.algorithms import EVALUATED, RUNNERS
@@ -32,13 +33,17 @@ from mopg.experiments.configs import RunConfig, from_dict
 from mopg.experiments.fronts import MANIFOLD_FILE, manifold_record
 from mopg.experiments.guards import BudgetError, DivergenceError, check_budget
 from mopg.experiments.references import reference_front
-from mopg.experiments.rundirs import load_run
+from mopg.experiments.rundirs import RunFront, load_run
 from mopg.io import MANIFEST_FILE, front_csv, to_json, write_directory_atomically
 from mopg.results import Result
 from mopg.simplex import simplex_grid
 from mopg.simulator import Diagnosed, RefPoint, RunState
 
 __all__ = ["BudgetError", "DivergenceError", "RunOutput", "run", "run_config", "write_run"]
+
+#: The evaluation protocols of ``mopg evaluate RUN_DIR --protocol``: the run's own evaluation,
+#: or MORL-Baselines' (gym runs; :func:`mopg.domains.gym.morl_evaluate`).
+PROTOCOLS = ("mopg", "morl")
 
 #: The files of a run directory (:func:`write_run`).
 RUN_FILES = ("result.json", "front.csv", "manifold.json", MANIFEST_FILE)
@@ -170,6 +175,8 @@ def run(rc: RunConfig) -> RunOutput:
     domain, cfg, seed, name = rc.domain, rc.params, rc.seed, rc.algorithm
     config = rc.to_dict()
     check_budget(domain, cfg, name)
+    if getattr(cfg, "morl_eval", False):  # its dependency, before any learning
+        check_morl_protocol(domain)
     t0 = time.perf_counter()
     result = RUNNERS[name](domain, cfg, setting=rc.setting, seed=seed)
     wall = time.perf_counter() - t0
@@ -216,6 +223,8 @@ def run(rc: RunConfig) -> RunOutput:
         summary["setup_samples"] = int(notes["domain_state"].get("setup_samples", 0))
         summary["samples"] += summary["setup_samples"]  # e.g. PMGA's vertex search on gym
     summary.update(notes)
+    if getattr(cfg, "morl_eval", False):  # gym runs: MORL-Baselines' protocol beside (own stream)
+        summary["morl_eval"] = morl_evaluate(domain, result.theta, seed=seed)
     return RunOutput(config=config, result=result, summary=summary)
 
 
@@ -249,19 +258,40 @@ def rescore(summary: dict[str, Any], J: np.ndarray, domain: Any | None = None) -
     return out
 
 
+def load_run_domain(run_dir: str | Path) -> tuple[RunFront, RunConfig, Any]:
+    """``(saved, rc, domain)`` of a run directory: its :func:`~mopg.experiments.rundirs.load_run`
+    record, its config and its domain, built once with the run's saved domain state (gym
+    observation statistics, frozen); the caller closes the domain."""
+    saved = load_run(run_dir)
+    rc = from_dict(saved.config)
+    domain = rc.domain
+    state = saved.summary.get("domain_state")
+    if state is not None and isinstance(domain, RunState):
+        domain.load_state(state)
+    return saved, rc, domain
+
+
 def reevaluate_run(
-    run_dir: str | Path, *, episodes: int | None = None, seed: int = 0, deterministic: bool = False
+    run_dir: str | Path,
+    *,
+    episodes: int | None = None,
+    seed: int = 0,
+    deterministic: bool = False,
+    protocol: str = "mopg",
 ) -> dict[str, Any]:
     """Evaluate again every policy of a run directory (``mopg evaluate RUN_DIR``) on the run's
     own domain, features, policy variance and saved domain state (gym observation statistics),
     with ``episodes`` episodes (default: the run's ``eval_episodes``) on the stream
-    ``[seed, 1]``; with ``deterministic`` the mean action (gym domains)."""
-    saved = load_run(run_dir)
-    rc = from_dict(saved.config)
-    domain, cfg = rc.domain, rc.params
-    state = saved.summary.get("domain_state")
-    if state is not None and isinstance(domain, RunState):
-        domain.load_state(state)
+    ``[seed, 1]``; with ``deterministic`` the mean action (gym domains). ``protocol="morl"``
+    (gym runs): MORL-Baselines' protocol instead (:func:`mopg.domains.gym.morl_evaluate`,
+    ``episodes`` default 5, the block ``morl_eval=true`` adds to ``result.json``)."""
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
+    saved, rc, domain = load_run_domain(run_dir)
+    if protocol == "morl":
+        return _reevaluate_morl(saved, domain, episodes=episodes, seed=seed,
+                                deterministic=deterministic)  # fmt: skip
+    cfg = rc.params
     changes: dict[str, Any] = {}
     if episodes is not None:
         if "eval_episodes" not in cfg.keys():
@@ -287,6 +317,27 @@ def reevaluate_run(
         if key in cfg.keys():
             out[key] = getattr(cfg, key)
     out["J"] = J.tolist()
+    out["J_saved"] = saved.J.tolist()
+    return out
+
+
+def _reevaluate_morl(
+    saved: RunFront, domain: Any, *, episodes: int | None, seed: int, deterministic: bool
+) -> dict[str, Any]:
+    """:func:`reevaluate_run` with MORL-Baselines' protocol."""
+    try:
+        if not isinstance(domain, GymDomain):
+            raise ValueError(f"--protocol morl applies to runs on gym:ENV_ID domains only; "
+                             f"{saved.summary['domain']} is not one")  # fmt: skip
+        if deterministic:
+            raise ValueError("--deterministic does not apply to --protocol morl (it evaluates "
+                             "the mean actions)")  # fmt: skip
+        kw = {} if episodes is None else {"episodes": int(episodes)}
+        block = morl_evaluate(domain, saved.theta, seed=seed, **kw)
+    finally:
+        domain.close()
+    out: dict[str, Any] = {"run": str(saved.path), "domain": saved.summary["domain"]}
+    out.update(block)
     out["J_saved"] = saved.J.tolist()
     return out
 

@@ -54,23 +54,41 @@ Points. ``utopia`` / ``antiutopia`` (indicators, normalised hypervolume): the op
 environment's own ``utopia`` / ``antiutopia`` attributes or the finite bounds of its
 ``reward_space``, read as per-step values and multiplied by ``Σ_t ω_t`` (``H`` for sums, 1 for
 averages). ``ref_point`` (hypervolume in raw units, docs/methods.md §12): the option, else
-MORL-Baselines' reference point for the MuJoCo environments, else the antiutopia.
+MORL-Baselines' reference point for the MuJoCo environments (sums and discounted returns), else
+the antiutopia.
 
 Learning twin: ``learning_env_kwargs`` are merged over ``env_kwargs`` for the learning rollouts
 only (e.g. ``{"penalize": true}`` on ``water-reservoir-v0``, the penalised learning physics of
 docs/methods.md §2); learned policies are evaluated on the environment itself.
 
+MORL-Baselines' evaluation protocol (:mod:`~mopg.domains.gym.evaluation`): the mean actions of
+a run's policies, 5 seeded episodes each, discounted returns (γ = 0.99) and the undiscounted
+sums beside, the front's hypervolume against :data:`REF_POINTS`, expected utility over pymoo's
+equally spaced weights and cardinality; ``morl_eval=true`` adds it to a run's ``result.json``,
+``mopg evaluate RUN_DIR --protocol morl`` computes it for a run directory, and
+:func:`mopg.load_policies` returns the controllers it steps.
+
 Modules: :mod:`~mopg.domains.gym.envs` (MO-Gymnasium: its import, ids, environments, presets and
 reference points), :mod:`~mopg.domains.gym.options` (the resolution of the options),
 :mod:`~mopg.domains.gym.features` (the features, the running observation statistics),
-:mod:`~mopg.domains.gym.domain` (:class:`GymDomain`, :func:`make_gym_domain`) and
-:mod:`~mopg.domains.gym.protocol` (learning budget, diagnostics, oracle, mean-action policy).
+:mod:`~mopg.domains.gym.domain` (:class:`GymDomain`, :func:`make_gym_domain`),
+:mod:`~mopg.domains.gym.protocol` (learning budget, diagnostics, oracle, mean-action policy) and
+:mod:`~mopg.domains.gym.evaluation` (MORL-Baselines' evaluation protocol, mean-action
+controllers).
 """
 
 from __future__ import annotations
 
 from mopg.domains.gym.domain import GymDomain, default_budget, gym_policy, make_gym_domain
 from mopg.domains.gym.envs import ENV_PRESETS, GYM_PREFIX, REF_POINTS, MissingExtraError
+from mopg.domains.gym.evaluation import (
+    MeanActionController,
+    check_morl_protocol,
+    equally_spaced_weights,
+    mean_action_controllers,
+    morl_evaluate,
+    morl_protocol,
+)
 from mopg.domains.gym.features import GymFeatures, RunningNorm
 from mopg.domains.gym.protocol import (
     Budget,
@@ -91,11 +109,17 @@ __all__ = [
     "GymFeatures",
     "GymOracle",
     "GymPGPEOracle",
+    "MeanActionController",
     "MeanActionPolicy",
     "MissingExtraError",
     "RunningNorm",
+    "check_morl_protocol",
     "default_budget",
+    "equally_spaced_weights",
     "gradient_snr",
     "gym_policy",
     "make_gym_domain",
+    "mean_action_controllers",
+    "morl_evaluate",
+    "morl_protocol",
 ]

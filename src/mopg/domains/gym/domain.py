@@ -21,13 +21,17 @@ from mopg.domains.gym.envs import (
     _per_step_points,
 )
 from mopg.domains.gym.features import (
+    FrozenFeatures,
     GymFeatures,
     RunningNorm,
     check_features,
     feature_map,
     n_features,
+    normalise,
 )
 from mopg.domains.gym.options import (
+    Point,
+    protocol_ref_point,
     resolve_horizon,
     resolve_points,
     resolve_policy,
@@ -135,9 +139,10 @@ class GymDomain(DomainBase):
         weight = {"sum": float(self.horizon), "average": 1.0}.get(
             self.returns, float(np.sum(self.step_weights()))
         )  # Σ_t ω_t
+        self._per_step = _per_step_points(env, q)  # (utopia, antiutopia) per step
         self.utopia, self.antiutopia, self.ref_point = resolve_points(
             env_id, q, self.returns, weight, (self.utopia, self.antiutopia, self.ref_point),
-            _per_step_points(env, q),
+            self._per_step,
         )  # fmt: skip
 
     def options(self) -> dict[str, Any]:
@@ -228,11 +233,19 @@ class GymDomain(DomainBase):
     def phi(self, s: np.ndarray) -> np.ndarray:
         """Policy features ``s[..., state_dim] -> φ[..., n_features]`` (:mod:`mopg.domains.gym`)."""
         s = np.asarray(s, dtype=float)
-        if self.obs_norm == "bounds":
-            s = 2.0 * (s - self._obs_low) / (self._obs_high - self._obs_low) - 1.0
-        elif self.obs_norm == "running":
-            s = self._norm(s)
+        s = normalise(s, self.obs_norm, self._obs_low, self._obs_high, self._norm)
         return feature_map(s, self.features, self._c, self._w)
+
+    def frozen_features(self) -> FrozenFeatures:
+        """:meth:`phi` with the observation statistics as they are now (a copy, frozen): what a
+        learned policy sees when it is evaluated or loaded (:func:`mopg.load_policies`)."""
+        self._norm.fold()
+        norm = copy.deepcopy(self._norm)
+        norm.frozen = True
+        return FrozenFeatures(
+            obs_norm=str(self.obs_norm), low=self._obs_low.copy(), high=self._obs_high.copy(),
+            norm=norm, features=self.features, centres=self._c, widths=self._w,
+        )  # fmt: skip
 
     def policy(
         self,
@@ -250,6 +263,18 @@ class GymDomain(DomainBase):
             n_features=self.n_features, n_actions=self._action_dim, mean="full",
             variance=variance, sigma=sigma, tau=tau, features=self.phi,
         )  # fmt: skip
+
+    def protocol_ref_point(self, gamma: float | None) -> tuple[Point, str | None]:
+        """The hypervolume reference point of returns discounted by ``gamma`` (``None``: episode
+        sums) and where it comes from (:func:`~mopg.domains.gym.options.protocol_ref_point`)."""
+        au = self._per_step[1]
+        if au is not None:  # the episode loop's arithmetic: a policy on the antiutopia adds 0
+            total, weight = np.zeros(self._q), 1.0
+            for _ in range(int(self.horizon)):
+                total = total + weight * au
+                weight *= 1.0 if gamma is None else gamma
+            au = total
+        return protocol_ref_point(self.env_id, self._q, self._options["ref_point"], au)
 
     def theta0(self) -> np.ndarray:
         """The default start θ0 = 0: zero mean weights and, for the logistic variance, ``w = 0``,
@@ -347,6 +372,15 @@ class GymDomain(DomainBase):
         return {} if self._diag is None else self._diag.flags()
 
     # ----------------------------------------------------------------------------- simulator
+    def make_env(self) -> Any:
+        """A new environment as this domain evaluates on (its ``env_kwargs``, its horizon as
+        the time limit), outside the pool; the caller closes it."""
+        return self._new_env()
+
+    def env_kwargs_made(self) -> dict[str, Any]:
+        """The keyword arguments of ``mo_gymnasium.make(env_id, ...)`` behind :meth:`make_env`."""
+        return copy.deepcopy({**self._limit_kwargs, **self.env_kwargs})
+
     def _new_env(self) -> Any:
         gymnasium, mo_gymnasium = self._gym
         return _make_env(gymnasium, mo_gymnasium, self.env_id,

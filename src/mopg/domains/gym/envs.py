@@ -23,10 +23,16 @@ ENV_PRESETS: dict[str, dict[str, Any]] = {
     # −0.15 as its mean action), where from σ = 1 every fuel chain pumped to the goal (−41 to −89)
     "mo-mountaincarcontinuous-v0": {"variance": "logistic", "tau": 0.98},
 }
-#: Reference points of the hypervolume in MORL-Baselines' examples (episode sums).
+#: Reference points of the hypervolume in MORL-Baselines' examples and published runs
+#: (``examples/pgmorl_halfcheetah.py``, ``gpi_pd_hopper.py``, ``morld_hopper.py``), which apply
+#: them to the discounted returns (γ = 0.99) of its evaluation protocol
+#: (:mod:`mopg.domains.gym.evaluation`); mopg's ``hypervolume_ref`` applies them to the run's
+#: returns, sums or discounted.
 REF_POINTS: dict[str, tuple[float, ...]] = {
     "mo-halfcheetah-v5": (-100.0, -100.0),
     "mo-halfcheetah-v4": (-100.0, -100.0),
+    "mo-hopper-2obj-v5": (-100.0, -100.0),
+    "mo-hopper-2d-v4": (-100.0, -100.0),
     "mo-hopper-v5": (-100.0, -100.0, -100.0),
     "mo-hopper-v4": (-100.0, -100.0, -100.0),
 }

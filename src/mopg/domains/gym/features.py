@@ -1,8 +1,10 @@
 """Policy features of gym domains (:mod:`mopg.domains.gym`): the running observation
-statistics, the check of the feature options and the feature maps ``φ(s)``."""
+statistics, the check of the feature options, the observation normalisation and the feature
+maps ``φ(s)``, and :class:`FrozenFeatures`, ``φ`` with the statistics of one moment."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -116,3 +118,35 @@ def feature_map(
         return np.concatenate([ones, s], axis=-1)
     dist = np.sqrt(((s[..., None, :] - c) ** 2).sum(-1))
     return np.concatenate([ones, np.exp(-dist / w)], axis=-1)
+
+
+def normalise(
+    s: np.ndarray, obs_norm: str, low: np.ndarray, high: np.ndarray, norm: RunningNorm
+) -> np.ndarray:
+    """The observations ``s[..., state_dim]`` as the features see them: mapped from the bounds
+    onto ``[−1, 1]`` (``"bounds"``), standardised by ``norm`` (``"running"``) or as they are."""
+    if obs_norm == "bounds":
+        return 2.0 * (s - low) / (high - low) - 1.0
+    if obs_norm == "running":
+        return norm(s)
+    return s
+
+
+@dataclass(frozen=True, eq=False)
+class FrozenFeatures:
+    """``φ(s)`` of a gym domain with its observation statistics as they were when it was made
+    (:meth:`~mopg.domains.gym.GymDomain.frozen_features`): later learning does not move it."""
+
+    obs_norm: str
+    low: np.ndarray
+    high: np.ndarray
+    norm: RunningNorm  # a frozen copy of the domain's statistics
+    features: str
+    centres: np.ndarray | None
+    widths: np.ndarray | None
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        """``φ[..., n_features]`` of the observations ``s[..., state_dim]``."""
+        s = np.asarray(s, dtype=float)
+        z = normalise(s, self.obs_norm, self.low, self.high, self.norm)
+        return feature_map(z, self.features, self.centres, self.widths)

@@ -144,7 +144,8 @@ def resolve_points(
 ) -> tuple[Point, Point, Point]:
     """``(utopia, antiutopia, ref_point)`` from the options ``given`` (in that order), else the
     environment's ``per_step`` utopia and antiutopia times ``weight = Σ_t ω_t``; the reference
-    point, else MORL-Baselines' (:data:`REF_POINTS`, episode sums), else the antiutopia."""
+    point, else MORL-Baselines' (:data:`REF_POINTS`, for episode sums and discounted returns),
+    else the antiutopia."""
     points: list[Point] = []
     for key, value, auto in zip(("utopia", "antiutopia"), given[:2], per_step, strict=True):
         if value is not None:
@@ -157,8 +158,24 @@ def resolve_points(
     ref_point = given[2]
     if ref_point is not None:
         ref_point = _point(ref_point, q, "ref_point")
-    elif env_id in REF_POINTS and len(REF_POINTS[env_id]) == q and returns == "sum":
+    elif env_id in REF_POINTS and len(REF_POINTS[env_id]) == q and returns != "average":
         ref_point = REF_POINTS[env_id]
     elif antiutopia is not None:
         ref_point = tuple(antiutopia)
     return utopia, antiutopia, ref_point
+
+
+def protocol_ref_point(
+    env_id: str, q: int, given: Any, antiutopia: np.ndarray | None
+) -> tuple[Point, str | None]:
+    """``(ref_point, source)`` of the hypervolume of an evaluation protocol: MORL-Baselines'
+    point (:data:`REF_POINTS`, ``"morl-baselines"``), else the option ``ref_point`` as given
+    (``"option"``), else ``antiutopia``, the environment's per-step antiutopia accumulated over
+    the protocol's steps (``"antiutopia"``), else ``(None, None)``."""
+    if env_id in REF_POINTS and len(REF_POINTS[env_id]) == q:
+        return REF_POINTS[env_id], "morl-baselines"
+    if given is not None:
+        return _point(given, q, "ref_point"), "option"
+    if antiutopia is not None and np.shape(antiutopia) == (q,):
+        return tuple(np.asarray(antiutopia, dtype=float).tolist()), "antiutopia"
+    return None, None
