@@ -55,6 +55,27 @@ def test_pgpe_gradient_matches_the_exact_hyper_policy_gradient(learn_sigma):
     assert est.samples == 2 * 4000 * H
 
 
+def test_noise_equivalent_starts_give_the_gaussian_policys_objective():
+    """From ``s0 + N(0, γΣ/(1−γ))`` the deterministic gain's returns average to the Gaussian
+    policy's closed-form ``J(K)`` plus ``tr(R_i Σ)/(1−γ)``, and the PGPE gradient (σ small) to its
+    closed-form ``∇J(K)``: the two objectives differ by a constant."""
+    dom = LQG(2)
+    sim = dom.noise_equivalent_starts()
+    J, DJ, _ = dom.exact(MU[None], "full", order=1)  # σ = 1, the reference front's policy
+    const = np.trace(dom.Sigma @ dom.R, axis1=1, axis2=2) / (1.0 - dom.gamma)  # (q,)
+    hyper = HyperPolicy(4, learn_sigma=False, sigma=0.01)
+    oracle = PGPEOracle(sim, lqg_policy(dom, "full"), hyper, pairs=20_000, horizon=H,
+                        contributions=True)  # fmt: skip
+    est = oracle(MU[None], order=1, rng=np.random.default_rng(5))
+    assert np.all(np.abs(est.J[0] - (J[0] + const)) <= 4 * est.J_se[0]), (est.J[0], J[0] + const)
+    terms = est.DJ_episodes[0]
+    se = terms.std(0, ddof=1) / np.sqrt(terms.shape[0])
+    # σ = 0.01: the smoothing bias of E_θ is O(σ²) against a gradient of order 10
+    assert np.all(np.abs(est.DJ[0] - DJ[0]) <= 4 * se + 1e-3), (est.DJ[0], DJ[0], se)
+    with pytest.raises(AttributeError):
+        sim.no_such_member  # noqa: B018
+
+
 def test_fisher_is_the_hessian_of_the_kl():
     hyper = HyperPolicy(3, learn_sigma=True, sigma=0.7)
     xi = hyper.xi0(np.array([0.3, -1.0, 2.0]))
@@ -93,6 +114,24 @@ def test_antithetic_pairs_share_their_environment_noise():
     assert est.J_se[0].max() > 0 and free.J_se[0].max() > 0
     again = crn(mu, order=1, rng=np.random.default_rng(0))
     np.testing.assert_array_equal(again.J, est.J)
+
+
+def test_fixed_noise_simulates_every_call_from_one_scenario():
+    """``fixed_noise`` (PEGASUS): calls with different generators at ``ε → 0`` see the same
+    episodes — their returns agree to the perturbation — while without it they differ by the
+    inflows' spread; copies made by ``replace`` keep the run's scenario."""
+    dom = Reservoir(2).learning(penalty="none", normalise=False, horizon=20)
+    hyper = HyperPolicy(5, learn_sigma=False, sigma=1e-9)
+    mu = np.array([[50.0, -50.0, 0.0, 0.0, 50.0]])
+    fixed = PGPEOracle(dom, dom.policy(sigma=0.1), hyper, pairs=20, horizon=20, fixed_noise=True)
+    a = fixed(mu, order=0, rng=np.random.default_rng(1))
+    b = fixed.replace(pairs=20)(mu, order=0, rng=np.random.default_rng(2))
+    np.testing.assert_allclose(a.J, b.J, rtol=1e-9)
+    free = fixed.replace(fixed_noise=False)
+    c = free(mu, order=0, rng=np.random.default_rng(1))
+    d = free(mu, order=0, rng=np.random.default_rng(2))
+    assert np.abs(c.J - d.J).max() > 10 * np.abs(a.J - b.J).max() + 1e-6
+    assert np.abs(c.J - d.J).max() > 0.5 * (c.J_se + d.J_se).max()
 
 
 def test_options_are_checked():

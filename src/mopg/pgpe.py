@@ -164,9 +164,14 @@ class PGPEOracle:
     contributions: bool = False
     #: pool the samples of the last this many calls by multiple importance sampling (1: none)
     reuse_iterations: int = 1
+    #: every call simulates from the same environment noise (PEGASUS; Ng & Jordan 2000): the
+    #: objective becomes a deterministic function of the controllers, sampled once per run
+    fixed_noise: bool = False
     #: the samples of the last calls (:meth:`_reuse`) and the effective sample size of each row
     #: of every call, ``(Σw)²/Σw²`` (:data:`ess`)
     memory: list = field(default_factory=list, init=False, compare=False, repr=False)
+    #: the seed of the environment noise shared by every call (``fixed_noise``), drawn at the first
+    scenario: list = field(default_factory=list, init=False, compare=False, repr=False)
     ess: list = field(default_factory=list, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -195,8 +200,11 @@ class PGPEOracle:
         return 2 * self.pairs
 
     def replace(self, **changes: object) -> PGPEOracle:
-        """A copy with some options changed (e.g. ``fisher=True``)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some options changed (e.g. ``fisher=True``); it shares the run's fixed
+        environment noise (``scenario``), so a copy made per call still simulates from it."""
+        copy = dataclasses.replace(self, **changes)
+        object.__setattr__(copy, "scenario", self.scenario)
+        return copy
 
     def controller(self, xi: np.ndarray) -> np.ndarray:
         """The deterministic controllers ``θ = W μ`` of ``xi`` (what is evaluated after
@@ -215,8 +223,12 @@ class PGPEOracle:
         eps = sigma[:, None, :] * rng.standard_normal((P, n, d))
         plus = self.hyper.theta((mu[:, None, :] + eps).reshape(P * n, d))
         minus = self.hyper.theta((mu[:, None, :] - eps).reshape(P * n, d))
-        if self.crn:  # the two halves from generators in one state: pair i shares its noise
-            seed = int(rng.integers(2**63))
+        if self.crn or self.fixed_noise:  # the halves from generators in one state: pair i
+            seed = int(rng.integers(2**63))  # shares its noise (and, fixed, with every call)
+            if self.fixed_noise:
+                if not self.scenario:
+                    self.scenario.append(seed)
+                seed = self.scenario[0]
             gens = (np.random.default_rng(seed), np.random.default_rng(seed))
         else:
             gens = (rng, rng)

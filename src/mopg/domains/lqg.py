@@ -144,6 +144,12 @@ class LQG(DomainBase):
     def _paper_defaults(self) -> bool:
         return (self.xi, self.gamma, self.s0_value, self.sigma) == (0.1, 0.9, 10.0, 1.0)
 
+    def noise_equivalent_starts(self) -> NoiseEquivalentStarts:
+        """This LQG with random initial states ``s0 + N(0, γΣ/(1−γ))``: the return of a
+        *deterministic* gain from them is, in expectation, the Gaussian policy's ``J(K)`` up to a
+        constant (docs/methods.md §17)."""
+        return NoiseEquivalentStarts(self)
+
     # ----------------------------------------------------------------------------- simulator
     def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Initial states ``(n, q)``; ``s0`` is deterministic, ``rng`` is unused."""
@@ -496,3 +502,30 @@ class LQG(DomainBase):
         """The exact weighted-sum front (docs/methods.md §10)."""
         w, _, J = self.weighted_sum_front()
         return w, J
+
+
+@dataclass(frozen=True)
+class NoiseEquivalentStarts:
+    """An :class:`LQG` whose episodes start from ``s0 + x``, ``x ~ N(0, γΣ/(1−γ))``; every
+    other member is the LQG's.
+
+    Why: with ``a = K s + ε``, ``ε ~ N(0, Σ)``, the value is ``J_i(K) = −tr(P_i(K) W) −
+    tr(R_i Σ)/(1−γ)`` with ``W = s0 s0ᵀ + γΣ/(1−γ)`` (module docstring), and the deterministic
+    gain's return from ``s`` is ``−sᵀ P_i(K) s``; so ``E_x[J_det(K; s0 + x)] = J_i(K) +
+    tr(R_i Σ)/(1−γ)`` — the same gradient in ``K``, estimated from deterministic episodes whose
+    random starts excite every direction of the gain (from the fixed ``s0`` alone the symmetric
+    trajectories leave the gain unidentified across it). Up to the ``γ^H`` truncation."""
+
+    lqg: LQG
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "lqg":  # not yet set (unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.lqg, name)
+
+    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Initial states ``(n, q)``: ``s0 + √(γ/(1−γ)) Σ^{1/2} z``, ``z ~ N(0, I)``."""
+        lqg = self.lqg
+        L = np.linalg.cholesky(lqg.Sigma)
+        z = rng.standard_normal((n, lqg.q))
+        return lqg.s0 + math.sqrt(lqg.gamma / (1.0 - lqg.gamma)) * z @ L.T

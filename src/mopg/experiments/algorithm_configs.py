@@ -118,6 +118,17 @@ class _Exploration(Config):
     param_crn: bool = param(
         True, "parameter exploration: the two episodes of an antithetic pair share their noise"
     )
+    param_fixed_noise: bool = param(
+        False,
+        "parameter exploration: every estimate simulates from the same environment noise, drawn "
+        "once per run (PEGASUS; docs/methods.md §17)",
+    )
+    param_starts: Literal["domain", "noise_equivalent"] = param(
+        "domain",
+        "parameter exploration: episodes start from the domain's initial states, or (LQG) from "
+        "s0 + N(0, γΣ/(1−γ)), where the deterministic returns are the Gaussian policy's up to a "
+        "constant (docs/methods.md §17)",
+    )
     param_basis: Literal["identity", "whitened"] = param(
         "identity",
         "parameter exploration: perturb the raw parameters, or whitened ones (isotropic in the "

@@ -38,6 +38,11 @@ def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str) -> PGPEOracle:
     if setting != "sampled":
         raise ValueError("exploration=parameter applies to the sampled setting only "
                          "(--setting sampled)")  # fmt: skip
+    if cfg.param_starts == "noise_equivalent":
+        if not hasattr(sim, "noise_equivalent_starts"):
+            raise ValueError(f"param_starts=noise_equivalent is available on the LQG (lqgQ) only, "
+                             f"not on {sim.name}; accepted here: domain")  # fmt: skip
+        sim = sim.noise_equivalent_starts()
     basis = None
     if cfg.param_basis == "whitened":
         if isinstance(sim, GymDomain):
@@ -49,7 +54,8 @@ def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str) -> PGPEOracle:
     hyper = HyperPolicy(controller.d_mean, learn_sigma=cfg.learn_param_sigma, sigma=cfg.param_sigma,
                         basis=basis)  # fmt: skip
     return PGPEOracle(sim, controller, hyper, pairs=cfg.episodes // 2,
-                      horizon=cfg.horizon or sim.horizon, crn=cfg.param_crn)  # fmt: skip
+                      horizon=cfg.horizon or sim.horizon, crn=cfg.param_crn,
+                      fixed_noise=cfg.param_fixed_noise)  # fmt: skip
 
 
 def _no_exact(domain: Any) -> ValueError:
@@ -119,6 +125,7 @@ def _(domain: GymDomain, cfg: Any, setting: str, structure: str | None = None) -
         pgpe = _pgpe(sim, domain.policy(variance="fixed"), cfg, setting)
         learner = GymPGPEOracle(
             sim, pgpe.policy, pgpe.hyper, pairs=pgpe.pairs, horizon=pgpe.horizon, crn=pgpe.crn,
+            fixed_noise=pgpe.fixed_noise,
             budget=Budget(max_steps=cfg.max_steps), label=domain.name,
         )  # fmt: skip
         domain.watch(learner.diagnostics)

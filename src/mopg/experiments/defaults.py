@@ -185,6 +185,48 @@ def _(domain: LQG, algorithm: str, setting: str) -> dict[str, Any]:
         # (σ = 0.05: 8,400); docs/results.md reports seeds 0-9
         out.update(param_sigma=0.1, learn_param_sigma=False, indicator="hypervolume",
                    reuse="importance", reuse_iterations=6)  # fmt: skip
+    if algorithm in ("ra", "pfa") and setting == "sampled" and domain.q == 2:
+        # deterministic 50-step episodes from s0 + N(0, γΣ/(1−γ)): their returns are the scored
+        # Gaussian policy's up to a constant (from the fixed s0 the symmetric trajectories leave
+        # the gain unidentified: RA plateaued at 2.4e-4 whatever the pairs), 10 antithetic pairs
+        # at σ = 0.03 fixed (0.02: 1.2e-4, slower), KL-bounded natural steps σ·√(2α) long, the
+        # statistical stopping off (the estimates' spread grows as 1/σ). Tuned on seeds 100-109;
+        # docs/results.md reports seeds 0-9
+        out.update(param_starts="noise_equivalent", param_sigma=0.03, learn_param_sigma=False,
+                   step="kl", episodes=20, stop_z=0.0)  # fmt: skip
+        if algorithm == "ra":
+            # 101 chains of at most 100 steps, each the average of its iterates (β = 0.9): 5.3e-5
+            # ± 3e-6 with 7.3e6 samples (learned σ from 0.1 diverged: 2.5e-3)
+            out.update(alpha=0.2, max_iter=100, average=0.9)
+        else:
+            # the weighted correction over 101 weights, each a warm-started chain of 100 KL steps
+            # of 0.05 (0.1: 5.8e-5), after 100 steps on objective 1: 4.2e-5 ± 1e-6 with 1.03e7
+            # samples (with the min-norm correction the stopping tests ended the walk at a tenth
+            # of the front)
+            out.update(correction="weighted", divisions=100, alpha_opt=0.2, max_opt_iter=100,
+                       tol_opt=0.0, alpha_corr=0.05, max_corr_iter=100, tol_corr=0.0,
+                       require_improvement=False)  # fmt: skip
+    return out
+
+
+@_parameter.register
+def _(domain: Reservoir, algorithm: str, setting: str) -> dict[str, Any]:
+    out: dict[str, Any] = {"exploration": "parameter"}
+    if algorithm == "ra":
+        # deterministic linear releases from a hyper-policy in whitened coordinates (one σ in
+        # release units for every direction: the radial features are nearly collinear and the
+        # best weights are in the hundreds with opposite signs), σ = 0.1 fixed (a larger σ
+        # smooths the kinked irrigation deficit: σ = 3 gives 0.13-0.28), fixed natural steps
+        # σ²·α·∇J from a flat release θ0 = (50, 0, 0, 0, 0), 50 antithetic pairs of 10-step
+        # episodes and each chain's exponential average of its iterates (β = 0.95). The action
+        # preset's box preferences and direction-stopping test stand. Tuned on seeds 100-109:
+        # dam2 0.0071 ± 0.0011 at 1.76e7 samples (no averaging 0.0097; one noise stream for
+        # every estimate, param_fixed_noise, 0.0097); docs/results.md reports seeds 0-9
+        out.update(param_basis="whitened", param_sigma=0.1, learn_param_sigma=False,
+                   step="fixed", theta0=[50.0, 0.0, 0.0, 0.0, 0.0], alpha=2700.0,
+                   episodes=100, average=0.95)  # fmt: skip
+        if domain.q == 2:
+            out.update(horizon=10, max_iter=1600)
     return out
 
 

@@ -100,7 +100,15 @@ def _table1() -> list[Cell]:
         alg, setting, q = key.split()
         paper = {"loss": loss, "iterations": iterations, "solutions": solutions}
         cells.append(table1_cell(alg, setting, int(q), paper))
+    # beyond the paper: parameter-space exploration, the sampled presets (docs/methods.md §17)
+    none = {"loss": "-", "iterations": "-", "solutions": "-"}
+    cells += [Cell(f"parameter exploration, {alg.upper()} apx. 2-obj", "lqg2", alg, "sampled", 10,
+                   none, ("exploration=parameter",)) for alg in ("ra", "pfa")]  # fmt: skip
     return cells
+
+
+#: Table II's rows with parameter-space exploration (docs/methods.md §17): those with a preset
+PARAMETER_TABLE2: tuple[tuple[str, int], ...] = (("ra", 2),)
 
 
 def _table2() -> list[Cell]:
@@ -109,6 +117,9 @@ def _table2() -> list[Cell]:
     none = {"loss": "-", "iterations": "-", "solutions": "-"}
     cells += [Cell(f"policy-class limit {q}-obj", f"dam{q}", "limit", "sampled", 1, none,
                    reference=True) for q in (2, 3)]  # fmt: skip
+    # beyond the paper: parameter-space exploration, each (algorithm, domain)'s preset
+    cells += [Cell(f"parameter exploration, {alg.upper()} {q}-obj", f"dam{q}", alg, "sampled", 10,
+                   none, ("exploration=parameter",)) for alg, q in PARAMETER_TABLE2]  # fmt: skip
     return cells
 
 
