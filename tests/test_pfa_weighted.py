@@ -6,11 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mopg.algorithms.pareto_following import Geometry, pareto_following
+from mopg.algorithms.pareto_following import Geometry, correct, pareto_following
 from mopg.domains.lqg import LQG
 from mopg.domains.lqg_oracle import ExactLQGOracle
 from mopg.experiments.configs import apply_sets, default_config
 from mopg.experiments.runner import run_config
+from mopg.oracles import Tally
 from mopg.simplex import simplex_grid
 
 KW = {"alpha_opt": 0.5, "alpha": 0.05, "alpha_corr": 0.5, "tol_opt": 1e-6, "tol_corr": 1e-6,
@@ -115,3 +116,26 @@ def test_sigma_min_keeps_the_logistic_variance_above_its_floor(algorithm: str) -
 def test_sigma_min_needs_a_logistic_variance() -> None:
     with pytest.raises(ValueError, match="logistic variance"):
         run_config(apply_sets(default_config("lqg2", "ra", "sampled"), ["sigma_min=0.1"]))
+
+
+def test_an_averaged_correction_returns_the_average_of_its_iterates() -> None:
+    """``average = β``: a correction returns ``Σ_k β^(N−k)(1−β) θ_k / (1 − β^N)`` over its
+    iterates ``θ_1 … θ_N`` — those of the same correction without averaging, stopped after
+    ``k`` steps (exact LQG oracle: deterministic)."""
+    oracle = ExactLQGOracle(LQG(2), fisher=True)
+    start = np.array([[-0.3, -0.6]])
+    lam = np.array([[0.3, 0.7]])
+    kw = {"alpha_corr": 0.2, "tol_corr": 0.0, "tally": Tally(), "lam": lam, "rng": None}
+    plain = Geometry(natural=True)
+    beta, n = 0.8, 12
+    iterates = [correct(oracle, start, max_corr_iter=k, geometry=plain, **kw).theta[0]
+                for k in range(1, n + 1)]  # fmt: skip
+    ema = np.zeros(2)
+    for t in iterates:
+        ema = beta * ema + (1 - beta) * t
+    averaged = correct(oracle, start, max_corr_iter=n, geometry=Geometry(natural=True, average=beta),
+                       **kw).theta[0]  # fmt: skip
+    np.testing.assert_allclose(averaged, ema / (1 - beta**n), rtol=1e-12)
+    assert np.abs(averaged - iterates[-1]).max() > 1e-4  # the average is not the last iterate
+    with pytest.raises(ValueError, match="average must be in"):
+        Geometry(average=1.0)

@@ -53,6 +53,13 @@ class Geometry:
     #: maps parameters back to a feasible set after every step of phase 1 and of the correction
     #: (e.g. a floor under the policy's variance)
     project: Callable[[np.ndarray], np.ndarray] | None = None
+    #: ``β ∈ [0, 1)``: each correction returns the exponential average of its iterates (as RA's
+    #: chains, docs/methods.md §6), its estimates staying the last iterate's; 0 returns the last
+    average: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.average < 1.0:
+            raise ValueError(f"average must be in [0, 1), got {self.average}")
 
     def keep(self, theta: np.ndarray) -> np.ndarray:
         """``theta`` mapped by ``project`` (unchanged without one)."""
@@ -145,6 +152,8 @@ def correct(
     chol = np.empty((n, dim, dim)) if geometry.natural else None
     active = np.ones(n, dtype=bool)
     passed = np.zeros(n, dtype=int)
+    beta = geometry.average
+    ema, steps = (np.zeros_like(theta), np.zeros(n, dtype=int)) if beta > 0 else (None, None)
     for it in range(max_corr_iter + 1):
         idx = np.flatnonzero(active)
         if idx.size == 0:
@@ -174,8 +183,15 @@ def correct(
             delta = geometry.rule.update(
                 sub.ascent(d[move]), None, alpha_corr, norm2=(d[move] ** 2).sum(-1)
             )[0]
-            theta[idx[move]] = geometry.keep(theta[idx[move]] + delta)
+            rows = idx[move]
+            theta[rows] = geometry.keep(theta[rows] + delta)
+            if ema is not None:
+                steps[rows] += 1
+                ema[rows] = beta * ema[rows] + (1.0 - beta) * theta[rows]
         active[idx[done]] = False
+    if ema is not None:  # the bias-corrected average of the moved rows' iterates
+        moved = steps > 0
+        theta[moved] = ema[moved] / (1.0 - beta ** steps[moved, None])
     return Points(theta, J, J_se, H, chol, H_se)
 
 

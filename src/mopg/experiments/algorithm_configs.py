@@ -214,6 +214,12 @@ class PFAConfig(_FromTheta0):
     )
     max_opt_iter: int = param(10_000, "maximum steps of the single-objective phase", ge=0)
     max_corr_iter: int = param(100, "maximum steps of one correction", ge=0)
+    average: float = param(
+        0.0,
+        "return each correction's exponential average of its iterates (factor β; 0: last)",
+        ge=0,
+        lt=1,
+    )
     max_points: int = param(20_000, "maximum points in all", ge=1)
     correction: Literal["pareto", "weighted"] = param(
         "pareto", "Γ follows the min-norm Pareto direction (paper) or a grid weight's direction"

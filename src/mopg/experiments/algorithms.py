@@ -212,6 +212,7 @@ def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, rule=step_rule(cfg.step),
         stop_z=cfg.stop_z, improve_z=cfg.improve_z, stop_patience=cfg.stop_patience,
         project=_variance_floor(oracle, cfg.sigma_min) if cfg.sigma_min > 0 else None,
+        average=cfg.average,
     )  # fmt: skip
     res = pareto_following(
         oracle, theta0, alpha_opt=cfg.alpha_opt, alpha=cfg.alpha,

@@ -227,6 +227,19 @@ def _(domain: Reservoir, algorithm: str, setting: str) -> dict[str, Any]:
                    episodes=100, average=0.95)  # fmt: skip
         if domain.q == 2:
             out.update(horizon=10, max_iter=1600)
+    if algorithm == "pfa":
+        # the action preset's weighted walk from the irrigation optimum over the 11 grid weights,
+        # with RA's hyper-policy and steps: 700 steps of phase 1, then corrections of 800 steps,
+        # each the average of its iterates (β = 0.95; the last iterate: 0.0093 on seeds
+        # 100-103, 200 episodes and half the steps 0.0092), no variance to widen or floor, the
+        # statistical stopping off. Tuned on seeds 100-109: dam2 0.0075 ± 0.0013 at 9.5e6
+        # samples; docs/results.md reports seeds 0-9
+        out.update(param_basis="whitened", param_sigma=0.1, learn_param_sigma=False,
+                   step="fixed", theta0=[50.0, 0.0, 0.0, 0.0, 0.0], episodes=100,
+                   alpha_opt=2700.0, alpha_corr=2700.0, average=0.95, stop_z=0.0,
+                   widen_variance=False, widen_every=False, sigma_min=0.0)  # fmt: skip
+        if domain.q == 2:
+            out.update(horizon=10, max_opt_iter=700, max_corr_iter=800)
     return out
 
 
