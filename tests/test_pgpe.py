@@ -207,3 +207,40 @@ def test_whitening_basis_makes_the_action_metric_the_identity():
     assert np.allclose(hyper.theta(hyper.split(xi0)[0])[0], theta0)
     with pytest.raises(ValueError, match="do not span"):  # one state: a rank-one metric
         whitening_basis(pol, states[:1])
+
+
+@pytest.mark.parametrize(
+    ("domain", "algorithm", "expected"),
+    [
+        ("lqg2", "ra", {"param_starts": "noise_equivalent", "param_sigma": 0.03, "average": 0.9}),
+        ("lqg2", "pfa", {"param_starts": "noise_equivalent", "correction": "weighted"}),
+        ("dam2", "ra", {"param_basis": "whitened", "horizon": 10, "max_iter": 1600}),
+        ("dam2", "pfa", {"param_basis": "whitened", "horizon": 10, "average": 0.95}),
+        ("dam3", "pfa", {"param_basis": "whitened", "horizon": 20, "divisions": 10}),
+    ],
+)
+def test_exploration_parameter_selects_the_preset_and_sets_override_it(domain, algorithm, expected):
+    """``--set exploration=parameter`` runs the (domain, algorithm)'s parameter-space preset;
+    a value given beside it wins."""
+    from mopg.experiments.configs import resolve
+
+    rc = resolve(domain, algorithm, setting="sampled", seed=0, sets=("exploration=parameter",))
+    got = rc.params
+    assert got.exploration == "parameter"
+    for key, value in expected.items():
+        assert getattr(got, key) == value, key
+    rc.domain.close()
+    over = resolve(domain, algorithm, setting="sampled", seed=0,
+                   sets=("exploration=parameter", "param_sigma=0.5"))  # fmt: skip
+    assert over.params.param_sigma == 0.5
+    over.domain.close()
+
+
+def test_noise_equivalent_starts_are_refused_off_the_lqg():
+    from mopg.experiments.configs import resolve
+    from mopg.experiments.runner import run
+
+    rc = resolve("dam2", "ra", setting="sampled", seed=0,
+                 sets=("exploration=parameter", "param_starts=noise_equivalent", "max_iter=1"))  # fmt: skip
+    with pytest.raises(ValueError, match="available on the LQG"):
+        run(rc)
