@@ -47,6 +47,20 @@ def test_plain_loop_agrees_with_the_batched_rollout():
     assert G_l.shape == G_b.shape == (2, 300, 2)
 
 
+def test_mujoco_section_reports_mujoco_vs_loop():
+    out = bench.bench_mujoco(True, episodes=4, loop_steps=200, repeats=1, workers=2)
+    if out["mujoco_vs_loop"] is None:  # MuJoCo not installed: a note instead
+        assert "MuJoCo is not importable" in out["note"]
+        return
+    rate = out["steps_per_s"]
+    assert out["env"] == "mo-hopper-2d-v4" and out["workers"] == 2
+    assert min(rate["loop"], rate["rollout_serial"], rate["rollout_parallel"], rate["loops"]) > 0
+    assert out["mujoco_vs_loop"] == pytest.approx(rate["rollout_parallel"] / rate["loop"])
+    assert out["per_core_vs_loop"] == pytest.approx(out["mujoco_vs_loop"] / 2)
+    assert out["loops_vs_loop"] == pytest.approx(rate["loops"] / rate["loop"])
+    assert len(out["rounds"]["rollout_parallel"]) == 1
+
+
 def test_main_prints_one_json_object_and_a_report(monkeypatch, capsys):
     res = bench.bench_reservoir(True, episodes=100, repeats=1, gym_steps=100)
     scaling = {"base": {}}
@@ -63,13 +77,29 @@ def test_main_prints_one_json_object_and_a_report(monkeypatch, capsys):
         "pmga_exact_lqg3_seconds_per_iteration": 0.01,
         "pmga_sampled_lqg2_seconds_per_iteration": 0.01})  # fmt: skip
     monkeypatch.setattr(bench, "bench_scaling", lambda quick: scaling)
+    mujoco = {"env": "mo-hopper-2d-v4", "episodes": 4, "workers": 2, "cpus": 2,
+              "steps_per_s": {"loop": 10.0, "rollout_serial": 9.0, "rollout_parallel": 18.0,
+                              "loops": 19.0},
+              "mujoco_vs_loop": 1.8, "parallel_vs_serial": 2.0, "per_core_vs_loop": 0.9,
+              "serial_vs_loop": 0.9, "loops_vs_loop": 1.9}  # fmt: skip
+    monkeypatch.setattr(bench, "bench_mujoco", lambda quick: mujoco)
     assert bench.main(quick=True, as_json=True) == 0
     out = json.loads(capsys.readouterr().out)
-    assert {"reservoir_vs_rng_floor", "reservoir_vs_mogym", "reservoir", "scaling"} <= set(out)
+    assert {"reservoir_vs_rng_floor", "reservoir_vs_mogym", "mujoco_vs_loop", "reservoir",
+            "scaling", "mujoco"} <= set(out)  # fmt: skip
     assert out["reservoir_vs_rng_floor"] == res["reservoir_vs_rng_floor"]
+    assert out["mujoco_vs_loop"] == 1.8
     assert bench.main(quick=True) == 0
     text = capsys.readouterr().out
     assert "of the floor" in text and "slope" in text and "Table I row" in text
+    assert "1.80x the loop (mujoco_vs_loop)" in text and "the machine's ceiling" in text
+    note = "MuJoCo is not importable (no module named 'mujoco'; pip install 'mopg[mujoco]')"
+    skipped = {"env": "mo-hopper-2d-v4", "mujoco_vs_loop": None, "note": note}
+    monkeypatch.setattr(bench, "bench_mujoco", lambda quick: skipped)
+    assert bench.main(quick=True, as_json=True) == 0
+    assert json.loads(capsys.readouterr().out)["mujoco_vs_loop"] is None
+    assert bench.main(quick=True) == 0
+    assert "MuJoCo is not importable" in capsys.readouterr().out
 
 
 @pytest.mark.slow

@@ -19,7 +19,12 @@ speed of the machine; absolute rates are printed beside them for reference. Sect
 * **runs**: one exact Table I row (RA on the 2-objective LQG, the paper's Table I) and one PMGA
   iteration (docs/methods.md §9; exact lqg3, sampled lqg2) through the runner;
 * **scaling**: the sampled LQG oracle's time against ``q``, the policies ``P``, the episodes ``N``
-  and the horizon ``H``, each varied alone, with the fitted log-log slope (1 = linear).
+  and the horizon ``H``, each varied alone, with the fitted log-log slope (1 = linear);
+* **mujoco** (``mo-hopper-2d-v4``, :func:`bench_mujoco`): mopg's rollout of a batch of episodes
+  on every core (the gym domain option ``workers="auto"``) and in-process, against one plain
+  single-environment loop (``env.step`` in a Python loop, the same fixed action), in interleaved
+  rounds; the headline ``mujoco_vs_loop`` is the all-cores rate over the loop's. Skipped, with a
+  note, when MuJoCo is not importable.
 
 The BLAS under numpy is kept to one thread while it runs (``threadpoolctl``), as MO-Gymnasium's
 loop runs on one.
@@ -30,10 +35,12 @@ from __future__ import annotations
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -45,6 +52,8 @@ from mopg.estimators import rollout
 from mopg.experiments.configs import apply_sets, default_config
 from mopg.experiments.runner import run_config
 from mopg.oracles import SampledOracle
+from mopg.pgpe import deterministic_returns
+from mopg.policies import LinearGaussianPolicy
 
 #: the dam3 release policy used by every reservoir path (a release that grows with the storage)
 THETA_DAM = np.array([50.0, -40.0, -10.0, 30.0, 80.0])
@@ -379,15 +388,156 @@ def bench_scaling(quick: bool) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------------------------
+# MuJoCo
+# --------------------------------------------------------------------------------------------
+#: the MuJoCo environment of :func:`bench_mujoco` (MORL-Baselines' published hopper runs)
+MUJOCO_ENV = "mo-hopper-2d-v4"
+
+
+def run_gym_loop(env_id: str, steps: int, seed: int) -> float:
+    """Steps per second of one MO-Gymnasium environment stepped ``steps`` times in a Python
+    loop with the zero action, reset (seeded) whenever its episode ends."""
+    import mo_gymnasium as mo_gym
+
+    env = mo_gym.make(env_id)
+    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    rng = np.random.default_rng(seed)
+    env.reset(seed=int(rng.integers(2**31 - 1)))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset(seed=int(rng.integers(2**31 - 1)))
+    wall = time.perf_counter() - t0
+    env.close()
+    return steps / wall
+
+
+def run_gym_loops(env_id: str, steps: int, count: int, seed: int) -> float:
+    """The summed steps per second of ``count`` :func:`run_gym_loop` s run at once, each in a
+    process of its own: what the machine's cores give to independent loops (the ceiling of a
+    parallel rollout)."""
+    root = str(Path(__file__).resolve().parents[1])  # the directory holding the mopg package
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        p for p in (root, os.environ.get("PYTHONPATH", "")) if p)}  # fmt: skip
+    code = ("import sys; from mopg.bench import run_gym_loop; print('ready', flush=True); "
+            "sys.stdin.readline(); print(run_gym_loop(sys.argv[1], int(sys.argv[2]), "
+            "int(sys.argv[3])), flush=True)")  # fmt: skip
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code, env_id, str(steps), str(seed + k)],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+        for k in range(count)
+    ]  # fmt: skip
+    try:
+        for proc in procs:  # every loop imported, then all start together
+            assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        for proc in procs:
+            assert proc.stdin is not None
+            proc.stdin.write("go\n")
+            proc.stdin.flush()
+        rates = [float(proc.communicate(timeout=600)[0]) for proc in procs]
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return float(sum(rates))
+
+
+def run_gym_rollout(domain: Any, episodes: int, seed: int) -> tuple[int, float]:
+    """One batch of ``episodes`` episodes of the deterministic controller ``θ = 0`` (the zero
+    action, the plain loop's) through mopg's rollout (the parameter-exploring oracle's
+    :func:`~mopg.pgpe.deterministic_returns`): ``(environment steps, wall seconds)``."""
+    policy: LinearGaussianPolicy = domain.policy(variance="fixed")
+    theta = np.zeros((int(episodes), policy.d))
+    t0 = time.perf_counter()
+    _, steps = deterministic_returns(domain, policy, theta, horizon=domain.horizon,
+                                     rng=np.random.default_rng(seed))  # fmt: skip
+    return steps, time.perf_counter() - t0
+
+
+def bench_mujoco(
+    quick: bool,
+    *,
+    episodes: int | None = None,
+    loop_steps: int | None = None,
+    repeats: int | None = None,
+    workers: int | str = "auto",
+) -> dict[str, Any]:
+    """``mo-hopper-2d-v4``: mopg's rollout of ``episodes`` episodes (default 64, the pool's
+    ``max_envs``) of the zero-action controller with ``workers`` processes (default one per
+    core) and in-process, against one plain loop of the same action.
+
+    After a warm-up (which makes the environments and starts the workers), ``repeats`` rounds
+    each run the loop for ``loop_steps`` steps (about as many as a rollout takes), the
+    in-process rollout and the parallel one, back to back, so that every kind meets the same
+    machine; the fastest run of each kind is kept. ``mujoco_vs_loop`` is the all-cores rate
+    over the loop's, ``parallel_vs_serial`` the speed-up over the in-process rollout,
+    ``per_core_vs_loop`` the all-cores rate per process over the loop's; ``rounds`` lists every
+    round's rates. Each round also runs one loop per process at once, in processes of their own
+    (:func:`run_gym_loops`): ``loops_vs_loop``, their summed rate over one loop's, is what the
+    machine gives independent loops, the ceiling of ``mujoco_vs_loop``."""
+    try:
+        import mo_gymnasium  # noqa: F401
+        import mujoco  # noqa: F401
+    except ImportError as exc:
+        return {
+            "env": MUJOCO_ENV,
+            "mujoco_vs_loop": None,
+            "note": f"MuJoCo is not importable ({exc}; pip install 'mopg[mujoco]'): skipped",
+        }
+    from mopg.domains.gym import make_gym_domain  # deferred: only this section builds one
+
+    N = (16 if quick else 64) if episodes is None else int(episodes)
+    steps = (3_000 if quick else 10_000) if loop_steps is None else int(loop_steps)
+    reps = (2 if quick else 5) if repeats is None else int(repeats)
+    serial = make_gym_domain(MUJOCO_ENV)
+    parallel = make_gym_domain(MUJOCO_ENV, workers=workers)
+    rounds: dict[str, list[float]] = {"loop": [], "rollout_serial": [], "rollout_parallel": [],
+                                      "loops": []}  # fmt: skip
+    try:
+        run_gym_loop(MUJOCO_ENV, min(steps, 1_000), 0)  # warm-up
+        for domain in (serial, parallel):
+            run_gym_rollout(domain, N, 0)
+        for i in range(reps):
+            rounds["loop"].append(run_gym_loop(MUJOCO_ENV, steps, 10 + i))
+            for key, domain in (("rollout_serial", serial), ("rollout_parallel", parallel)):
+                n, t = run_gym_rollout(domain, N, 1 + i)
+                rounds[key].append(n / t)
+            rounds["loops"].append(run_gym_loops(MUJOCO_ENV, steps, int(parallel.workers), 20))
+    finally:
+        serial.close()
+        parallel.close()
+    rates = {key: max(values) for key, values in rounds.items()}
+    n_workers = int(parallel.workers)
+    par, loop = rates["rollout_parallel"], rates["loop"]
+    return {
+        "env": MUJOCO_ENV,
+        "episodes": N,
+        "workers": n_workers,
+        "cpus": os.cpu_count(),
+        "steps_per_s": rates,
+        "mujoco_vs_loop": par / loop,
+        "parallel_vs_serial": par / rates["rollout_serial"],
+        "per_core_vs_loop": par / n_workers / loop,
+        "serial_vs_loop": rates["rollout_serial"] / loop,
+        "loops_vs_loop": rates["loops"] / loop,
+        "rounds": rounds,
+    }
+
+
+# --------------------------------------------------------------------------------------------
 # command
 # --------------------------------------------------------------------------------------------
 def run(quick: bool = False) -> dict[str, Any]:
     """Every section; the top level holds the two headline ratios."""
     t0 = time.perf_counter()
     res = bench_reservoir(quick)
+    mujoco = bench_mujoco(quick)
     out: dict[str, Any] = {
         "reservoir_vs_rng_floor": res["reservoir_vs_rng_floor"],
         "reservoir_vs_mogym": res["reservoir_vs_mogym"],
+        "mujoco_vs_loop": mujoco["mujoco_vs_loop"],
         "quick": quick,
         "machine": {
             "python": platform.python_version(),
@@ -400,6 +550,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         "exact_oracle_theta_per_s": bench_exact(quick),
         "runs": bench_runs(quick),
         "scaling": bench_scaling(quick),
+        "mujoco": mujoco,
     }
     out["wall_seconds"] = time.perf_counter() - t0
     return out
@@ -462,6 +613,24 @@ def report(out: dict[str, Any]) -> str:
             f"{v}: {t * 1e3:.1f} ms" for v, t in zip(s["values"], s["seconds"], strict=True)
         )
         lines.append(f"  {name}: slope {s['slope']:5.2f}   ({pts})")
+    mj = out.get("mujoco") or {}
+    lines.append("")
+    if mj.get("mujoco_vs_loop") is None:
+        lines.append(f"MuJoCo ({mj.get('env', MUJOCO_ENV)}): {mj.get('note', 'not measured')}")
+    else:
+        rate = mj["steps_per_s"]
+        lines += [
+            f"MuJoCo {mj['env']}, {mj['episodes']} episodes of the zero action (steps/s):",
+            f"  plain loop, one environment         {rate['loop']:10.3g}",
+            f"  rollout, in-process                 {rate['rollout_serial']:10.3g}   "
+            f"{mj['serial_vs_loop']:.2f}x the loop",
+            f"  rollout, {mj['workers']} processes                "
+            f"{rate['rollout_parallel']:10.3g}   {mj['mujoco_vs_loop']:.2f}x the loop "
+            f"(mujoco_vs_loop), {mj['parallel_vs_serial']:.2f}x in-process, "
+            f"{mj['per_core_vs_loop']:.2f}x the loop per process",
+            f"  {mj['workers']} independent loops at once      "
+            f"{rate['loops']:10.3g}   {mj['loops_vs_loop']:.2f}x one loop (the machine's ceiling)",
+        ]
     lines += ["", f"total {out['wall_seconds']:.1f} s"]
     return "\n".join(lines)
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -36,8 +36,10 @@ from mopg.domains.gym.options import (
     resolve_points,
     resolve_policy,
     resolve_returns,
+    resolve_workers,
 )
 from mopg.domains.gym.protocol import Diagnostics, MeanActionPolicy
+from mopg.domains.gym.workers import EnvWorkers
 from mopg.estimators import rollout
 from mopg.policies import LinearGaussianPolicy, VarianceKind
 
@@ -68,6 +70,7 @@ class GymDomain(DomainBase):
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     learning_env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_envs: int = 64
+    workers: int | Literal["auto"] = 1
     name: str = field(default="", compare=False)
 
     #: Not a run setting (it is the domain name); a run's config records :meth:`options`.
@@ -88,6 +91,7 @@ class GymDomain(DomainBase):
             or self.max_envs < 1
         ):
             raise ValueError(f"max_envs must be a positive integer, got {self.max_envs!r}")
+        self.workers = resolve_workers(self.workers, f"{GYM_PREFIX}{self.env_id}")
         gymnasium, mo_gymnasium = _import_gym()
         _check_registered(gymnasium, self.env_id)
         self._gym = (gymnasium, mo_gymnasium)
@@ -101,6 +105,7 @@ class GymDomain(DomainBase):
             env.close()
             env = self._new_env()
         self._pool: list[Any] | None = [env]
+        self._workers: EnvWorkers | None = None  # started by the first reset (workers > 1)
         self._n = 0
         self._norm = RunningNorm(self._state_dim)
         self._diag: Diagnostics | None = None
@@ -150,9 +155,14 @@ class GymDomain(DomainBase):
 
         ``make_gym_domain(domain.env_id, **domain.options())`` rebuilds this domain; unlike the
         fields (which hold the resolved values), changing one option here and rebuilding
-        re-resolves the others (e.g. the points after ``env_kwargs={"nO": 3}``).
+        re-resolves the others (e.g. the points after ``env_kwargs={"nO": 3}``). ``workers``
+        changes no number, only where the episodes run: it is left out at its default (1), so
+        the configuration (and a cached run's key) of an in-process run does not mention it.
         """
-        return copy.deepcopy(self._options)
+        out = copy.deepcopy(self._options)
+        if out.get("workers") == 1:
+            del out["workers"]
+        return out
 
     # ----------------------------------------------------------------------------- metadata
     @property
@@ -323,7 +333,7 @@ class GymDomain(DomainBase):
             batch = rollout(self, policy, unique, episodes=episodes, horizon=self.horizon,
                             rng=rng, scores=False)  # fmt: skip
         finally:
-            self.close()
+            self._release()
         return batch.returns.mean(1)[np.asarray(inverse).reshape(-1)]
 
     # ----------------------------------------------------------------------------- learning state
@@ -389,15 +399,38 @@ class GymDomain(DomainBase):
     def _flat(self, obs: Any) -> np.ndarray:
         return np.asarray(obs, dtype=float).reshape(self._state_dim)
 
+    def _worker_spec(self) -> dict[str, Any]:
+        """What an environment worker needs to make and step this domain's environments."""
+        return {
+            "env_id": self.env_id, "kwargs": {**self._limit_kwargs, **self.env_kwargs},
+            "state_dim": self._state_dim, "q": self._q, "action_dim": self._action_dim,
+            "action_dtype": np.dtype(self._action_dtype).str,
+        }  # fmt: skip
+
     def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Reset ``n`` environments of the pool (seeds drawn from ``rng``; the pool grows when
-        needed); initial states ``(n, state_dim)``."""
+        needed); initial states ``(n, state_dim)``. With ``workers > 1`` the environments are
+        split between this process and the worker processes (started here the first time),
+        which reset them with the same seeds."""
         n = int(n)
         if n < 1:
             raise ValueError(f"need n >= 1 environments, got {n}")
         if self._pool is None:
             self._pool = []
         self._norm.fold()
+        if self.workers > 1:
+            seeds = rng.integers(0, 2**31 - 1, size=n)
+            if self._workers is None or not self._workers.usable:
+                for env in self._pool:  # the workers make their own
+                    env.close()
+                self._pool = []
+                self._workers = EnvWorkers(self.workers, self._worker_spec(), self.name)
+            obs = self._workers.reset(seeds)
+            self._n = n
+            self._done = np.zeros(n, dtype=bool)
+            self._obs = obs
+            self._norm.record(obs)
+            return obs.copy()
         while len(self._pool) < n:
             self._pool.append(self._new_env())
         seeds = rng.integers(0, 2**31 - 1, size=n)
@@ -426,6 +459,12 @@ class GymDomain(DomainBase):
         if self.clip_actions:
             a = np.clip(a, self._action_low, self._action_high)
         a = a.astype(self._action_dtype)
+        if self._workers is not None:  # workers > 1: every slice steps at once
+            obs, done = self._obs, self._done
+            live = np.flatnonzero(~done)
+            r = self._workers.step(a, obs, done)
+            self._norm.record(obs[live])
+            return obs.copy(), r, done.copy()
         r = np.zeros((n, self._q))
         obs, done, pool = self._obs, self._done, self._pool
         live = np.flatnonzero(~done)
@@ -438,23 +477,41 @@ class GymDomain(DomainBase):
         self._norm.record(obs[live])
         return obs.copy(), r, done.copy()
 
-    def close(self) -> None:
-        """Close the environments of the pool (a later ``reset`` makes new ones)."""
+    def _release(self) -> None:
+        """Close the environments of the pool (a later ``reset`` makes new ones); the
+        environment workers stay, with no environment."""
         for env in self._pool or ():
             env.close()
         self._pool = []
         self._n = 0
+        if self._workers is not None and self._workers.usable:
+            self._workers.release()
+        if self._twin is not None:
+            self._twin._release()
+
+    def close(self) -> None:
+        """Close the environments of the pool and stop the environment workers (a later
+        ``reset`` makes new ones, and starts new workers)."""
+        for env in self._pool or ():
+            env.close()
+        self._pool = []
+        self._n = 0
+        if self._workers is not None:
+            self._workers.close()
+            self._workers = None
         if self._twin is not None:
             self._twin.close()
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
-        state.update(_pool=None, _n=0, _gym=None, _twin=None, _diag=None)
+        state.update(_pool=None, _n=0, _gym=None, _twin=None, _diag=None, _workers=None)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._gym = _import_gym()
+        # "auto" is this process's cores (or in-process in a pool's worker)
+        self.workers = resolve_workers(self._options.get("workers", 1), self.name)
 
 
 def default_budget(horizon: int) -> int:
@@ -471,11 +528,11 @@ def make_gym_domain(env_id: str, /, **options: Any) -> GymDomain:
     Options (keyword): those of :mod:`mopg.domains.gym` (``horizon``, ``returns``, ``gamma``,
     ``utopia``, ``antiutopia``, ``ref_point``, ``features``, ``centres``, ``widths``,
     ``obs_norm``, ``variance``, ``sigma``, ``tau``, ``clip_actions``, ``env_kwargs``,
-    ``learning_env_kwargs``, ``max_envs``) and ``name``. Errors, each one line: MO-Gymnasium not
-    importable (:class:`MissingExtraError`, also an ``ImportError``), an unknown id
-    (``ValueError`` with the close matches), an environment that is not multi-objective or whose
-    action space is not a 1-D continuous ``Box`` (``ValueError`` naming the space), an unknown
-    option or one without effect.
+    ``learning_env_kwargs``, ``max_envs``, ``workers``: :mod:`~mopg.domains.gym.workers`) and
+    ``name``. Errors, each one line: MO-Gymnasium not importable (:class:`MissingExtraError`,
+    also an ``ImportError``), an unknown id (``ValueError`` with the close matches), an
+    environment that is not multi-objective or whose action space is not a 1-D continuous
+    ``Box`` (``ValueError`` naming the space), an unknown option or one without effect.
     """
     env_id = env_id.removeprefix(GYM_PREFIX)
     given = options.pop("env_id", env_id)

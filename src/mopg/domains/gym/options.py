@@ -4,11 +4,14 @@ option is ``None``; the errors are one-line ``ValueError`` s."""
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Any
 
 import numpy as np
 
 from mopg.domains.gym.envs import ENV_PRESETS, REF_POINTS
+from mopg.domains.gym.workers import available_cores, in_pool_worker
 
 RETURNS = ("sum", "average", "discounted")
 OBS_NORMS = ("none", "bounds", "running")
@@ -46,6 +49,33 @@ def resolve_horizon(env: Any, horizon: Any, env_id: str) -> tuple[int, dict[str,
         raise ValueError(f"{env_id}'s episodes of {horizon} steps are longer than mopg runs "
                          f"(at most {MAX_HORIZON:.0e}); lower time_limit or set the option horizon=H")  # fmt: skip
     return int(horizon), limit_kwargs
+
+
+#: the processes that said once that ``workers="auto"`` steps in-process in their pool
+_NOTED: set[int] = set()
+
+
+def resolve_workers(workers: Any, label: str) -> int:
+    """The processes that step the environments, of the option ``workers``: ``1`` (default)
+    this one; ``N > 1`` this one and ``N − 1`` workers (:mod:`~mopg.domains.gym.workers`);
+    ``0`` or ``"auto"`` one per core this process may use, except in a worker of a process pool
+    or of Ray, where the pool already uses the cores: there ``"auto"`` steps in-process (with a
+    note on stderr; an explicit ``N`` still starts its workers)."""
+    integer = isinstance(workers, (int, np.integer)) and not isinstance(workers, bool)
+    if workers == "auto" or (integer and workers == 0):
+        pool = in_pool_worker()
+        if pool is None:
+            return available_cores()
+        if os.getpid() not in _NOTED:
+            _NOTED.add(os.getpid())
+            print(f"mopg: note: {label} workers=auto in a {pool} worker steps its environments "
+                  "in-process (the pool uses the cores; workers=N starts N anyway)",
+                  file=sys.stderr)  # fmt: skip
+        return 1
+    if not integer or workers < 1:
+        raise ValueError(f"workers must be 1 (in-process), a number N > 1 of processes, or "
+                         f"0 / 'auto' (one per core), got {workers!r}")  # fmt: skip
+    return int(workers)
 
 
 def resolve_returns(returns: Any, gamma: Any) -> float | None:
