@@ -15,7 +15,10 @@ running** (``done = terminated | truncated`` so far): a finished episode is neve
 returns a zero reward, and counts no step. The adapter is stateful underneath (Gymnasium
 environments are): ``step`` must follow the ``reset`` or ``step`` whose states it is given, and
 the environments draw their own noise (``step``'s ``rng`` is unused). One domain object runs one
-rollout at a time.
+rollout at a time. With the option ``workers`` (:mod:`mopg.domains.gym.workers`; default 1, in
+this process) the pool's environments are stepped by that many processes, environment ``i`` by
+slice ``i mod workers``, with the seeds and actions still drawn here: the numbers are those of
+``workers = 1``, bit for bit (docs/methods.md §15, "Parallel environments").
 
 Horizon: the option ``horizon``, else the registered time limit, else the environment's own
 ``time_limit``. A ``horizon`` given for an environment registered with a time limit replaces that
