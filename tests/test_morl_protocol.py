@@ -338,3 +338,12 @@ def test_hopper_uses_morl_baselines_reference_point():
     assert np.allclose(block["sum"]["J"][0], np.mean([e[1] for e in runs], axis=0), atol=1e-9)
     J = np.array(block["J"][0])
     assert block["hypervolume"] == pytest.approx(np.prod(J + 100.0))  # one point's box
+
+
+def test_the_cli_lists_the_runners_protocols():
+    """cli.py keeps its own copy of the protocol names (its start-up does not import the
+    runner): the two must agree."""
+    from mopg import cli
+    from mopg.experiments import runner
+
+    assert cli.PROTOCOLS == runner.PROTOCOLS

@@ -117,6 +117,41 @@ class KL:
         return scale * g, state
 
 
+@dataclass(frozen=True)
+class IterateAverage:
+    """Bias-corrected exponential averages ``θ̄ ← β θ̄ + (1 − β) θ`` of the iterates of a batch
+    of rows (RA's chains, PFA's corrections; docs/methods.md §6, §7), and each row's step count.
+    With ``β = 0`` it only counts: :meth:`result` is then the last iterate."""
+
+    beta: float
+    ema: np.ndarray  # Σ_t (1 − β) β^(n−t) θ_t over each row's iterates
+    steps: np.ndarray  # the steps each row took
+
+    @staticmethod
+    def check(beta: float) -> None:
+        if not 0.0 <= beta < 1.0:
+            raise ValueError(f"average must be in [0, 1), got {beta}")
+
+    @classmethod
+    def start(cls, beta: float, theta: np.ndarray) -> IterateAverage:
+        """No iterate yet for any row of ``theta[n, d]``."""
+        cls.check(beta)
+        return cls(beta, np.zeros_like(theta), np.zeros(len(theta), dtype=int))
+
+    def update(self, rows: np.ndarray, theta: np.ndarray) -> None:
+        """``rows`` (indices) stepped to ``theta[rows]``."""
+        self.steps[rows] += 1
+        if self.beta > 0 and len(rows):
+            self.ema[rows] = self.beta * self.ema[rows] + (1.0 - self.beta) * theta[rows]
+
+    def result(self, theta: np.ndarray) -> np.ndarray:
+        """``theta`` with every row that moved replaced by its average (in place)."""
+        if self.beta > 0:
+            moved = self.steps > 0
+            theta[moved] = self.ema[moved] / (1.0 - self.beta ** self.steps[moved, None])
+        return theta
+
+
 def step_rule(name: str, **options: Any) -> StepRule:
     """The step rule called ``name`` (``fixed``, ``unit``, ``kl`` or ``adam``; ``options`` for
     Adam)."""

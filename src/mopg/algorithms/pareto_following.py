@@ -29,7 +29,7 @@ from mopg.directions import Metric, gradient_frame, gradient_se, pareto_directio
 from mopg.directions import unit_gradients as to_unit
 from mopg.oracles import Estimate, Oracle, Tally
 from mopg.results import Result
-from mopg.steps import Fixed, StepRule
+from mopg.steps import Fixed, IterateAverage, StepRule
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,7 @@ class Geometry:
     average: float = 0.0
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.average < 1.0:
-            raise ValueError(f"average must be in [0, 1), got {self.average}")
+        IterateAverage.check(self.average)
 
     def keep(self, theta: np.ndarray) -> np.ndarray:
         """``theta`` mapped by ``project`` (unchanged without one)."""
@@ -152,8 +151,7 @@ def correct(
     chol = np.empty((n, dim, dim)) if geometry.natural else None
     active = np.ones(n, dtype=bool)
     passed = np.zeros(n, dtype=int)
-    beta = geometry.average
-    ema, steps = (np.zeros_like(theta), np.zeros(n, dtype=int)) if beta > 0 else (None, None)
+    avg = IterateAverage.start(geometry.average, theta)
     for it in range(max_corr_iter + 1):
         idx = np.flatnonzero(active)
         if idx.size == 0:
@@ -185,14 +183,9 @@ def correct(
             )[0]
             rows = idx[move]
             theta[rows] = geometry.keep(theta[rows] + delta)
-            if ema is not None:
-                steps[rows] += 1
-                ema[rows] = beta * ema[rows] + (1.0 - beta) * theta[rows]
+            avg.update(rows, theta)
         active[idx[done]] = False
-    if ema is not None:  # the bias-corrected average of the moved rows' iterates
-        moved = steps > 0
-        theta[moved] = ema[moved] / (1.0 - beta ** steps[moved, None])
-    return Points(theta, J, J_se, H, chol, H_se)
+    return Points(avg.result(theta), J, J_se, H, chol, H_se)
 
 
 def pareto_following(

@@ -25,7 +25,7 @@ import numpy as np
 from mopg.directions import gradient_frame, pareto_direction, stop_threshold
 from mopg.oracles import Oracle, Tally
 from mopg.results import Result
-from mopg.steps import Fixed, StepRule
+from mopg.steps import Fixed, IterateAverage, StepRule
 
 
 def radial(
@@ -73,8 +73,7 @@ def radial(
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
     lam = np.asarray(lam, dtype=float)
-    if not 0.0 <= average < 1.0:
-        raise ValueError(f"average must be in [0, 1), got {average}")
+    IterateAverage.check(average)
     if stop_patience < 1:
         raise ValueError(f"stop_patience must be >= 1, got {stop_patience}")
     if stop_on not in ("pareto", "direction"):
@@ -83,9 +82,8 @@ def radial(
     by_direction = stop_on == "direction"
     theta = np.tile(np.asarray(theta0, dtype=float).reshape(1, -1), (len(lam), 1))
     active = np.ones(len(lam), dtype=bool)
-    steps = np.zeros(len(lam), dtype=int)
     passed = np.zeros(len(lam), dtype=int)  # consecutive passes of the stopping test
-    ema = np.zeros_like(theta)  # Σ_t (1 − β) β^(n−t) θ_t over each chain's iterates
+    avg = IterateAverage.start(average, theta)
     tally = Tally()
     history: list[dict] = []
     t0 = time.perf_counter()
@@ -115,9 +113,7 @@ def radial(
         theta[move] += delta[~done]
         if project is not None and move.size:
             theta[move] = project(theta[move])
-        steps[move] += 1
-        if average > 0 and move.size:
-            ema[move] = average * ema[move] + (1.0 - average) * theta[move]
+        avg.update(move, theta)
         active[idx[done]] = False
         history.append(
             {
@@ -126,9 +122,7 @@ def radial(
                 "pareto_norm_median": float(np.median(pareto_norm)),
             }
         )
-    if average > 0:
-        moved = steps > 0
-        theta[moved] = ema[moved] / (1.0 - average ** steps[moved, None])
+    theta = avg.result(theta)
     return Result(
         algorithm="ra",
         theta=theta,
@@ -137,5 +131,5 @@ def radial(
         samples=tally.samples,
         wall_seconds=time.perf_counter() - t0,
         history=tuple(history),
-        extra={"lam": lam, "steps": steps, "converged": ~active},
+        extra={"lam": lam, "steps": avg.steps, "converged": ~active},
     )

@@ -32,9 +32,17 @@ def exploring_parameters(cfg: Any) -> bool:
     return getattr(cfg, "exploration", "action") == "parameter"  # only RA/PFA/PMGA have it
 
 
-def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str) -> PGPEOracle:
+def _pgpe(
+    sim: Any,
+    controller: Any,
+    cfg: Any,
+    setting: str,
+    cls: type[PGPEOracle] = PGPEOracle,
+    **extra: Any,
+) -> PGPEOracle:
     """The parameter-space oracle (:mod:`mopg.pgpe`) over ``controller``'s mean parameters, on
-    ``sim``'s episodes of ``cfg.horizon`` steps (``null``: the simulator's)."""
+    ``sim``'s episodes of ``cfg.horizon`` steps (``null``: the simulator's); ``cls`` and its
+    ``extra`` fields for a subclass (the gym oracle's budget)."""
     if setting != "sampled":
         raise ValueError("exploration=parameter applies to the sampled setting only "
                          "(--setting sampled)")  # fmt: skip
@@ -53,9 +61,9 @@ def _pgpe(sim: Any, controller: Any, cfg: Any, setting: str) -> PGPEOracle:
         basis = whitening_basis(controller, states)
     hyper = HyperPolicy(controller.d_mean, learn_sigma=cfg.learn_param_sigma, sigma=cfg.param_sigma,
                         basis=basis)  # fmt: skip
-    return PGPEOracle(sim, controller, hyper, pairs=cfg.episodes // 2,
-                      horizon=cfg.horizon or sim.horizon, crn=cfg.param_crn,
-                      fixed_noise=cfg.param_fixed_noise)  # fmt: skip
+    return cls(sim, controller, hyper, pairs=cfg.episodes // 2,
+               horizon=cfg.horizon or sim.horizon, crn=cfg.param_crn,
+               fixed_noise=cfg.param_fixed_noise, **extra)  # fmt: skip
 
 
 def _no_exact(domain: Any) -> ValueError:
@@ -121,12 +129,9 @@ def _(domain: GymDomain, cfg: Any, setting: str, structure: str | None = None) -
         raise _no_exact(domain)
     domain.start_learning()
     if exploring_parameters(cfg):  # deterministic controllers: the mean action, no variance
-        sim = domain.learning_domain(cfg.horizon)
-        pgpe = _pgpe(sim, domain.policy(variance="fixed"), cfg, setting)
-        learner = GymPGPEOracle(
-            sim, pgpe.policy, pgpe.hyper, pairs=pgpe.pairs, horizon=pgpe.horizon, crn=pgpe.crn,
-            fixed_noise=pgpe.fixed_noise,
-            budget=Budget(max_steps=cfg.max_steps), label=domain.name,
+        learner = _pgpe(
+            domain.learning_domain(cfg.horizon), domain.policy(variance="fixed"), cfg, setting,
+            GymPGPEOracle, budget=Budget(max_steps=cfg.max_steps), label=domain.name,
         )  # fmt: skip
         domain.watch(learner.diagnostics)
         return learner, structure or "policy"

@@ -418,25 +418,18 @@ class GymDomain(DomainBase):
         if self._pool is None:
             self._pool = []
         self._norm.fold()
+        seeds = rng.integers(0, 2**31 - 1, size=n)
         if self.workers > 1:
-            seeds = rng.integers(0, 2**31 - 1, size=n)
             if self._workers is None or not self._workers.usable:
-                for env in self._pool:  # the workers make their own
-                    env.close()
-                self._pool = []
+                self._close_envs()  # the workers make their own
                 self._workers = EnvWorkers(self.workers, self._worker_spec(), self.name)
             obs = self._workers.reset(seeds)
-            self._n = n
-            self._done = np.zeros(n, dtype=bool)
-            self._obs = obs
-            self._norm.record(obs)
-            return obs.copy()
-        while len(self._pool) < n:
-            self._pool.append(self._new_env())
-        seeds = rng.integers(0, 2**31 - 1, size=n)
-        obs = np.empty((n, self._state_dim))
-        for i in range(n):
-            obs[i] = self._flat(self._pool[i].reset(seed=int(seeds[i]))[0])
+        else:
+            while len(self._pool) < n:
+                self._pool.append(self._new_env())
+            obs = np.empty((n, self._state_dim))
+            for i in range(n):
+                obs[i] = self._flat(self._pool[i].reset(seed=int(seeds[i]))[0])
         self._n = n
         self._done = np.zeros(n, dtype=bool)
         self._obs = obs
@@ -459,31 +452,32 @@ class GymDomain(DomainBase):
         if self.clip_actions:
             a = np.clip(a, self._action_low, self._action_high)
         a = a.astype(self._action_dtype)
-        if self._workers is not None:  # workers > 1: every slice steps at once
-            obs, done = self._obs, self._done
-            live = np.flatnonzero(~done)
-            r = self._workers.step(a, obs, done)
-            self._norm.record(obs[live])
-            return obs.copy(), r, done.copy()
-        r = np.zeros((n, self._q))
-        obs, done, pool = self._obs, self._done, self._pool
+        obs, done = self._obs, self._done
         live = np.flatnonzero(~done)
-        for i in live:
-            o, ri, term, trunc, _ = pool[i].step(a[i])
-            obs[i] = self._flat(o)
-            r[i] = ri
-            if term or trunc:
-                done[i] = True
+        if self._workers is not None:  # workers > 1: every slice steps at once
+            r = self._workers.step(a, obs, done)
+        else:
+            r = np.zeros((n, self._q))
+            for i in live:
+                o, ri, term, trunc, _ = self._pool[i].step(a[i])
+                obs[i] = self._flat(o)
+                r[i] = ri
+                if term or trunc:
+                    done[i] = True
         self._norm.record(obs[live])
         return obs.copy(), r, done.copy()
 
-    def _release(self) -> None:
-        """Close the environments of the pool (a later ``reset`` makes new ones); the
-        environment workers stay, with no environment."""
+    def _close_envs(self) -> None:
+        """Close the environments of this process's pool (a later ``reset`` makes new ones)."""
         for env in self._pool or ():
             env.close()
         self._pool = []
         self._n = 0
+
+    def _release(self) -> None:
+        """Close the environments of the pool (a later ``reset`` makes new ones); the
+        environment workers stay, with no environment."""
+        self._close_envs()
         if self._workers is not None and self._workers.usable:
             self._workers.release()
         if self._twin is not None:
@@ -492,10 +486,7 @@ class GymDomain(DomainBase):
     def close(self) -> None:
         """Close the environments of the pool and stop the environment workers (a later
         ``reset`` makes new ones, and starts new workers)."""
-        for env in self._pool or ():
-            env.close()
-        self._pool = []
-        self._n = 0
+        self._close_envs()
         if self._workers is not None:
             self._workers.close()
             self._workers = None

@@ -31,6 +31,7 @@ own (its ``env_kwargs`` and horizon), the episode also ending at the domain's ho
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from collections.abc import Callable, Sequence
@@ -42,7 +43,7 @@ import numpy as np
 from mopg import metrics
 from mopg.domains.gym.domain import GymDomain
 from mopg.domains.gym.envs import MissingExtraError
-from mopg.domains.gym.features import FrozenFeatures
+from mopg.policies import LinearGaussianPolicy
 
 __all__ = [
     "EUM_WEIGHTS",
@@ -218,8 +219,7 @@ class MeanActionController:
     evaluated on."""
 
     theta: np.ndarray  # the mean weights vec(M), column-major
-    features: FrozenFeatures
-    n_actions: int
+    policy: LinearGaussianPolicy  # the domain's, on its frozen features (its mean alone is used)
     low: np.ndarray
     high: np.ndarray
     clip: bool
@@ -229,8 +229,8 @@ class MeanActionController:
 
     def __call__(self, obs: Any) -> np.ndarray:
         """The action for one observation (any shape with ``state_dim`` entries)."""
-        phi = self.features(np.asarray(obs, dtype=float).reshape(1, -1))
-        a = np.matmul(phi, self.theta.reshape(-1, self.n_actions))[0]  # M[a, j] = θ[a + m·j]
+        phi = self.policy.phi(np.asarray(obs, dtype=float).reshape(1, 1, -1))
+        a = self.policy.action_mean(self.theta[None], phi)[0, 0]
         if self.clip:
             a = np.clip(a, self.low, self.high)
         return a.astype(self.dtype)
@@ -247,8 +247,9 @@ def mean_action_controllers(domain: GymDomain, theta: np.ndarray) -> list[MeanAc
             f"policies of {domain.name} have {d_mean} mean weights (then {full - d_mean} "
             f"variance parameters), got rows of {theta.shape[1]}"
         )
+    policy = dataclasses.replace(domain.policy(variance="fixed"), features=domain.frozen_features())
     shared = {
-        "features": domain.frozen_features(), "n_actions": domain.action_dim,
+        "policy": policy,
         "low": domain.action_low, "high": domain.action_high,
         "clip": bool(domain.clip_actions), "dtype": domain._action_dtype,
         "env_id": domain.env_id,
