@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from mopg.domains.gym.envs import _import_gym, _make_env
+from mopg.domains.gym.envs import _import_gym, _make_env, _one_line
 
 # message kinds (first byte); replies start with _OK or _ERROR
 _INIT, _RESET, _STEP, _RELEASE, _QUIT = b"I", b"R", b"S", b"C", b"Q"
@@ -54,10 +54,6 @@ SPIN_SECONDS = 1e-3
 
 class EnvWorkerError(RuntimeError):
     """An environment worker failed or died; the message says which and why (one line)."""
-
-
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
 
 
 def available_cores() -> int:
