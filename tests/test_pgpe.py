@@ -209,6 +209,38 @@ def test_whitening_basis_makes_the_action_metric_the_identity():
         whitening_basis(pol, states[:1])
 
 
+def test_raw_coordinates_give_the_gradient_and_the_action_metric_in_theta():
+    """:class:`~mopg.pgpe.RawCoordinates` (PMGA's view of a whitened hyper-policy): at the same
+    draws, ``∇_θ J = W⁻ᵀ ∇_u J`` (so ``∇_θ J · W δu`` is the change of ``J`` along ``δu``) and the
+    Fisher in ``θ`` is ``G/σ²``, ``G`` the action metric of the whitening states; ``J`` and the
+    controllers are the inner oracle's."""
+    from mopg.pgpe import RawCoordinates, whitening_basis
+
+    dom = Reservoir(q=2, protocol="learning", horizon=5)
+    pol = dom.policy(sigma=1e-6)
+    states = dom.reset(2000, np.random.default_rng(3))
+    W = whitening_basis(pol, states)
+    inner = PGPEOracle(dom, pol, HyperPolicy(pol.d_mean, learn_sigma=False, sigma=0.5, basis=W),
+                       pairs=8, horizon=5, fisher=True)  # fmt: skip
+    raw = RawCoordinates(inner)
+    theta = np.array([[50.0, -40.0, 5.0, 0.0, 30.0], [60.0, 0.0, 0.0, 10.0, 0.0]])
+    u = np.linalg.solve(W, theta.T).T
+    a = raw(theta, rng=np.random.default_rng(7))
+    b = inner(u, rng=np.random.default_rng(7))
+    np.testing.assert_allclose(a.J, b.J, rtol=1e-12)  # u by another solve: rounding apart
+    np.testing.assert_allclose(a.DJ @ W, b.DJ, rtol=1e-10, atol=1e-12)
+    phi = pol.phi(states)
+    A = np.stack([pol.action_mean(np.eye(5)[k : k + 1], phi).reshape(len(phi)) for k in range(5)],
+                 axis=-1)  # fmt: skip
+    G = A.T @ A / len(phi)
+    np.testing.assert_allclose(a.F, np.broadcast_to(G / 0.25, (2, 5, 5)), rtol=1e-8)
+    np.testing.assert_array_equal(raw.controller(theta), theta)
+    assert raw.hyper.basis is None and raw.replace(fisher=False)(theta, rng=np.random.default_rng(
+        7)).F is None  # fmt: skip
+    with pytest.raises(ValueError, match="fixed-sigma hyper-policy over a basis"):
+        RawCoordinates(PGPEOracle(dom, pol, HyperPolicy(pol.d_mean), pairs=2, horizon=5))
+
+
 @pytest.mark.parametrize(
     ("domain", "algorithm", "expected"),
     [
@@ -217,6 +249,7 @@ def test_whitening_basis_makes_the_action_metric_the_identity():
         ("dam2", "ra", {"param_basis": "whitened", "horizon": 10, "max_iter": 1600}),
         ("dam2", "pfa", {"param_basis": "whitened", "horizon": 10, "average": 0.95}),
         ("dam3", "pfa", {"param_basis": "whitened", "horizon": 20, "divisions": 10}),
+        ("dam3", "ra", {"warm_start": "neighbour", "root": 3, "horizon": 50, "warm_iter": 470}),
     ],
 )
 def test_exploration_parameter_selects_the_preset_and_sets_override_it(domain, algorithm, expected):

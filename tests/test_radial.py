@@ -233,3 +233,64 @@ def test_invalid_options_are_refused_before_any_evaluation(options: dict, messag
     with pytest.raises(ValueError, match=message):
         radial(oracle, THETA0, LAM2, alpha=0.1, tol=1e-3, **options)
     assert oracle.calls == []
+
+
+def test_warm_started_chains_start_from_their_parents_end_and_take_their_own_steps() -> None:
+    """A path of parents 0 ← 1 ← 2 (chain 3, 4 roots as well): chain 0 takes ``max_iter = 3``
+    steps from ``θ0``; chain 1 then starts from chain 0's end and takes ``warm_iter = 2``, chain
+    2 from chain 1's end. With identity curvatures each is ``θ* + r^k (start − θ*)``, ``r = 0.6``,
+    and the batch sizes show the waves."""
+    oracle = Quadratics(C2)
+    parents = np.array([-1, 0, 1, -1, -1])
+    res = radial(oracle, THETA0, LAM2, alpha=0.2, tol=0.0, max_iter=3, parents=parents,
+                 warm_iter=2)  # fmt: skip
+    end0 = _iterates(THETA0, LAM2[0], 0.6, 3)[-1]
+    end1 = _iterates(end0, LAM2[1], 0.6, 2)[-1]
+    end2 = _iterates(end1, LAM2[2], 0.6, 2)[-1]
+    np.testing.assert_allclose(res.theta[:3], [end0, end1, end2], rtol=1e-12, atol=1e-15)
+    for i in (3, 4):
+        np.testing.assert_allclose(res.theta[i], _iterates(THETA0, LAM2[i], 0.6, 3)[-1],
+                                   rtol=1e-12)  # fmt: skip
+    np.testing.assert_array_equal(res.extra["steps"], [3, 2, 2, 3, 3])
+    assert [h["active"] for h in res.history] == [3, 3, 3, 1, 1, 1, 1]
+    assert not res.extra["converged"].any()
+
+
+def test_warm_started_chains_start_from_their_parents_average_and_stop_by_the_test() -> None:
+    """With ``average = β`` a child starts from its parent's bias-corrected average, and a parent
+    that the stopping test ends hands over at once (the direction test: ``‖S‖ = 2 · 0.6^k ·
+    ‖θ0 − θ*‖`` below ``tol`` after ``k`` steps; the Pareto test would end the child at once, its
+    start being on the Pareto segment)."""
+    oracle = Quadratics(C2)
+    beta, tol = 0.5, 1e-6
+    parents = np.array([-1, 0, -1, -1, -1])
+    res = radial(oracle, THETA0, LAM2, alpha=0.2, tol=tol, max_iter=200, parents=parents,
+                 warm_iter=4, average=beta, stop_on="direction")  # fmt: skip
+    k = math.ceil(math.log(tol / (2.0 * math.sqrt(5.0))) / math.log(0.6))
+    assert res.extra["steps"][0] == k and res.extra["converged"][0]
+    th = _iterates(THETA0, LAM2[0], 0.6, k)
+    w = (1.0 - beta) * beta ** (k - np.arange(1, k + 1))
+    start = w @ th / (1.0 - beta**k)
+    th1 = _iterates(start, LAM2[1], 0.6, 4)
+    w1 = (1.0 - beta) * beta ** (4 - np.arange(1, 5))
+    np.testing.assert_allclose(res.theta[1], w1 @ th1 / (1.0 - beta**4), rtol=1e-10)
+    assert res.extra["steps"][1] == 4 and not res.extra["converged"][1]
+
+
+@pytest.mark.parametrize(
+    ("parents", "warm_iter", "message"),
+    [
+        ([0, 0, 1, 2, 3], 0, "at least one chain must be a root"),
+        ([-1, 0, 7, 2, 3], 0, "parents must hold one chain index"),
+        ([-1, 0], 0, "parents must hold one chain index"),
+        ([-1, 0, 1, 2, 3], -1, "warm_iter must be >= 0"),
+    ],
+)
+def test_invalid_parents_are_refused_before_any_evaluation(
+    parents: list, warm_iter: int, message: str
+) -> None:
+    oracle = Quadratics(C2)
+    with pytest.raises(ValueError, match=message):
+        radial(oracle, THETA0, LAM2, alpha=0.1, tol=1e-3, parents=np.array(parents),
+               warm_iter=warm_iter)  # fmt: skip
+    assert oracle.calls == []

@@ -309,3 +309,45 @@ class PGPEOracle:
             g_w = np.einsum("pm,pmk,pmik->pik", wt, s_w, Rs[None, :, :, None] - b[:, None, :, :])
             DJ = np.concatenate([DJ, g_w], axis=2)
         return J, DJ
+
+
+class RawCoordinates:
+    """A fixed-σ PGPE oracle whose hyper-policy lives in whitened coordinates ``u`` (``θ = W u``,
+    :func:`whitening_basis`), seen from the controller's raw parameters ``θ``: it takes
+    ``θ[P, d]`` and returns ``∇_θ J = W⁻ᵀ ∇_u J`` and ``F_θ = W⁻ᵀ F_u W⁻¹`` (``= G/σ²``, the
+    action-space metric). PMGA's manifold stays over ``θ`` (its vertices and ``ρ`` in release
+    units) while the episodes perturb every direction by ``σ`` in action units
+    (docs/methods.md §17)."""
+
+    def __init__(self, oracle: PGPEOracle) -> None:
+        hyper = oracle.hyper
+        if hyper.learn_sigma or hyper.basis is None:
+            raise ValueError("RawCoordinates needs a fixed-sigma hyper-policy over a basis")
+        self._oracle = oracle
+        self._W = np.asarray(hyper.basis, dtype=float)
+        self._W_inv = np.linalg.inv(self._W)
+        #: what the runner sees: a hyper-policy over θ itself (its means are the controllers)
+        self.hyper = HyperPolicy(hyper.d, learn_sigma=False, sigma=hyper.sigma)
+
+    def __getattr__(self, name: str) -> object:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._oracle, name)
+
+    def replace(self, **changes: object) -> RawCoordinates:
+        return RawCoordinates(self._oracle.replace(**changes))
+
+    def controller(self, theta: np.ndarray) -> np.ndarray:
+        return np.atleast_2d(np.asarray(theta, dtype=float))
+
+    def __call__(
+        self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
+    ) -> Estimate:
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        est = self._oracle(theta @ self._W_inv.T, order=order, rng=rng)
+        if est.DJ is None:
+            return est
+        DJ = est.DJ @ self._W_inv  # (P, q, d): rows ∇_u J_i · W⁻¹ = (W⁻ᵀ ∇_u J_i)ᵀ
+        F = None if est.F is None else self._W_inv.T @ est.F @ self._W_inv
+        episodes = None if est.DJ_episodes is None else est.DJ_episodes @ self._W_inv
+        return dataclasses.replace(est, DJ=DJ, F=F, DJ_episodes=episodes)

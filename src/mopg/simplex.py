@@ -37,3 +37,26 @@ def _compositions(q: int, n: int) -> list[tuple[int, ...]]:
     for first in range(n + 1):
         out.extend((first, *rest) for rest in _compositions(q - 1, n - first))
     return out
+
+
+def warm_start_tree(q: int, divisions: int, root: int) -> np.ndarray:
+    """Parents of the points of ``simplex_grid(q, divisions)`` in a tree rooted at the vertex
+    ``e_root``: each point's parent is its grid neighbour one step closer to the vertex, the unit
+    moved to ``root`` from the largest other coordinate (the lowest index among ties), so a
+    point at ``k`` steps from the vertex has ``k`` ancestors. Returns ``parents[n]`` (−1 at the
+    vertex), the warm starts of RA's chains (docs/methods.md §6)."""
+    if not 0 <= root < q:
+        raise ValueError(f"the tree's root must be an objective 1 to {q}, got {root + 1}")
+    rows = _compositions(q, divisions)
+    where = {c: i for i, c in enumerate(rows)}
+    parents = np.full(len(rows), -1, dtype=int)
+    for i, c in enumerate(rows):
+        if c[root] == divisions:
+            continue
+        others = [c[j] if j != root else -1 for j in range(q)]
+        j = int(np.argmax(others))
+        up = list(c)
+        up[root] += 1
+        up[j] -= 1
+        parents[i] = where[tuple(up)]
+    return parents

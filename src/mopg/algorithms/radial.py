@@ -46,6 +46,8 @@ def radial(
     stop_patience: int = 1,
     average: float = 0.0,
     max_samples: int = 0,
+    parents: np.ndarray | None = None,
+    warm_iter: int = 0,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
@@ -69,6 +71,12 @@ def radial(
     only if its expected cost (the last iteration's cost per chain times the active chains) fits
     in what is left, so the chains the stopping test ends leave their budget to the others
     (instead of a fixed step budget per chain).
+    ``parents[p]`` (e.g. :func:`~mopg.simplex.warm_start_tree`; ``-1``: a root) warm-starts the
+    chains: a root chain starts from ``theta0``, every other chain waits until its parent has
+    ended (stopped or ``max_iter`` steps) and starts from the parent's result, with at most
+    ``warm_iter`` steps of its own (0: ``max_iter``) — a neighbour's end is closer to a chain's
+    optimum than ``theta0`` is, as in PFA's walk (docs/methods.md §6). Without ``parents`` every
+    chain starts from ``theta0`` at once.
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
@@ -81,14 +89,26 @@ def radial(
     rule = Fixed() if step is None else step  # θ ← θ + α S(λ, θ)
     by_direction = stop_on == "direction"
     theta = np.tile(np.asarray(theta0, dtype=float).reshape(1, -1), (len(lam), 1))
-    active = np.ones(len(lam), dtype=bool)
+    parents = np.full(len(lam), -1) if parents is None else np.asarray(parents, dtype=int)
+    if parents.shape != (len(lam),) or not ((parents >= -1) & (parents < len(lam))).all():
+        raise ValueError(f"parents must hold one chain index (or -1) per preference, got "
+                         f"{parents.tolist()}")  # fmt: skip
+    if warm_iter < 0:
+        raise ValueError(f"warm_iter must be >= 0, got {warm_iter}")
+    waiting = parents >= 0
+    if len(lam) and waiting.all():
+        raise ValueError("parents: at least one chain must be a root (-1)")
+    active = ~waiting
+    cap = np.where(waiting, warm_iter or max_iter, max_iter)  # steps each chain may take
+    count = np.zeros(len(lam), dtype=int)
+    converged = np.zeros(len(lam), dtype=bool)
     passed = np.zeros(len(lam), dtype=int)  # consecutive passes of the stopping test
     avg = IterateAverage.start(average, theta)
     tally = Tally()
     history: list[dict] = []
     t0 = time.perf_counter()
     per_chain = 0.0  # environment steps of one chain's estimate, from the last iteration
-    for _ in range(max_iter):
+    while True:
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
@@ -114,7 +134,17 @@ def radial(
         if project is not None and move.size:
             theta[move] = project(theta[move])
         avg.update(move, theta)
-        active[idx[done]] = False
+        count[idx] += 1
+        converged[idx[done]] = True
+        ended = idx[done | (count[idx] >= cap[idx])]
+        active[ended] = False
+        if waiting.any() and ended.size:  # the ended chains' children start from their results
+            ends = avg.result(theta.copy())
+            for c in ended:
+                children = np.flatnonzero(waiting & (parents == c))
+                theta[children] = ends[c]
+                waiting[children] = False
+                active[children] = True
         history.append(
             {
                 "active": int(idx.size),
@@ -131,5 +161,5 @@ def radial(
         samples=tally.samples,
         wall_seconds=time.perf_counter() - t0,
         history=tuple(history),
-        extra={"lam": lam, "steps": avg.steps, "converged": ~active},
+        extra={"lam": lam, "steps": avg.steps, "converged": converged},
     )

@@ -27,9 +27,9 @@ from mopg.experiments import bindings
 from mopg.experiments.guards import guarded
 from mopg.experiments.manifolds import manifold as pmga_manifold
 from mopg.experiments.references import reference_front
-from mopg.pgpe import HyperPolicy
+from mopg.pgpe import HyperPolicy, RawCoordinates
 from mopg.results import Result
-from mopg.simplex import simplex_grid
+from mopg.simplex import simplex_grid, warm_start_tree
 from mopg.steps import step_rule
 
 
@@ -186,13 +186,20 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """RA along the preferences ``simplex_grid(q, directions)`` (docs/methods.md §6)."""
     oracle, structure = learning_oracle(domain, cfg, setting)
     lam = preferences(domain, oracle, cfg.directions, cfg.preferences)
+    parents = None
+    if cfg.warm_start == "neighbour":
+        if cfg.root > domain.n_obj:
+            raise ValueError(f"root must be an objective of {domain.name}, 1 to {domain.n_obj}; "
+                             f"got {cfg.root}")  # fmt: skip
+        parents = warm_start_tree(domain.n_obj, cfg.directions, cfg.root - 1)
     res = radial(
         oracle, _theta0(cfg, oracle), lam, alpha=cfg.alpha, tol=cfg.tol,
         step_tol=cfg.step_tol, max_iter=cfg.max_iter, unit_gradients=cfg.unit_gradients,
         natural=cfg.gradient == "natural", fisher_reg=cfg.fisher_reg, step=step_rule(cfg.step),
         stop_z=cfg.stop_z, stop_on=cfg.stop_on,
         stop_patience=cfg.stop_patience, average=cfg.average,
-        max_samples=cfg.max_samples, rng=np.random.default_rng(seed),
+        max_samples=cfg.max_samples, parents=parents, warm_iter=cfg.warm_iter,
+        rng=np.random.default_rng(seed),
         project=_variance_floor(oracle, cfg.sigma_min) if cfg.sigma_min > 0 else None,
     )  # fmt: skip
     res.extra["structure"] = structure
@@ -336,11 +343,10 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         if cfg.learn_param_sigma:
             raise ValueError("PMGA's manifold gives the hyper-policy's mean: use "
                              "learn_param_sigma=false with exploration=parameter")  # fmt: skip
-        if cfg.param_basis != "identity":
-            raise ValueError("PMGA's manifold is over the controller's parameters: use "
-                             "param_basis=identity")  # fmt: skip
     manifold, structure = pmga_manifold(domain, cfg)
     oracle, _ = bindings.oracle(domain, cfg, setting, structure)
+    if bindings.exploring_parameters(cfg) and cfg.param_basis == "whitened":
+        oracle = RawCoordinates(oracle)  # the manifold stays over θ, the noise whitened
     oracle = guarded(oracle, domain, structure)
     natural = cfg.gradient == "natural"
     if cfg.step == "kl" and not natural:
