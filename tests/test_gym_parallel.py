@@ -1,9 +1,10 @@
 """Gym domains stepping their environments in worker processes (the domain option ``workers``,
 :mod:`mopg.domains.gym.workers`): the numbers are those of the in-process pool bit for bit
-(rollouts with and without scores, the parameter-exploring path, the observation statistics, a
-whole run), the option is validated in one line, and the workers stop cleanly — on ``close``,
-when the domain is collected, at exit, after one of them dies or fails, after Ctrl-C — and
-start from a worker of the process-pool backend of ``mopg reproduce`` (and of Ray)."""
+(rollouts with and without scores, the parameter-exploring path, whose deterministic controllers
+run whole in the workers, the observation statistics, whole runs), the option is validated in
+one line, and the workers stop cleanly — on ``close``, when the domain is collected, at exit,
+after one of them dies or fails, after Ctrl-C — and start from a worker of the process-pool
+backend of ``mopg reproduce`` (and of Ray)."""
 
 from __future__ import annotations
 
@@ -97,6 +98,104 @@ def test_hopper_episodes_equal_the_in_process_ones(mo_gym):
     assert np.array_equal(out[0].score_sum, out[1].score_sum)
 
 
+def _controller_batches(dom, theta: np.ndarray, horizon: int) -> list:
+    """PGPE's rollouts of deterministic controllers (one episode each) while learning, twice
+    (the second standardised by what the first recorded), then a deterministic evaluation of
+    three episodes per controller; the returns, the steps, the observations recorded (each
+    rollout's, in order) and the statistics, and the generator's next draw."""
+    from mopg.policies import MeanActionPolicy
+
+    pol = dom.policy(variance="fixed")
+    rng = np.random.default_rng(11)
+    dom.start_learning()
+    out = []
+    for _ in range(2):
+        R, steps = deterministic_returns(dom, pol, theta, horizon=horizon, rng=rng)
+        out += [R, steps, np.concatenate(dom._norm._pending)]
+    dom.freeze()
+    batch = rollout(dom, MeanActionPolicy(pol), theta[:4], episodes=3, horizon=horizon, rng=rng,
+                    scores=False)  # fmt: skip
+    dom._norm.fold()
+    return [*out, batch.returns, batch.steps, batch.score_sum, dom._norm.count, dom._norm.mean,
+            dom._norm.m2, rng.random()]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("env_id", "options", "workers"),
+    [(HOPPER, {"obs_norm": "running"}, 2), (HOPPER, {"obs_norm": "running"}, 3),
+     (MC, {"features": "rbf", "centres": [[-0.5, 0.0], [0.3, 0.05]], "widths": [0.5],
+           "clip_actions": False}, 2)],
+    ids=["hopper-2", "hopper-3", "mountain-car-rbf-bounds-unclipped"],
+)  # fmt: skip
+def test_deterministic_controllers_run_whole_in_the_workers_bit_for_bit(
+    mo_gym, monkeypatch, env_id, options, workers
+):
+    """The workers run parameter exploration's episodes whole (no exchange between steps), with
+    the numbers of workers=1: returns, steps (episodes that end early), the observations the
+    running statistics record and their order, and the draws; blocks of controllers of unequal
+    size (3 workers) and several episodes per controller (the deterministic evaluation)."""
+    if env_id == HOPPER:
+        pytest.importorskip("mujoco")
+    from mopg.domains.gym.workers import EnvWorkers
+
+    calls = []
+    real = EnvWorkers.rollout
+
+    def spy(self, *args, **kwargs):
+        calls.append(1)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(EnvWorkers, "rollout", spy)
+    horizon = 60 if env_id == HOPPER else 150
+    serial, parallel = _domain(env_id, **options), _domain(env_id, **options, workers=workers)
+    theta = np.random.default_rng(0).normal(0.0, 0.4, (7, serial.policy(variance="fixed").d))
+    try:
+        a = _controller_batches(serial, theta, horizon)
+        assert calls == []
+        b = _controller_batches(parallel, theta, horizon)
+        assert calls == [1, 1, 1]  # every rollout ran whole in the workers
+    finally:
+        serial.close()
+        parallel.close()
+    if env_id == HOPPER:  # some episodes ended early, differently
+        assert a[1] < 7 * horizon and a[1] != a[4]
+    for x, y in zip(a, b, strict=True):
+        assert _same(x, y)
+
+
+def test_other_policies_and_layouts_take_the_stepped_loop(mo_gym):
+    """Action noise (its draws are the run's process's), and parameters whose columns are not
+    contiguous, decline the whole-episode path; the stepped loop gives the same numbers."""
+    from mopg.domains.gym.domain import GymDomain, ParallelGymDomain
+    from mopg.policies import MeanActionPolicy
+    from mopg.simulator import FastReturns
+
+    serial, parallel = _domain(), _domain(workers=2)
+    assert type(serial) is GymDomain and not isinstance(serial, FastReturns)
+    assert type(parallel) is ParallelGymDomain and isinstance(parallel, FastReturns)
+    pol = parallel.policy(variance="fixed")
+    wide = np.zeros((2, 2 * pol.d))
+    wide[:, ::2] = [[0.0, 0.0, 3.0], [0.1, 0.0, 5.0]]
+    g = np.random.default_rng(0)
+    assert parallel.simulate_returns(pol, wide[:, ::2], episodes=1, horizon=5, rng=g) is None
+    assert parallel.simulate_returns(MeanActionPolicy(pol), wide[:, ::2], episodes=1,
+                                     horizon=5, rng=g) is None  # fmt: skip
+    assert g.random() == np.random.default_rng(0).random()  # a decline draws nothing
+    try:
+        out = [
+            [rollout(d, d.policy(variance="fixed"), wide[:, ::2], episodes=3, horizon=200,
+                     rng=np.random.default_rng(4), scores=False).returns,
+             deterministic_returns(d, d.policy(variance="fixed"), wide[:, ::2], horizon=200,
+                                   rng=np.random.default_rng(5))]
+            for d in (serial, parallel)
+        ]  # fmt: skip
+    finally:
+        serial.close()
+        parallel.close()
+    assert _same(out[0][0], out[1][0]) and _same(out[0][1][0], out[1][1][0])
+    assert out[0][1][1] == out[1][1][1]
+
+
 def test_a_run_with_workers_equals_the_in_process_run(mo_gym):
     from mopg.experiments.configs import apply_sets, default_config
     from mopg.experiments.runner import run_config
@@ -112,6 +211,22 @@ def test_a_run_with_workers_equals_the_in_process_run(mo_gym):
     assert np.array_equal(serial.result.J, parallel.result.J)
     assert np.array_equal(serial.result.theta, parallel.result.theta)
     for key in ("samples", "hypervolume", "domain_state"):
+        assert serial.summary[key] == parallel.summary[key]
+
+
+def test_a_parameter_exploring_run_with_workers_equals_the_in_process_run(mo_gym):
+    from mopg.experiments.configs import apply_sets, default_config
+    from mopg.experiments.runner import run_config
+
+    sets = ["exploration=parameter", "directions=2", "episodes=4", "max_iter=3",
+            "max_steps=6000", "eval_episodes=2", "domain.obs_norm=running",
+            "domain.horizon=300"]  # fmt: skip
+    config = default_config(f"gym:{MC}", "ra", seed=4)
+    serial = run_config(apply_sets(config, sets))
+    parallel = run_config(apply_sets(config, [*sets, "domain.workers=2"]))
+    assert np.array_equal(serial.result.J, parallel.result.J)
+    assert np.array_equal(serial.result.theta, parallel.result.theta)
+    for key in ("samples", "hypervolume", "domain_state", "hyper_sigma"):
         assert serial.summary[key] == parallel.summary[key]
 
 
@@ -201,6 +316,43 @@ def test_ctrl_c_mid_step_kills_the_workers_and_the_next_rollout_is_exact(mo_gym,
                         rng=np.random.default_rng(1))  # fmt: skip
         assert np.array_equal(expected.returns, again.returns)
         assert np.array_equal(expected.score_sum, again.score_sum)
+    finally:
+        serial.close()
+        dom.close()
+
+
+def test_a_whole_episode_rollout_stops_the_workers_on_death_or_ctrl_c(mo_gym, monkeypatch):
+    """The whole-episode path fails as the stepped one does: a dead worker is one line and
+    stops the others, Ctrl-C in this process's slice kills them, and the next rollout starts
+    new workers and is exact."""
+    from mopg.domains.gym.workers import EnvWorkerError, _Slice
+
+    theta = np.array([[0.0, 0.0, 3.0], [0.1, 0.0, 5.0], [0.0, 0.1, 2.0]])
+    serial, dom = _domain(), _domain(workers=3)
+    try:
+        pol = serial.policy(variance="fixed")
+        expected = deterministic_returns(serial, pol, theta, horizon=300,
+                                         rng=np.random.default_rng(1))  # fmt: skip
+        dom.reset(3, np.random.default_rng(0))
+        first, second = dom._workers.pids
+        os.kill(first, signal.SIGKILL)
+        with pytest.raises(EnvWorkerError, match=r"worker 1 of 2 .* killed by signal 9") as info:
+            deterministic_returns(dom, pol, theta, horizon=300, rng=np.random.default_rng(1))
+        assert "\n" not in str(info.value) and _reaped(first) and _reaped(second)
+        dom.reset(3, np.random.default_rng(0))
+        pids = dom._workers.pids
+        real = _Slice.rollout
+
+        def interrupted(self, *args, **kwargs):
+            monkeypatch.setattr(_Slice, "rollout", real)
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(_Slice, "rollout", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            deterministic_returns(dom, pol, theta, horizon=300, rng=np.random.default_rng(1))
+        assert dom._workers.closed and all(_reaped(p) for p in pids)
+        again = deterministic_returns(dom, pol, theta, horizon=300, rng=np.random.default_rng(1))
+        assert _same(expected[0], again[0]) and expected[1] == again[1]
     finally:
         serial.close()
         dom.close()

@@ -88,10 +88,11 @@ def rollout(
 
     With ``scores=False`` (and no ``per_step``, ``hessian`` or ``gpomdp``) a domain may take
     over: ``domain.simulate_returns(policy, theta, episodes=N, horizon=H, rng=rng)`` returns
-    ``R[P, N, q]``, which must be the numbers of this loop bit for bit (the same draws from
-    ``rng`` in the same order), or ``None`` to let the loop run; with scores (and no
-    ``per_step`` or ``hessian``) likewise ``domain.simulate_with_scores(...)`` returns this
-    loop's :class:`Batch` (``gpomdp=True`` and ``contributions`` are passed only with G(PO)MDP).
+    ``R[P, N, q]`` (or this loop's whole :class:`Batch`, with its ``steps``), which must be the
+    numbers of this loop bit for bit (the same draws from ``rng`` in the same order), or ``None``
+    to let the loop run; with scores (and no ``per_step`` or ``hessian``) likewise
+    ``domain.simulate_with_scores(...)`` returns this loop's :class:`Batch` (``gpomdp=True`` and
+    ``contributions`` are passed only with G(PO)MDP).
     """
     theta = policy.check_theta(theta)
     P, N, H = theta.shape[0], int(episodes), int(horizon)
@@ -114,6 +115,8 @@ def rollout(
         # (e.g. Reservoir.simulate_returns): the same numbers, several times faster
         fast = domain.simulate_returns if isinstance(domain, FastReturns) else None
         R = None if fast is None else fast(policy, theta, episodes=N, horizon=H, rng=rng)
+        if isinstance(R, Batch):  # the whole batch, with the steps of episodes that end early
+            return R
         if R is not None:
             return Batch(returns=R, score_sum=np.zeros((P, N, policy.d)))
     if scores and not (per_step or hessian):

@@ -55,13 +55,14 @@ class Pooled(Protocol):
 
 @runtime_checkable
 class FastReturns(Protocol):
-    """Simulates the returns ``R[P, N, q]`` alone, the numbers of the generic loop bit for bit
-    (``None``: let the loop run)."""
+    """Simulates the returns ``R[P, N, q]`` alone (or the generic loop's whole
+    :class:`~mopg.estimators.Batch`, with the steps of episodes that end early), the numbers of
+    the generic loop bit for bit (``None``: let the loop run)."""
 
     def simulate_returns(
         self, policy: Any, theta: np.ndarray, *, episodes: int, horizon: int,
         rng: np.random.Generator,
-    ) -> np.ndarray | None: ...  # fmt: skip
+    ) -> Any: ...  # fmt: skip
 
 
 @runtime_checkable

@@ -1,10 +1,12 @@
 """The gym domain (:mod:`mopg.domains.gym`, whose docstring describes the options): the
 simulator :class:`GymDomain` with its pool of environments, its features, policy and learning
-state, and :func:`make_gym_domain`."""
+state, :class:`ParallelGymDomain` (one whose environments are stepped by worker processes), and
+:func:`make_gym_domain`."""
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -40,7 +42,7 @@ from mopg.domains.gym.options import (
 )
 from mopg.domains.gym.protocol import Diagnostics, MeanActionPolicy
 from mopg.domains.gym.workers import EnvWorkers
-from mopg.estimators import rollout
+from mopg.estimators import Batch, rollout, step_weights
 from mopg.policies import LinearGaussianPolicy, VarianceKind
 
 
@@ -305,7 +307,7 @@ class GymDomain(DomainBase):
             options = {**self._options, "env_kwargs": {**self.env_kwargs,
                                                        **self.learning_env_kwargs},
                        "learning_env_kwargs": {}}  # fmt: skip
-            self._twin = GymDomain(self.env_id, **options, name=self.name)
+            self._twin = type(self)(self.env_id, **options, name=self.name)
             self._twin._norm = self._norm
         return self._twin
 
@@ -420,10 +422,7 @@ class GymDomain(DomainBase):
         self._norm.fold()
         seeds = rng.integers(0, 2**31 - 1, size=n)
         if self.workers > 1:
-            if self._workers is None or not self._workers.usable:
-                self._close_envs()  # the workers make their own
-                self._workers = EnvWorkers(self.workers, self._worker_spec(), self.name)
-            obs = self._workers.reset(seeds)
+            obs = self._started_workers().reset(seeds)
         else:
             while len(self._pool) < n:
                 self._pool.append(self._new_env())
@@ -435,6 +434,14 @@ class GymDomain(DomainBase):
         self._obs = obs
         self._norm.record(obs)
         return obs.copy()
+
+    def _started_workers(self) -> EnvWorkers:
+        """The environment workers (``workers > 1``), started when there are none (or they
+        were stopped)."""
+        if self._workers is None or not self._workers.usable:
+            self._close_envs()  # the workers make their own
+            self._workers = EnvWorkers(self.workers, self._worker_spec(), self.name)
+        return self._workers
 
     def step(
         self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator
@@ -505,6 +512,79 @@ class GymDomain(DomainBase):
         self.workers = resolve_workers(self._options.get("workers", 1), self.name)
 
 
+class ParallelGymDomain(GymDomain):
+    """A :class:`GymDomain` whose environments are stepped by worker processes (``workers``
+    other than 1; :func:`make_gym_domain` makes one), which also runs the rollouts of
+    deterministic controllers whole in the workers (:meth:`simulate_returns`).
+
+    A class of its own so that the in-process domain declares no fast path
+    (:class:`~mopg.simulator.FastReturns`) that would only decline."""
+
+    def simulate_returns(
+        self,
+        policy: Any,
+        theta: np.ndarray,
+        *,
+        episodes: int,
+        horizon: int,
+        rng: np.random.Generator,
+    ) -> Batch | None:
+        """:func:`~mopg.estimators.rollout` without scores of a deterministic controller (a
+        :class:`~mopg.policies.MeanActionPolicy` of a linear policy on no features, this kind
+        of domain's or frozen ones: parameter exploration's episodes, deterministic
+        evaluation), its :class:`~mopg.estimators.Batch` with the steps, bit for bit: the same
+        reset seeds from ``rng`` (the only draws), then every slice runs its block of
+        controllers' episodes whole with the stepped loop's arithmetic
+        (:meth:`EnvWorkers.rollout <mopg.domains.gym.workers.EnvWorkers.rollout>`), and the
+        observation statistics record the same observations in the same order. ``None`` (the
+        stepped loop) in-process (``workers`` resolved to 1) or for any other policy."""
+        P, N, H = theta.shape[0], int(episodes), int(horizon)
+        if self.workers <= 1 or P * N < 1:
+            return None
+        self._norm.fold()  # as reset does (a no-op in the loop that follows a decline)
+        job = self._controller_job(policy, theta)
+        if job is None:
+            return None
+        seeds = rng.integers(0, 2**31 - 1, size=P * N)
+        keep = not self._norm.frozen
+        job.update(horizon=H, omega=step_weights(self, H), observations=keep)
+        R, lens, obs = self._started_workers().rollout(seeds, theta, N, job)
+        self._n = 0  # the environments are mid-batch: a step needs a new reset
+        if obs is not None:
+            self._norm.record(obs)
+        return Batch(returns=R.reshape(P, N, self._q), score_sum=np.zeros((P, N, policy.d)),
+                     steps=int(lens.sum()))  # fmt: skip
+
+    def _controller_job(self, policy: Any, theta: np.ndarray) -> dict[str, Any] | None:
+        """What a slice needs to compute ``policy``'s actions as the stepped loop does (its
+        features with the observation statistics of now, the linear policy without them, the
+        clipping), or ``None`` when it cannot: not a mean-action policy, features of another
+        kind, or parameters ``theta`` whose columns are not contiguous (their product might then
+        take another path than the contiguous copy the slices get)."""
+        base = policy.policy if isinstance(policy, MeanActionPolicy) else None
+        if type(base) is not LinearGaussianPolicy or theta.ndim != 2:
+            return None
+        if theta.shape[1] > 1 and theta.strides[1] != theta.itemsize:
+            return None
+        phi = base.features
+        owner = getattr(phi, "__self__", None)
+        if phi is None or isinstance(phi, FrozenFeatures):
+            features = phi
+        elif isinstance(owner, GymDomain) and getattr(phi, "__func__", None) is GymDomain.phi:
+            norm = RunningNorm(owner.state_dim)  # the statistics the features use now
+            norm.count, norm.mean, norm.m2 = owner._norm.count, owner._norm.mean, owner._norm.m2
+            norm.frozen = True
+            features = FrozenFeatures(
+                obs_norm=str(owner.obs_norm), low=owner._obs_low, high=owner._obs_high,
+                norm=norm, features=owner.features, centres=owner._c, widths=owner._w,
+            )  # fmt: skip
+        else:
+            return None
+        clip = (self._action_low, self._action_high) if self.clip_actions else None
+        plain = dataclasses.replace(base, features=None)
+        return {"features": features, "policy": plain, "clip": clip}
+
+
 def default_budget(horizon: int) -> int:
     """Default learning budget: 5,000 episodes of the horizon, at most 2 million steps."""
     return int(min(2_000_000, 5_000 * horizon))
@@ -514,7 +594,8 @@ _OPTION_NAMES = tuple(f for f in GymDomain.__dataclass_fields__ if f not in ("en
 
 
 def make_gym_domain(env_id: str, /, **options: Any) -> GymDomain:
-    """A :class:`GymDomain` for ``env_id`` (``"ENV_ID"`` or ``"gym:ENV_ID"``), validated.
+    """A :class:`GymDomain` for ``env_id`` (``"ENV_ID"`` or ``"gym:ENV_ID"``), validated (a
+    :class:`ParallelGymDomain` when ``workers`` is not 1).
 
     Options (keyword): those of :mod:`mopg.domains.gym` (``horizon``, ``returns``, ``gamma``,
     ``utopia``, ``antiutopia``, ``ref_point``, ``features``, ``centres``, ``widths``,
@@ -536,7 +617,10 @@ def make_gym_domain(env_id: str, /, **options: Any) -> GymDomain:
             f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} for gym domains; "
             f"valid options: {', '.join(valid)} (see `mopg describe gym:{env_id}`)"
         )
-    return GymDomain(env_id, **options)
+    workers = options.get("workers", 1)
+    single = isinstance(workers, (int, np.integer)) and not isinstance(workers, bool)
+    cls = GymDomain if single and workers == 1 else ParallelGymDomain  # (checked there)
+    return cls(env_id, **options)
 
 
 def gym_policy(

@@ -12,6 +12,17 @@ pair), and gets back the observations, rewards and ``done`` flags of the slice i
 A process that has just answered polls its socket for :data:`SPIN_SECONDS` before it blocks: the
 next message usually comes sooner, and a core woken from sleep runs slower for a while.
 
+Deterministic controllers (the mean actions of a linear policy: parameter exploration's episodes,
+deterministic evaluation) need no draw after the reset seeds, so :meth:`EnvWorkers.rollout` runs
+their episodes whole in the slices, one message each way per slice: slice ``w`` takes the ``w``-th
+contiguous block of controllers (every episode of a controller in one slice), computes their
+actions step by step with the operations of the run's process (:func:`~mopg.estimators.rollout`
+with the domain's ``step``: the features, one product per controller, the clipping, the cast) on
+the same operands (the observation statistics change only between rollouts, so a copy of them is
+what the features use), and sends back the returns, the steps taken and, when the statistics
+record, every observation, which the run's process puts in the stepped loop's order. The slices
+then never wait for each other or for the policy's arithmetic between steps.
+
 The workers are ``python -c`` subprocesses (not :mod:`multiprocessing` children), so a worker of
 a process pool (daemonic or not) or a Ray task can start them, and no ``__main__`` guard is
 needed. They start at the first reset, ignore Ctrl-C (the run's process handles it), exit when
@@ -42,9 +53,10 @@ from typing import Any
 import numpy as np
 
 from mopg.domains.gym.envs import _import_gym, _make_env, _one_line
+from mopg.policies import LinearGaussianPolicy
 
 # message kinds (first byte); replies start with _OK or _ERROR
-_INIT, _RESET, _STEP, _RELEASE, _QUIT = b"I", b"R", b"S", b"C", b"Q"
+_INIT, _RESET, _STEP, _ROLLOUT, _RELEASE, _QUIT = b"I", b"R", b"S", b"D", b"C", b"Q"
 _OK, _ERROR = b"O", b"E"
 #: Seconds a closing worker gets to exit before it is killed.
 CLOSE_TIMEOUT = 5.0
@@ -242,6 +254,47 @@ class EnvWorkers:
             self._live[w] = k - int(np.count_nonzero(d))
         return r
 
+    def rollout(
+        self, seeds: np.ndarray, theta: np.ndarray, episodes: int, job: dict[str, Any]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Whole episodes of the deterministic controllers ``theta[P, d]``, ``episodes`` each,
+        environment ``i = p·episodes + e`` reset with ``seeds[i]``; ``job`` holds the rest of
+        :meth:`_Slice.rollout`'s arguments. Slice ``w`` runs the ``w``-th contiguous block of
+        controllers (the last, this process's, the smallest). The returns ``R[n, q]``, the steps
+        of each episode ``len[n]`` and, with ``job["observations"]``, every observation in the
+        order the stepped loop records them (:func:`_loop_order`), else ``None``."""
+        P, N, W, q, sd = len(theta), int(episodes), self.count, self._q, self._state_dim
+        cuts = np.cumsum([0] + [P // W + (w < P % W) for w in range(W)])
+
+        def args(w: int) -> dict[str, Any]:
+            p0, p1 = int(cuts[w]), int(cuts[w + 1])
+            return {**job, "seeds": seeds[p0 * N : p1 * N], "theta": theta[p0:p1], "episodes": N}
+
+        parts: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
+        msgs = {w: _ROLLOUT + pickle.dumps(args(w)) for w in range(W - 1) if cuts[w + 1] > cuts[w]}
+
+        def local() -> None:
+            if cuts[W] > cuts[W - 1]:
+                parts[W - 1] = self._local.rollout(**args(W - 1))
+
+        self._n = 0  # the slices' environments are left mid-batch: a step needs a new reset
+        self._live[:] = 0
+        replies = self._exchange(msgs, local)
+        for w, reply in replies.items():
+            k = int(cuts[w + 1] - cuts[w]) * N
+            buf = np.frombuffer(reply, dtype=np.uint8, offset=1)
+            R = buf[: 8 * k * q].view(np.float64).reshape(k, q)
+            lens = buf[8 * k * q : 8 * k * (q + 1)].view(np.int64)
+            obs = buf[8 * k * (q + 1) :].view(np.float64).reshape(-1, sd)
+            parts[w] = (R, lens, obs if job["observations"] else None)
+        blocks = [parts[w] for w in sorted(parts)]  # in the order of the environments
+        R = np.concatenate([b[0] for b in blocks])
+        lens = np.concatenate([b[1] for b in blocks])
+        if not job["observations"]:
+            return R, lens, None
+        seen = [b[2] for b in blocks if b[2] is not None]
+        return R, lens, _loop_order(seen, [b[1] for b in blocks])
+
     def release(self) -> None:
         """Close every slice's environments (a later :meth:`reset` makes new ones); the
         processes stay."""
@@ -257,6 +310,19 @@ class EnvWorkers:
         _stop(self._procs, self._conns, 0.0 if kill else CLOSE_TIMEOUT, self.owner)
         if self.owner == os.getpid():
             self._local.release()
+
+
+def _loop_order(observations: list[np.ndarray], lens: list[np.ndarray]) -> np.ndarray:
+    """The observations of consecutive blocks of environments, each block's as
+    :meth:`_Slice.rollout` returns them (the reset's, then those after each step, environments in
+    order within a step) with its episodes' lengths ``lens``, in the stepped loop's order: the
+    reset's of every environment, then step by step those of the environments stepped."""
+    levels = []  # 0: the reset, t + 1: after step t; a block holds #(len >= level) of each
+    for L in lens:
+        counts = (L[:, None] >= np.arange(int(L.max()) + 1)).sum(0)
+        levels.append(np.repeat(np.arange(len(counts)), counts))
+    order = np.argsort(np.concatenate(levels), kind="stable")  # within a level: block order
+    return np.concatenate(observations)[order]
 
 
 def _receive(conn: Connection) -> bytes:
@@ -353,6 +419,71 @@ class _Slice:
                 done[i] = True
         return obs, r, done
 
+    def rollout(
+        self,
+        seeds: np.ndarray,
+        theta: np.ndarray,
+        episodes: int,
+        horizon: int,
+        omega: np.ndarray,
+        features: Callable[[np.ndarray], np.ndarray] | None,
+        policy: LinearGaussianPolicy,
+        clip: tuple[np.ndarray, np.ndarray] | None,
+        observations: bool,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Whole episodes of the deterministic controllers ``theta[k / episodes, d]`` (the mean
+        actions of ``policy`` on ``features``), ``episodes`` each, environment ``i`` reset with
+        ``seeds[i]``, at most ``horizon`` steps: the returns ``R[k, q] = Σ_t ω_t r_t``, the
+        steps of each episode and, with ``observations``, every observation (the reset's, then
+        those after each step of the environments stepped, in order).
+
+        The numbers of the stepped loop bit for bit: each step computes the actions of every
+        controller with a running episode with the run's process's operations on the same
+        operands (``features`` of the states ``[controllers, episodes, state_dim]``,
+        :meth:`~mopg.policies.LinearGaussianPolicy.action_mean` of the controllers' rows, one
+        product per controller, then the clipping to ``clip`` and the cast), steps the running
+        episodes as :meth:`step` does and adds ``r · ω_t`` to their returns."""
+        obs = self.reset(seeds)
+        done, pool, sd, N = self.done, self.pool, self.sd, int(episodes)
+        theta = np.ascontiguousarray(theta, dtype=float)
+        R = np.zeros((len(seeds), self.q))
+        lens = np.zeros(len(seeds), dtype=np.int64)  # set as each episode ends
+        seen = [obs.copy()] if observations else None
+        within = np.arange(N)
+        t = -1
+        for t in range(int(horizon)):
+            live = np.flatnonzero(~done)
+            if not len(live):
+                break
+            # every episode of a controller with a running one (the product is per controller)
+            ctrl = live if N == 1 else np.unique(live // N)
+            envs = live if N == 1 else (ctrl[:, None] * N + within).reshape(-1)
+            s = obs[envs].reshape(len(ctrl), N, sd)
+            phi = s if features is None else features(s)
+            a = np.asarray(policy.action_mean(theta[ctrl], phi), dtype=float)
+            a = a.reshape(len(envs), self.ad)
+            if clip is not None:
+                a = np.clip(a, clip[0], clip[1])
+            a = a.astype(self.dtype)
+            if N > 1:
+                a = a[np.searchsorted(envs, live)]  # the running episodes' rows
+            r = np.zeros((len(live), self.q))
+            for j, i in enumerate(live.tolist()):
+                o, ri, term, trunc, _ = pool[i].step(a[j])
+                if type(o) is np.ndarray and o.shape == (sd,):
+                    obs[i] = o  # the cast of np.asarray(o, dtype=float), without its calls
+                else:
+                    obs[i] = np.asarray(o, dtype=float).reshape(sd)
+                r[j] = ri
+                if term or trunc:
+                    done[i] = True
+                    lens[i] = t + 1
+            R[live] += r * omega[t]
+            if seen is not None:
+                seen.append(obs[live])
+        lens[~done] = t + 1  # the episodes that ran to the horizon
+        return R, lens, None if seen is None else np.concatenate(seen)
+
     def release(self) -> None:
         """Close the environments."""
         for env in self.pool:
@@ -367,6 +498,9 @@ def _answer(sl: _Slice, kind: bytes, payload: memoryview) -> bytes:
         a = np.frombuffer(payload, dtype=sl.dtype).reshape(len(sl.done), sl.ad)
         obs, r, done = sl.step(a)
         return b"".join((_OK, obs.tobytes(), r.tobytes(), done.tobytes()))
+    if kind == _ROLLOUT:
+        R, lens, obs = sl.rollout(**pickle.loads(payload))
+        return b"".join((_OK, R.tobytes(), lens.tobytes(), b"" if obs is None else obs.tobytes()))
     if kind == _RESET:
         return _OK + sl.reset(np.frombuffer(payload, dtype=np.int64)).tobytes()
     if kind == _RELEASE:
