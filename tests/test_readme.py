@@ -55,16 +55,18 @@ REDUCED: dict[str, str] = {
     # printed, 70 s with episodes=2 eval_episodes=2 at its 100-step horizon, 4.6 s at 10 steps
     "gym:water-reservoir-v0 pmga": "--set domain.horizon=10 iterations=1 vertex_iters=1 "
     "episodes=2 eval_episodes=1",
-    "gym:mo-halfcheetah-v5": "--set directions=1 episodes=2 max_iter=1 max_steps=2000 "
+    "gym:mo-halfcheetah-v5": "--set directions=1 episodes=4 max_iter=1 max_steps=2000 "
     "eval_episodes=1",  # needs mujoco
+    "gym:mo-hopper-2d-v4": "--set directions=1 episodes=4 max_iter=1 max_steps=2000",  # mujoco
     "reproduce table1": "--only 'RA ex. 2-obj' --seeds 1",  # 0.7 s
     "reproduce table2": "--only 'RA 2-obj' --seeds 1",  # 25 s
     "reproduce table3": "--only '#steps = 50' --seeds 1",  # 3.6 s
     # Fig. 6 (a) alone: one exact LQG RA run (Fig. 8 draws five full reservoir runs)
     "reproduce figures": "--only fig6a",  # 3 s
 }
-#: Commands that need a cluster or a file the README does not make.
-NEVER = ("--backend ray", "--config my.toml")
+#: Commands that need a cluster or a file the README does not make, or MuJoCo runs of an hour
+#: that no option of ``mopg reproduce`` shortens (tests/test_tables.py checks the table's cells).
+NEVER = ("--backend ray", "--config my.toml", "reproduce mujoco")
 
 
 def readme_commands() -> list[str]:
@@ -110,7 +112,7 @@ def _check_all(tmp_path: Path, *, full: bool) -> None:
     for cmd in readme_commands():
         if any(s in cmd for s in NEVER):
             continue
-        if "halfcheetah" in cmd and importlib.util.find_spec("mujoco") is None:
+        if ("halfcheetah" in cmd or "hopper" in cmd) and importlib.util.find_spec("mujoco") is None:
             continue
         missing = [d for d in _run_dirs(cmd) if not (tmp_path / d).exists()]
         assert not missing, f"{cmd!r} reads {missing}, which no earlier command wrote"

@@ -168,3 +168,38 @@ def test_only_selects_by_substring_or_by_whole_label() -> None:
     assert chosen("fqi 3-obj") == ["FQI 3-obj"]
     assert set(chosen("FQI 3")) == {"FQI 3-obj", "MOFQI 3-obj"}
     assert set(chosen("RA")) >= {"RA 2-obj", "RA 3-obj"}
+
+
+def test_format_mujoco_reports_the_protocols_block_beside_the_published_runs() -> None:
+    """The MO-MuJoCo table: hypervolume, EUM and cardinality of each run's ``morl_eval`` block
+    (mean ± std over seeds), the best undiscounted sum of objective 1 on each front (its mean),
+    env steps and wall time, beside the published hypervolumes."""
+    from mopg.experiments.tables import format_mujoco
+
+    (cell,) = TABLES["mujoco"][:1]
+    runs = [{"samples": 5e6, "wall_seconds": w,
+             "morl_eval": {"hypervolume": hv, "eum": 200.0, "cardinality": 2,
+                           "sum": {"J": [[900.0, 100.0], [best, 50.0]]}}}
+            for hv, best, w in ((100_000.0, 1000.0, 10.0), (110_000.0, 1200.0, 30.0))]  # fmt: skip
+    line = format_mujoco([cell], [runs]).splitlines()[-1]
+    assert line.startswith(
+        f"| {cell.label} | 2 | 105,000.0 ± 7,071.1 | {cell.paper['hypervolume']}"
+    )
+    assert "| 200.0 ± 0.0 | 2.0 ± 0.0 | 1,100.0 ± 141.4 | 5,000,000.0 ± 0.0 | 20.0 |" in line
+    assert "CAPQL 78,863" in cell.paper["hypervolume"]
+
+
+def test_the_mujoco_cells_run_their_presets_with_the_protocol() -> None:
+    """``mopg reproduce mujoco``'s hopper cell: seeds 0-4 of RA's parameter-space preset on the
+    domain options it was tuned with (discounted 300-step returns, running observation
+    statistics), scored by MORL-Baselines' protocol."""
+    pytest.importorskip("mujoco")
+    from mopg.experiments.tables import cell_configs
+
+    (cell,) = [c for c in TABLES["mujoco"] if "hopper-2d" in c.label]
+    configs = cell_configs(cell)
+    assert [c["seed"] for c in configs] == [0, 1, 2, 3, 4]
+    dom, params = configs[0]["domain"], configs[0]["algorithm"]
+    assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
+    assert params["exploration"] == "parameter" and params["param_sigma"] == 0.025
+    assert params["morl_eval"] is True and params["max_steps"] == 5_000_000

@@ -254,7 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
         "into DIR/figures/ (fig6a.png ... fig8.png), reusing the tables' cached runs.",
     )
     rep.add_argument("table", metavar="TABLE",
-                     help="table1 (LQG), table2 (reservoir), table3 (PMGA sample complexity) "
+                     help="table1 (LQG), table2 (reservoir), table3 (PMGA sample complexity), "
+                     "mujoco (MO-MuJoCo fronts, MORL-Baselines' protocol; needs mopg[mujoco]) "
                      "or figures (Figs. 6-8)")  # fmt: skip
     rep.add_argument("--workers", type=_positive_int("--workers"), default=None,
                      help="parallel runs (default: the number of CPUs; with Ray, the cluster's)")  # fmt: skip

@@ -282,7 +282,25 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # (sigma 0.3: fuel -0.018). docs/results.md reports seed 0
             out.update(directions=4, episodes=20, max_iter=300, max_steps=10_000_000,
                        alpha=0.8, param_sigma=0.5)  # fmt: skip
+        if domain.env_id in HOPPER_2D:
+            # deterministic linear controllers on running-normalised observations (ARS-like:
+            # Mania et al. 2018), σ = 0.025 fixed, 8 antithetic pairs per chain and KL steps of
+            # 4 (a normalised step 2σ long in the mean), three chains (λ = 0, ½, 1), 5e6 steps.
+            # Learned on what MORL-Baselines scores: with the domain options returns=discounted
+            # (γ 0.99) and horizon=300 (0.99^300 = 0.05) — undiscounted 1,000-step sums make
+            # standing still the first optimum (HV 32,000-35,000 at 3e6-6e6 steps). Tuned on
+            # seed 100: HV 105,912 at 3e6 steps (106,070 with the healthy reward removed while
+            # learning)
+            # (step_tol: once the budget is spent the gradients are zero and so are the KL
+            # steps, which ends every chain instead of idling to max_iter)
+            out.update(param_sigma=0.025, learn_param_sigma=False, alpha=4.0, directions=2,
+                       episodes=16, max_iter=100_000, max_steps=5_000_000,
+                       step_tol=1e-12)  # fmt: skip
     return out
+
+
+#: The 2-objective hopper ids of MO-Gymnasium (v4, the published runs', and its v5 twin)
+HOPPER_2D = ("mo-hopper-2d-v4", "mo-hopper-2obj-v5")
 
 
 # ------------------------------------------------------------------------------ the presets

@@ -44,7 +44,7 @@ from mopg.experiments.tables.cache import (
     read_entry,
 )
 from mopg.experiments.tables.cells import TABLES, Cell, _selects, cell_configs
-from mopg.experiments.tables.formatting import format_table, format_table3
+from mopg.experiments.tables.formatting import format_mujoco, format_table, format_table3
 from mopg.experiments.tables.progress import Progress, _stderr
 from mopg.io import (
     OutputError,
@@ -67,6 +67,7 @@ __all__ = [
     "_selects",
     "cell_configs",
     "config_key",
+    "format_mujoco",
     "format_table",
     "format_table3",
     "read_entry",
@@ -225,9 +226,12 @@ def reproduce(
     for g in groups:
         summaries.append(results[i : i + len(g)])
         i += len(g)
-    text = (format_table3 if table == "table3" else format_table)(cells, summaries)
+    fmt = {"table3": format_table3, "mujoco": format_mujoco}.get(table, format_table)
+    text = fmt(cells, summaries)
     keys = ("seed", "loss", "iterations", "solutions", "samples", "hypervolume", "wall_seconds",
             "reached_target", "iterations_to_target", "samples_to_target")  # fmt: skip
+    if table == "mujoco":
+        keys = (*keys, "morl_eval")
     slim = [
         {"cell": c.label, "paper": c.paper,
          "runs": [{k: r.get(k) for k in keys} for r in runs]}

@@ -123,7 +123,34 @@ def _table2() -> list[Cell]:
     return cells
 
 
-TABLES: dict[str, list[Cell]] = {"table1": _table1(), "table2": _table2(), "table3": table3_cells()}
+#: Beyond the paper: MO-MuJoCo fronts scored by MORL-Baselines' evaluation protocol (discounted
+#: returns γ = 0.99 of the mean actions, 5 episodes a policy, hypervolume against (−100, −100);
+#: docs/methods.md §15), seeds 0-4, beside MORL-Baselines' published runs (openrlbenchmark's
+#: final fronts re-scored by that protocol). Each cell's sets are its tuned preset: the domain
+#: options it learned with, then the algorithm's ``exploration=parameter`` preset.
+MUJOCO_PUBLISHED: dict[str, str] = {
+    "mo-hopper-2d-v4": "GPI-PD 107,151 · GPI-LS 105,748 · CAPQL 78,863 · PGMORL 53,128",
+    "mo-halfcheetah-v4": "GPI-LS 54,967 · GPI-PD 46,809 · CAPQL 46,368 · PGMORL 20,522",
+}
+_MUJOCO_SETS: dict[str, tuple[str, ...]] = {
+    "mo-hopper-2d-v4": (
+        "domain.obs_norm=running",
+        "domain.returns=discounted",
+        "domain.horizon=300",
+        "domain.workers=auto",
+    ),
+}
+
+
+def _mujoco() -> list[Cell]:
+    return [Cell(f"RA parameter, {env}", f"gym:{env}", "ra", "sampled", 5,
+                 {"hypervolume": MUJOCO_PUBLISHED[env]},
+                 (*sets, "exploration=parameter", "morl_eval=true"))
+            for env, sets in _MUJOCO_SETS.items()]  # fmt: skip
+
+
+TABLES: dict[str, list[Cell]] = {"table1": _table1(), "table2": _table2(), "table3": table3_cells(),
+                                 "mujoco": _mujoco()}  # fmt: skip
 
 
 def _selects(text: str, cell: Cell, table: str) -> bool:

@@ -1,5 +1,6 @@
 """Markdown of the paper's tables: ours (mean ± sample std over seeds) beside the paper's
-numbers (:func:`format_table` for Tables I-II, :func:`format_table3` for Table III)."""
+numbers (:func:`format_table` for Tables I-II, :func:`format_table3` for Table III,
+:func:`format_mujoco` for the MO-MuJoCo fronts beside MORL-Baselines' published runs)."""
 
 from __future__ import annotations
 
@@ -67,6 +68,34 @@ def format_table3(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, 
             f"| {cell.label} | {len(hit)}/{len(runs)} | {its} | {cell.paper['iterations']} "
             f"| {_samples_e5([r['samples_to_target'] for r in hit])} | {cell.paper['samples']} "
             f"| {_fmt([r['loss'] for r in runs], 'loss')} "
+            f"| {np.mean([r['wall_seconds'] for r in runs]) if runs else 0.0:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def format_mujoco(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, Any]]]) -> str:
+    """Markdown of the MO-MuJoCo table: per cell the ``morl_eval`` block of its runs
+    (MORL-Baselines' protocol: hypervolume and expected utility of the discounted returns,
+    cardinality), the best undiscounted sum of objective 1 on the front (``sum``: 5 episodes run
+    to their end), the environment steps learned with and the wall time, mean ± sample std over
+    the seeds, beside the published hypervolumes."""
+    lines = [
+        "| cell | seeds | HV (mopg) | HV (MORL-Baselines, published) | EUM | cardinality "
+        "| best Σ objective 1, undiscounted | env steps | wall s / run |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for cell, runs in zip(cells, summaries, strict=True):
+        blocks = [r.get("morl_eval") or {} for r in runs]
+
+        def get(key: str, blocks: Sequence[dict[str, Any]] = blocks) -> list[Any]:
+            return [b.get(key) for b in blocks]
+
+        best = [max(row[0] for row in b["sum"]["J"]) if b.get("sum") else None for b in blocks]
+        lines.append(
+            f"| {cell.label} | {len(runs)} | {_fmt(get('hypervolume'), 'n')} "
+            f"| {cell.paper['hypervolume']} | {_fmt(get('eum'), 'n')} "
+            f"| {_fmt(get('cardinality'), 'n')} | {_fmt(best, 'n')} "
+            f"| {_fmt([r['samples'] for r in runs], 'n')} "
             f"| {np.mean([r['wall_seconds'] for r in runs]) if runs else 0.0:.1f} |"
         )
     return "\n".join(lines)
