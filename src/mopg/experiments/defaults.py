@@ -253,16 +253,15 @@ def _(domain: Reservoir, algorithm: str, setting: str) -> dict[str, Any]:
         if domain.q == 2:
             out.update(horizon=10, max_opt_iter=700, max_corr_iter=800)
         elif domain.q == 3:
-            # 20-step episodes: evaluated on the 10-step learning twin, RA's releases at the
-            # irrigation/hydropower end scored better than the policy-class limit's, on 50
-            # steps worse (seed 100) — the short objective is biased there, and RA's 28 chains
-            # from θ0 do not converge on longer episodes within 3.55e7 (0.0136-0.0143 with 30-50
-            # steps, 0.0093-0.0105 with 10-15). PFA's warm-started walk does: 1,500 steps from
-            # θ0 to the hydropower optimum, then 65 corrections of 450 steps over the weight grid
-            # of step 1/10 (6.25e7 samples). Seeds 100-109: 0.0053 (100-103 0.0062 ± 0.0014,
-            # 104-109 0.0046 ± 0.0013); on 100-103 step 1/7 and 850 steps 0.0067, 15 / 25 / 50
-            # steps 0.0073 / 0.0065 / 0.0093
-            out.update(horizon=20, max_opt_iter=1500, max_corr_iter=450, divisions=10)
+            # 50-step episodes (25 pairs) and steps of α 8000, as dam3's RA preset: the short
+            # objectives are biased (the policy-class limit learned on 20-step episodes is
+            # 0.0060 on seed 100, on 50 steps 0.0043), and the longer episodes' returns are
+            # less noisy, which the larger step needs. 1,500 steps from θ0 to the hydropower
+            # optimum, then 65 corrections of 370 steps over the weight grid of step 1/10
+            # (6.5e7 samples). Seeds 100-109: 0.0046 (100-103 0.0056, 104-109 0.0039), against
+            # 0.0053 for the 20-step walk of α 2700 (450 steps a correction) it replaced
+            out.update(horizon=50, episodes=50, alpha_opt=8000.0, alpha_corr=8000.0,
+                       max_opt_iter=1500, max_corr_iter=370, divisions=10)  # fmt: skip
     return out
 
 
