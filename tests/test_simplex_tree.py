@@ -47,3 +47,13 @@ def test_the_parent_takes_its_unit_from_the_largest_other_weight() -> None:
 def test_a_root_outside_the_objectives_is_refused() -> None:
     with pytest.raises(ValueError, match="root must be an objective 1 to 3, got 4"):
         warm_start_tree(3, 4, 3)
+
+
+def test_a_run_with_a_root_beyond_the_objectives_is_refused_before_any_step():
+    from mopg.experiments.configs import resolve
+    from mopg.experiments.runner import run
+
+    rc = resolve("dam3", "ra", setting="sampled", seed=0,
+                 sets=("warm_start=neighbour", "root=4", "max_iter=1"))  # fmt: skip
+    with pytest.raises(ValueError, match="root must be an objective 1 to 3, got 4"):
+        run(rc)

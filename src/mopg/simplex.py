@@ -46,7 +46,7 @@ def warm_start_tree(q: int, divisions: int, root: int) -> np.ndarray:
     point at ``k`` steps from the vertex has ``k`` ancestors. Returns ``parents[n]`` (−1 at the
     vertex), the warm starts of RA's chains (docs/methods.md §6)."""
     if not 0 <= root < q:
-        raise ValueError(f"the tree's root must be an objective 1 to {q}, got {root + 1}")
+        raise ValueError(f"root must be an objective 1 to {q}, got {root + 1}")
     rows = _compositions(q, divisions)
     where = {c: i for i, c in enumerate(rows)}
     parents = np.full(len(rows), -1, dtype=int)

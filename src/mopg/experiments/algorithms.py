@@ -187,10 +187,7 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     oracle, structure = learning_oracle(domain, cfg, setting)
     lam = preferences(domain, oracle, cfg.directions, cfg.preferences)
     parents = None
-    if cfg.warm_start == "neighbour":
-        if cfg.root > domain.n_obj:
-            raise ValueError(f"root must be an objective of {domain.name}, 1 to {domain.n_obj}; "
-                             f"got {cfg.root}")  # fmt: skip
+    if cfg.warm_start == "neighbour":  # a root beyond the objectives is refused by the tree
         parents = warm_start_tree(domain.n_obj, cfg.directions, cfg.root - 1)
     res = radial(
         oracle, _theta0(cfg, oracle), lam, alpha=cfg.alpha, tol=cfg.tol,
