@@ -250,6 +250,18 @@ def test_raw_coordinates_give_the_gradient_and_the_action_metric_in_theta():
         ("dam2", "pfa", {"param_basis": "whitened", "horizon": 10, "average": 0.95}),
         ("dam3", "pfa", {"param_basis": "whitened", "horizon": 50, "max_corr_iter": 370}),
         ("dam3", "ra", {"warm_start": "neighbour", "root": 3, "horizon": 50, "warm_iter": 470}),
+        (
+            "dam2",
+            "pmga",
+            {
+                "indicator": "weighted_sum",
+                "degree": 3,
+                "rho0": None,
+                "param_basis": "whitened",
+                "horizon": 10,
+                "iterations": 1500,
+            },
+        ),
     ],
 )
 def test_exploration_parameter_selects_the_preset_and_sets_override_it(domain, algorithm, expected):

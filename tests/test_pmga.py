@@ -10,6 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from _toy import Quadratics
 from mopg import indicators as ind
 from mopg import manifolds, metrics
 from mopg.algorithms.pmga import (
@@ -531,3 +532,101 @@ def test_reservoir_hypervolume_gradient_is_estimated_at_sigma_3() -> None:
                                          rng=np.random.default_rng(seed))  # fmt: skip
         cos = float(g @ fd / np.linalg.norm(g) / np.linalg.norm(fd))
         assert cos > 0.9, f"seed {seed}: cos {cos:.3f}"
+
+
+# ------------------------------------------------------------------------- weighted-sum indicator
+@pytest.mark.parametrize("q", [2, 3])
+def test_weighted_sum_gradient_matches_finite_differences(q: int) -> None:
+    """``L(ρ) = Σ_n w_n λ(t_n)ᵀ z_n / Σ w_n`` and ``∂L/∂ρ = Σ_n ∂L/∂J_n DJ_n D_ρφ_n`` (the
+    node indicator gets ``t`` and ``w``; its gradient needs no ``J``)."""
+    dom, oracle, m, t, w, rho = _setup(q, seed=q)
+    indicator = ind.WeightedSum(dom.utopia, dom.antiutopia)
+    L, dL, info = objective_and_gradient(m, rho, t, w, oracle, indicator)
+    lam = indicator.preferences(t)
+    z = (info.J - np.asarray(dom.antiutopia)) / (np.asarray(dom.utopia) - dom.antiutopia)
+    assert L == pytest.approx(float(w @ np.sum(lam * z, axis=1)) / w.sum())
+    np.testing.assert_allclose(info.I, np.sum(lam * z, axis=1))
+    fd = _fd(lambda r: objective_and_gradient(m, r, t, w, oracle, indicator)[0], rho, 1e-5)
+    err = np.abs(dL - fd).max() / np.abs(dL).max()
+    assert err < 1e-6, f"q={q}: relative error {err:.2e}\nexact {dL}\nfd    {fd}"
+
+
+@pytest.mark.parametrize(("q", "alpha"), [(2, 20.0), (3, 100.0)])
+def test_weighted_sum_pmga_finds_the_curve_of_weighted_optima(q: int, alpha: float) -> None:
+    """On concave quadratics ``J_i = −‖θ − c_i‖²`` the ``λ``-weighted optimum is ``Σ λ_i c_i``:
+    the pinned manifold ``ρ = 0`` (the affine map of the vertices) when the box widths are
+    equal. Exact PMGA from a random ``ρ0`` must find it."""
+    c = np.random.default_rng(q).normal(size=(q, 4))
+    oracle = Quadratics(c)
+    m = manifolds.PolynomialManifold(b=q - 1, degree=2, dim=4, vertex_theta=c)
+    t, _ = manifolds.simplex_points(q - 1, 11 if q == 2 else 21, "trapezoid" if q == 2 else "grid")
+    lam = np.column_stack([1.0 - t.sum(1), t])
+    np.testing.assert_allclose(m.phi(np.zeros(m.n_params), t), lam @ c, atol=1e-12)
+    indicator = ind.WeightedSum((1.0,) * q, (-9.0,) * q)
+    rho0 = np.random.default_rng(10 + q).normal(size=m.n_params)
+    res = pmga(oracle, m, rho0, indicator, alpha=alpha, iterations=400, step="fixed",
+               tuning="none", integration="quadrature", n_points=len(t),
+               quadrature="trapezoid" if q == 2 else "grid")  # fmt: skip
+    assert np.abs(res.extra["rho"]).max() < 1e-6 * max(1.0, np.abs(rho0).max())
+    L = [h["L"] for h in res.history]
+    assert all(b >= a - 1e-12 for a, b in itertools.pairwise(L)) and L[-1] > L[0]
+    again = indicator_from_description(json.loads(json.dumps(res.extra["indicator"])))
+    assert again == indicator
+
+
+def test_weighted_sum_preferences_and_errors() -> None:
+    indicator = ind.WeightedSum((0.0, 1.0, 2.0), (-1.0, 0.0, 0.0))
+    t = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.25, 0.5]])
+    np.testing.assert_allclose(indicator.preferences(t),
+                               [[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.25, 0.25, 0.5]])  # fmt: skip
+    with pytest.raises(ValueError, match="p_U > p_AU"):
+        ind.WeightedSum((0.0, 1.0), (0.0, 0.0))
+    with pytest.raises(ValueError, match="2 coordinates"):
+        indicator.preferences(np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="positive sum"):
+        indicator.value_and_grad(np.zeros((4, 3)), t, np.zeros(4))
+
+
+@pytest.mark.parametrize(("b", "degree", "squash"), [(1, 2, "none"), (2, 3, "none"),
+                                                     (1, 2, "lqg_sigmoid")])  # fmt: skip
+def test_unpinned_manifold_starts_as_the_pinned_one(b: int, degree: int, squash: str) -> None:
+    """``pin_vertices = false``: the unpinned polynomial at the converted ``ρ`` is the pinned
+    manifold at every ``t`` (values and tangents), and its vertices are free parameters."""
+    rng = np.random.default_rng(b + degree)
+    V = -rng.uniform(0.2, 0.8, size=(b + 1, 3)) if squash != "none" else rng.normal(size=(b + 1, 3))
+    pinned = manifolds.PolynomialManifold(b=b, degree=degree, dim=3, squash=squash, vertex_theta=V)
+    rho = rng.normal(scale=0.3, size=pinned.n_params)
+    free, rho_free = pinned.unpinned(rho)
+    assert not free.pinned and free.n_params == 3 * len(pinned.exponents)
+    t, _ = manifolds.simplex_points(b, 7 if b == 1 else 16, "gauss")
+    np.testing.assert_allclose(free.phi(rho_free, t), pinned.phi(rho, t), atol=1e-12)
+    np.testing.assert_allclose(free.D_t(rho_free, t), pinned.D_t(rho, t), atol=1e-12)
+    np.testing.assert_allclose(free.phi(rho_free, manifolds.simplex_vertices(b)), V, atol=1e-12)
+
+
+def test_free_vertices_move_to_the_single_objective_optima() -> None:
+    """Pinned at wrong vertices the weighted-sum manifold cannot reach the optima's curve; with
+    its vertices free (the unpinned polynomial from the same start) PMGA finds ``Σ λ_i c_i``."""
+    c = np.random.default_rng(7).normal(size=(2, 3))
+    oracle, indicator = Quadratics(c), ind.WeightedSum((1.0, 1.0), (-9.0, -9.0))
+    V = c + np.random.default_rng(8).normal(scale=0.5, size=c.shape)
+    pinned = manifolds.PolynomialManifold(b=1, degree=2, dim=3, vertex_theta=V)
+    t, _ = manifolds.simplex_points(1, 11, "trapezoid")
+    want = np.column_stack([1.0 - t[:, 0], t[:, 0]]) @ c
+    # fixed steps: the monomial basis of the free polynomial is ill-conditioned (α 8 diverges)
+    kw = dict(alpha=6.0, iterations=3000, step="fixed", tuning="none", n_points=11,
+              quadrature="trapezoid")  # fmt: skip
+    res = pmga(oracle, pinned, np.zeros(pinned.n_params), indicator, **kw)
+    err_pinned = np.abs(pinned.phi(np.array(res.extra["rho"]), t) - want).max()
+    free, rho0 = pinned.unpinned(np.zeros(pinned.n_params))
+    res = pmga(oracle, free, rho0, indicator, **kw)
+    err_free = np.abs(free.phi(np.array(res.extra["rho"]), t) - want).max()
+    assert err_pinned > 0.1 and err_free < 1e-5, (err_pinned, err_free)
+
+
+def test_pin_vertices_false_needs_a_pinned_manifold() -> None:
+    dom = Reservoir(2)
+    cfg = algorithm_config(dom, "pmga", "sampled").replace(vertex_theta=None, rho0=None,
+                                                           pin_vertices=False)  # fmt: skip
+    with pytest.raises(ValueError, match="pin_vertices=false"):
+        run_pmga(dom, cfg, setting="sampled", seed=0)

@@ -23,7 +23,11 @@ paper's tables (the gradient changes sign with ``J``). Reference points must be 
   direction (reference code ``mix1``);
 * :class:`Hypervolume` — not a pointwise indicator but a *set* indicator (``set_valued``): the
   hypervolume of the images ``J(φ_ρ(t_n))`` of the integration nodes, which PMGA then maximises
-  in place of the integral ``∫ I Vol dt`` (docs/methods.md §9).
+  in place of the integral ``∫ I Vol dt`` (docs/methods.md §9);
+* :class:`WeightedSum` — a node indicator (``uses_nodes``, beyond the paper): each node ``t``
+  scores the weighted sum of its box-normalised objectives with the preference ``λ(t)`` of its
+  barycentric coordinates, so the vertex ``v_i`` holds objective ``i + 1``'s optimum and the
+  manifold is the curve of weighted-sum optima, integrated over ``t`` (docs/methods.md §9).
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ __all__ = [
     "Mixed",
     "ParetoNorm",
     "Utopia",
+    "WeightedSum",
     "distance",
 ]
 
@@ -373,6 +378,69 @@ class Hypervolume:
         return np.array([total - self._hv(np.delete(z, n, axis=0)) for n in range(len(z))])
 
 
+@dataclass(frozen=True)
+class WeightedSum:
+    """``L(ρ) = Σ_n w_n λ(t_n)ᵀ z_n / Σ_n w_n`` with ``z_n = (J_n − p_AU) ⊘ (p_U − p_AU)`` and
+    ``λ(t) = (1 − Σ_l t_l, t_1, …, t_b)`` the barycentric coordinates of the node ``t`` in the
+    generative simplex (``v_0 = 0`` ↔ objective 1, ``v_l = e_l`` ↔ objective ``l + 1``).
+
+    Why (docs/methods.md §9): with parameter-space exploration PGPE estimates ``DJ`` without
+    bias but ``J`` of each node with its own episode noise. The hypervolume's gradient is a
+    non-linear function of the nodes' noisy ``J`` (which node dominates which, which slice each
+    owns), so its estimate is biased and its sign unreliable; this indicator's gradient
+    ``w_n λ(t_n) ⊘ (p_U − p_AU) · DJ_n`` does not depend on ``J`` at all. Its maximiser over
+    every map ``t ↦ θ`` puts the node ``t`` at the ``λ(t)``-weighted-sum optimum, so within a
+    manifold family it is the front that is best on average over the preferences — the
+    quantity the loss of docs/methods.md §12 measures. Unlike the integral of a pointwise
+    indicator it has no volume factor, which would reward a long, folded image.
+
+    A node indicator (``uses_nodes``): PMGA passes the nodes ``t[N, b]`` and their weights
+    ``w[N]`` with ``J`` — ``value_and_grad(J, t, w) -> (L, ∂L/∂J[N, q])``.
+    """
+
+    p_U: tuple[float, ...]
+    p_AU: tuple[float, ...]
+
+    set_valued: ClassVar[bool] = True
+    uses_nodes: ClassVar[bool] = True
+    uses_jacobian: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        for name in ("p_U", "p_AU"):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.ndim != 1 or arr.size < 1 or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} must be a finite 1-D point (q,), got {arr.tolist()}")
+            object.__setattr__(self, name, tuple(float(v) for v in arr))
+        if len(self.p_U) != len(self.p_AU):
+            raise ValueError("p_U and p_AU must have the same length")
+        if not all(u > a for u, a in zip(self.p_U, self.p_AU, strict=True)):
+            raise ValueError("the weighted-sum indicator needs p_U > p_AU in every objective")
+
+    def preferences(self, t: np.ndarray) -> np.ndarray:
+        """``λ(t)[N, q]``: the barycentric coordinates of the nodes ``t[N, q − 1]``."""
+        t = np.asarray(t, dtype=float).reshape(len(t), -1)
+        if t.shape[1] != len(self.p_U) - 1:
+            raise ValueError(f"nodes must have {len(self.p_U) - 1} coordinates, got {t.shape[1]}")
+        return np.column_stack([1.0 - t.sum(axis=1), t])
+
+    def value_and_grad(
+        self, J: np.ndarray, t: np.ndarray, weights: np.ndarray
+    ) -> tuple[float, np.ndarray]:
+        """``(L, ∂L/∂J[N, q])`` at the nodes ``t[N, b]`` with integration weights ``w[N]``."""
+        J = _check_J(J, len(self.p_U))
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (J.shape[0],) or not w.sum() > 0:
+            raise ValueError(f"weights must be {J.shape[0]} values with a positive sum")
+        lo, hi = np.asarray(self.p_AU), np.asarray(self.p_U)
+        grad = (w / w.sum())[:, None] * self.preferences(t) / (hi - lo)
+        return float(np.sum(grad * (J - lo))), grad
+
+    def contributions(self, J: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Each node's own term ``λ(t_n)ᵀ z_n`` [N] (unweighted)."""
+        lo, hi = np.asarray(self.p_AU), np.asarray(self.p_U)
+        return np.sum(self.preferences(t) * (_check_J(J, len(hi)) - lo) / (hi - lo), axis=1)
+
+
 _INDICATORS = {
     "Utopia": Utopia,
     "Antiutopia": Antiutopia,
@@ -380,6 +448,7 @@ _INDICATORS = {
     "AntiutopiaUtopia": AntiutopiaUtopia,
     "Hypervolume": Hypervolume,
     "ParetoNorm": ParetoNorm,
+    "WeightedSum": WeightedSum,
 }
 
 

@@ -227,6 +227,13 @@ class PolynomialManifold:
         rho = self._check_rho(rho)
         return self._A + self._C @ rho.reshape(self.dim, self.n_free).T
 
+    def unpinned(self, rho: np.ndarray) -> tuple[PolynomialManifold, np.ndarray]:
+        """The unpinned manifold of the same degree and squash, and its ``ρ`` at which it is
+        this manifold at ``rho`` (the same polynomials): PMGA started there moves the vertices
+        as well (``pin_vertices = false``, docs/methods.md §9)."""
+        free = PolynomialManifold(b=self.b, degree=self.degree, dim=self.dim, squash=self.squash)
+        return free, self.coefficients(rho).T.reshape(-1).copy()
+
     # ----------------------------------------------------------------------------- maps
     def phi(self, rho: np.ndarray, t: np.ndarray) -> np.ndarray:
         return self._jet(rho, t, order=0).theta

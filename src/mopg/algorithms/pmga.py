@@ -201,7 +201,8 @@ def objective_and_gradient(
 
     With a set indicator (``indicator.set_valued``, e.g. :class:`mopg.indicators.Hypervolume`)
     ``L(ρ) = I({J(φ_ρ(t_n))}_n)`` and ``∂L/∂ρ = Σ_n ∂I/∂J_n · DJ(θ_n) · D_ρφ(t_n)``: the
-    weights are unused, the oracle is asked for ``J`` and ``DJ`` only (``order=1``),
+    weights are unused (a node indicator, ``uses_nodes``, such as
+    :class:`mopg.indicators.WeightedSum`, is given ``t`` and the weights as well), the oracle is asked for ``J`` and ``DJ`` only (``order=1``),
     ``info.I`` holds each node's exclusive contribution and ``info.vol`` ones.
 
     ``t[N, b]`` and ``weights[N]`` are integration nodes (a quadrature, or random points with
@@ -218,9 +219,14 @@ def objective_and_gradient(
         # a set indicator (the hypervolume): L is a function of the nodes' images, not an
         # integral, so the weights and the volume play no part and no Hessian is needed
         est = oracle(jet.theta, order=1, rng=rng)
-        L, dL_dJ = indicator.value_and_grad(est.J)
+        if getattr(indicator, "uses_nodes", False):  # the weighted sum: λ(t_n), w_n
+            L, dL_dJ = indicator.value_and_grad(est.J, t, weights)
+            I = indicator.contributions(est.J, t)
+        else:
+            L, dL_dJ = indicator.value_and_grad(est.J)
+            I = indicator.contributions(est.J)
         g = np.einsum("nq,nqd,ndk->nk", dL_dJ, est.DJ, jet.D_rho)
-        I, vol, dL = indicator.contributions(est.J), np.ones(len(t)), g.sum(axis=0)
+        vol, dL = np.ones(len(t)), g.sum(axis=0)
         L = float(L)
     else:
         est = oracle(jet.theta, order=2, rng=rng)

@@ -250,11 +250,18 @@ class PMGAConfig(_Exploration):
     """Policy-manifold gradient algorithm, paper V, equation (2) (docs/methods.md §9)."""
 
     indicator: Literal[
-        "mixed", "utopia", "antiutopia", "antiutopia_utopia", "pareto", "hypervolume"
+        "mixed",
+        "utopia",
+        "antiutopia",
+        "antiutopia_utopia",
+        "pareto",
+        "hypervolume",
+        "weighted_sum",
     ] = param(
         "mixed",
         "Pareto-optimality indicator I maximised over the manifold (hypervolume: of the nodes' "
-        "images, a set indicator)",
+        "images, a set indicator; weighted_sum: each node's box-normalised objectives weighted "
+        "by its barycentric coordinates)",
     )
     p_U: tuple[float, ...] | None = param(None, "utopia point of the indicators")
     p_AU: tuple[float, ...] | None = param(None, "antiutopia point of the indicators")
@@ -265,6 +272,11 @@ class PMGAConfig(_Exploration):
         None, "policies pinned at the manifold's vertices, one per objective (null: the domain's)"
     )
     rho0: tuple[float, ...] | None = param(None, "initial manifold parameters (null: zeros)")
+    pin_vertices: bool = param(
+        True,
+        "keep the manifold pinned at vertex_theta (false: start from the pinned manifold at rho0 "
+        "and learn the vertices too, an unpinned polynomial of the same degree)",
+    )
     degree: int = param(
         2, "polynomial degree of the pinned manifolds (reservoir, registered and gym domains)", ge=2
     )

@@ -309,6 +309,8 @@ def make_indicator(cfg: Any, q: int) -> Any:
         return ind.AntiutopiaUtopia(point("p_U"), point("p_AU"), beta=cfg.beta)
     if cfg.indicator == "hypervolume":
         return ind.Hypervolume(point("p_U"), point("p_AU"))
+    if cfg.indicator == "weighted_sum":
+        return ind.WeightedSum(point("p_U"), point("p_AU"))
     return ind.ParetoNorm(
         point("p_AU"), beta=cfg.beta, min_norm_weights=None if q == 2 else ind.min_norm_solver
     )
@@ -361,6 +363,11 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     rho0 = np.zeros(manifold.n_params) if cfg.rho0 is None else np.asarray(cfg.rho0, float)
     if rho0.shape != (manifold.n_params,):
         raise ValueError(f"rho0 must have {manifold.n_params} values, got {rho0.size}")
+    if not cfg.pin_vertices:
+        if not getattr(manifold, "pinned", False):
+            raise ValueError("pin_vertices=false frees the vertices of a pinned manifold: this "
+                             "one has none (set vertex_theta, or leave pin_vertices=true)")  # fmt: skip
+        manifold, rho0 = manifold.unpinned(rho0)  # the same polynomials, vertices free
     monitor = None
     if cfg.target_loss > 0:
         monitor = loss_monitor(domain, manifold, cfg, structure, seed=seed)

@@ -262,6 +262,19 @@ def _(domain: Reservoir, algorithm: str, setting: str) -> dict[str, Any]:
             # 0.0053 for the 20-step walk of α 2700 (450 steps a correction) it replaced
             out.update(horizon=50, episodes=50, alpha_opt=8000.0, alpha_corr=8000.0,
                        max_opt_iter=1500, max_corr_iter=370, divisions=10)  # fmt: skip
+    if algorithm == "pmga" and domain.q == 2:
+        # the manifold of the hyper-policy's mean, in RA's whitened coordinates (σ = 0.1 fixed)
+        # and 10-step episodes, scored by the weighted-sum node indicator (docs/methods.md §9):
+        # its gradient needs no J, where the hypervolume's follows each node's noisy J (0.0196
+        # to 0.0275 on seed 100). A cubic pinned at the paper's vertices from the straight
+        # segment between them (ρ0 = 0; the pinned quadratic: 0.0136 on seed 100), the 21
+        # trapezoid nodes × 50 antithetic pairs, 1,500 natural KL steps of 0.3: 3.15e7 samples.
+        # Tuned on seeds 100-109: 0.0066 ± 0.0012 (KL 0.1: 0.0069, 0.03: 0.0079; a quartic at
+        # 0.03: 0.0069); docs/results.md reports seeds 0-9
+        # (learn_sigma, the action preset's exploring release noise, has no part here)
+        out.update(indicator="weighted_sum", param_basis="whitened", param_sigma=0.1,
+                   learn_param_sigma=False, degree=3, rho0=None, horizon=10, episodes=100,
+                   iterations=1500, alpha=0.3, learn_sigma=0.0)  # fmt: skip
     return out
 
 

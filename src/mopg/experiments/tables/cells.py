@@ -108,7 +108,9 @@ def _table1() -> list[Cell]:
 
 
 #: Table II's rows with parameter-space exploration (docs/methods.md §17): those with a preset
-PARAMETER_TABLE2: tuple[tuple[str, int], ...] = (("ra", 2), ("pfa", 2), ("ra", 3), ("pfa", 3))
+PARAMETER_TABLE2: tuple[tuple[str, int], ...] = (
+    ("ra", 2), ("pfa", 2), ("pmga", 2), ("ra", 3), ("pfa", 3),
+)  # fmt: skip
 
 
 def _table2() -> list[Cell]:
