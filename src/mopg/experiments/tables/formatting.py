@@ -73,6 +73,14 @@ def format_table3(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, 
     return "\n".join(lines)
 
 
+def best_forward_return(block: dict[str, Any]) -> float | None:
+    """The largest undiscounted sum of objective 1 among the policies a ``morl_eval`` block
+    scored (its ``sum`` part: episodes run to their end, at most the environment's 1,000 steps
+    on the MuJoCo bodies) — the "best forward return" of docs/results.md's MuJoCo tables;
+    ``None`` without undiscounted sums."""
+    return max(row[0] for row in block["sum"]["J"]) if block.get("sum") else None
+
+
 def format_mujoco(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, Any]]]) -> str:
     """Markdown of the MO-MuJoCo table: per cell the ``morl_eval`` block of its runs
     (MORL-Baselines' protocol: hypervolume and expected utility of the discounted returns,
@@ -90,7 +98,7 @@ def format_mujoco(cells: Sequence[Cell], summaries: Sequence[Sequence[dict[str, 
         def get(key: str, blocks: Sequence[dict[str, Any]] = blocks) -> list[Any]:
             return [b.get(key) for b in blocks]
 
-        best = [max(row[0] for row in b["sum"]["J"]) if b.get("sum") else None for b in blocks]
+        best = [best_forward_return(b) for b in blocks]
         lines.append(
             f"| {cell.label} | {len(runs)} | {_fmt(get('hypervolume'), 'n')} "
             f"| {cell.paper['hypervolume']} | {_fmt(get('eum'), 'n')} "
