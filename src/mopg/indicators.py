@@ -82,6 +82,21 @@ def _set_points(indicator: object) -> None:
         raise ValueError("p_U and p_AU must have the same length")
 
 
+def _set_box(indicator: object, kind: str) -> None:
+    """Validate and freeze the box ``[p_AU, p_U]`` of a box-normalised indicator (unlike the
+    distance indicators' ``J ⊘ p``, a zero coordinate is fine there)."""
+    for name in ("p_U", "p_AU"):
+        arr = np.asarray(getattr(indicator, name), dtype=float)
+        if arr.ndim != 1 or arr.size < 1 or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be a finite 1-D point (q,), got {arr.tolist()}")
+        object.__setattr__(indicator, name, tuple(float(v) for v in arr))
+    p_U, p_AU = indicator.p_U, indicator.p_AU  # type: ignore[attr-defined]
+    if len(p_U) != len(p_AU):
+        raise ValueError("p_U and p_AU must have the same length")
+    if not all(u > a for u, a in zip(p_U, p_AU, strict=True)):
+        raise ValueError(f"the {kind} indicator needs p_U > p_AU in every objective")
+
+
 def _check_J(J: np.ndarray, q: int) -> np.ndarray:
     J = np.asarray(J, dtype=float)
     if J.ndim != 2 or J.shape[1] != q:
@@ -328,16 +343,7 @@ class Hypervolume:
     uses_jacobian: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
-        # unlike the distance indicators (J ⊘ p), a zero coordinate is fine here
-        for name in ("p_U", "p_AU"):
-            arr = np.asarray(getattr(self, name), dtype=float)
-            if arr.ndim != 1 or arr.size < 1 or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} must be a finite 1-D point (q,), got {arr.tolist()}")
-            object.__setattr__(self, name, tuple(float(v) for v in arr))
-        if len(self.p_U) != len(self.p_AU):
-            raise ValueError("p_U and p_AU must have the same length")
-        if not all(u > a for u, a in zip(self.p_U, self.p_AU, strict=True)):
-            raise ValueError("the hypervolume indicator needs p_U > p_AU in every objective")
+        _set_box(self, "hypervolume")
         if not 0.0 < self.h < 1e-3:
             raise ValueError(f"h must be in (0, 1e-3), got {self.h}")
         if not self.margin >= 0.0:
@@ -406,15 +412,7 @@ class WeightedSum:
     uses_jacobian: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
-        for name in ("p_U", "p_AU"):
-            arr = np.asarray(getattr(self, name), dtype=float)
-            if arr.ndim != 1 or arr.size < 1 or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} must be a finite 1-D point (q,), got {arr.tolist()}")
-            object.__setattr__(self, name, tuple(float(v) for v in arr))
-        if len(self.p_U) != len(self.p_AU):
-            raise ValueError("p_U and p_AU must have the same length")
-        if not all(u > a for u, a in zip(self.p_U, self.p_AU, strict=True)):
-            raise ValueError("the weighted-sum indicator needs p_U > p_AU in every objective")
+        _set_box(self, "weighted-sum")
 
     def preferences(self, t: np.ndarray) -> np.ndarray:
         """``λ(t)[N, q]``: the barycentric coordinates of the nodes ``t[N, q − 1]``."""
