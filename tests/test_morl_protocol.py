@@ -147,6 +147,11 @@ def test_equally_spaced_weights_are_pymoos_energy_directions():
     assert equally_spaced_weights(2)[0, 0] != 9.0
     with pytest.raises(ValueError, match="q >= 2"):
         equally_spaced_weights(1)
+    # pymoo's directions start from the q vertices: fewer weights are refused, not a traceback
+    for q, n in ((2, 1), (3, 2), (2, 0)):
+        with pytest.raises(ValueError, match=f"integer >= q = {q}"):
+            equally_spaced_weights(q, n)
+    assert equally_spaced_weights(3, 3).shape == (3, 3)
 
 
 @pytest.mark.parametrize("q", [2, 3])

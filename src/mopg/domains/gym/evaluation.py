@@ -89,8 +89,9 @@ def equally_spaced_weights(q: int, n: int = EUM_WEIGHTS, seed: int = WEIGHTS_SEE
     of MORL-Baselines' ``equally_spaced_weights(q, n)``; computed once per process."""
     if isinstance(q, bool) or not isinstance(q, int) or q < 2:
         raise ValueError(f"equally spaced weights need q >= 2 objectives, got {q!r}")
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"the number of weights must be a positive integer, got {n!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < q:
+        # pymoo's s-energy directions start from the q vertices: fewer points fail inside it
+        raise ValueError(f"the number of weights must be an integer >= q = {q}, got {n!r}")
     return _energy_directions(q, n, int(seed)).copy()
 
 
