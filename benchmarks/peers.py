@@ -68,6 +68,7 @@ from mopg.domains.gym import (
     make_gym_domain,
     morl_protocol,
 )
+from mopg.domains.gym.envs import MissingExtraError
 from mopg.domains.gym.evaluation import PROTOCOL_GAMMA
 from mopg.experiments.runner import replaceable_run_directory
 from mopg.experiments.tables.formatting import best_forward_return
@@ -240,10 +241,16 @@ def check_request(argv: Sequence[str] | None) -> tuple[Request, GymDomain]:
         raise BadInput(str(exc)) from None
     domain = check_env(env_id, args.algo)
     try:
-        if args.front_weights is not None and args.front_weights < domain.n_obj:
-            raise BadInput(f"--front-weights must be at least the {domain.n_obj} objectives of "
-                           f"{domain.env_id} (pymoo's s-energy directions), got "
-                           f"{args.front_weights}")  # fmt: skip
+        if args.front_weights is not None:  # the weights' own check, before any training
+            try:
+                equally_spaced_weights(domain.n_obj, args.front_weights)
+            except MissingExtraError as exc:  # pymoo absent: say that, not a count
+                raise BadInput(str(exc)) from None
+            except ValueError as exc:
+                raise BadInput(
+                    f"--front-weights must be at least the {domain.n_obj} objectives "
+                    f"of {domain.env_id} ({exc})"
+                ) from None
         check_morl_baselines()
     except BaseException:
         domain.close()

@@ -40,6 +40,7 @@ import numpy as np
 
 from mopg.directions import min_norm_weights
 from mopg.metrics import unit_box_hypervolume
+from mopg.simplex import barycentric
 
 __all__ = [
     "Antiutopia",
@@ -419,7 +420,7 @@ class WeightedSum:
         t = np.asarray(t, dtype=float).reshape(len(t), -1)
         if t.shape[1] != len(self.p_U) - 1:
             raise ValueError(f"nodes must have {len(self.p_U) - 1} coordinates, got {t.shape[1]}")
-        return np.column_stack([1.0 - t.sum(axis=1), t])
+        return barycentric(t)
 
     def value_and_grad(
         self, J: np.ndarray, t: np.ndarray, weights: np.ndarray

@@ -56,6 +56,8 @@ from typing import Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 
+from mopg.simplex import barycentric
+
 Squash = Literal["none", "lqg_sigmoid"]
 
 __all__ = [
@@ -293,7 +295,7 @@ class PolynomialManifold:
         R = self._check_rho(rho).reshape(self.dim, self.n_free)
         t = self._check_t(t)
         M, dM = self._monomials(t)
-        bary = np.column_stack([1.0 - t.sum(axis=1), t])  # (N, b + 1)
+        bary = barycentric(t)  # (N, b + 1)
         psi = M @ self._C  # (N, F)
         p = bary @ self._X + psi @ R.T  # (N, d)
         s, ds, d2s = self._squash(p)

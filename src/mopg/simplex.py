@@ -29,6 +29,14 @@ def simplex_grid(q: int, divisions: int) -> np.ndarray:
     return w
 
 
+def barycentric(t: np.ndarray) -> np.ndarray:
+    """``λ[N, b + 1] = (1 − Σ_l t_l, t_1, …, t_b)``: the barycentric coordinates of points
+    ``t[N, b]`` of the generative simplex with vertices ``v_0 = 0``, ``v_l = e_l`` (PMGA's
+    parameter space, docs/methods.md §9)."""
+    t = np.asarray(t, dtype=float)
+    return np.column_stack([1.0 - t.sum(axis=1), t])
+
+
 def _compositions(q: int, n: int) -> list[tuple[int, ...]]:
     """Integer vectors of length ``q`` with non-negative entries summing to ``n``."""
     if q == 1:

@@ -202,7 +202,8 @@ def objective_and_gradient(
     With a set indicator (``indicator.set_valued``, e.g. :class:`mopg.indicators.Hypervolume`)
     ``L(ρ) = I({J(φ_ρ(t_n))}_n)`` and ``∂L/∂ρ = Σ_n ∂I/∂J_n · DJ(θ_n) · D_ρφ(t_n)``: the
     weights are unused (a node indicator, ``uses_nodes``, such as
-    :class:`mopg.indicators.WeightedSum`, is given ``t`` and the weights as well), the oracle is asked for ``J`` and ``DJ`` only (``order=1``),
+    :class:`mopg.indicators.WeightedSum`, is given ``t`` and the weights as well), the oracle
+    is asked for ``J`` and ``DJ`` only (``order=1``),
     ``info.I`` holds each node's exclusive contribution and ``info.vol`` ones.
 
     ``t[N, b]`` and ``weights[N]`` are integration nodes (a quadrature, or random points with
