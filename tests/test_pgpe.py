@@ -262,6 +262,19 @@ def test_raw_coordinates_give_the_gradient_and_the_action_metric_in_theta():
                 "iterations": 1500,
             },
         ),
+        (
+            "dam3",
+            "pmga",
+            {
+                "indicator": "weighted_sum",
+                "node_weights": "equal",
+                "degree": 6,
+                "pin_vertices": False,
+                "step": "fixed",
+                "average": 0.95,
+                "horizon": 50,
+            },
+        ),
     ],
 )
 def test_exploration_parameter_selects_the_preset_and_sets_override_it(domain, algorithm, expected):

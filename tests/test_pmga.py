@@ -630,3 +630,51 @@ def test_pin_vertices_false_needs_a_pinned_manifold() -> None:
                                                            pin_vertices=False)  # fmt: skip
     with pytest.raises(ValueError, match="pin_vertices=false"):
         run_pmga(dom, cfg, setting="sampled", seed=0)
+
+
+@pytest.mark.parametrize("node_weights", ["quadrature", "equal"])
+def test_node_weights_of_the_weighted_sum(node_weights: str) -> None:
+    """``L`` is the node indicator's contributions averaged with the grid's cubature weights
+    (a vertex's is a sixth of an interior node's) or, with ``node_weights = equal``, plainly."""
+    c = np.random.default_rng(3).normal(size=(3, 4))
+    oracle, indicator = Quadratics(c), ind.WeightedSum((1.0,) * 3, (-9.0,) * 3)
+    m = manifolds.PolynomialManifold(b=2, degree=2, dim=4, vertex_theta=c + 0.3)
+    rho0 = np.random.default_rng(4).normal(scale=0.2, size=m.n_params)
+    res = pmga(oracle, m, rho0, indicator, alpha=1.0, iterations=1, step="fixed", tuning="none",
+               n_points=28, quadrature="grid", node_weights=node_weights)  # fmt: skip
+    t, w = manifolds.simplex_points(2, 28, "grid")
+    assert w.max() / w.min() == pytest.approx(6.0)
+    contrib = indicator.contributions(oracle(m.phi(rho0, t), order=0).J, t)
+    want = contrib.mean() if node_weights == "equal" else w @ contrib / w.sum()
+    assert res.history[0]["L"] == pytest.approx(want, rel=1e-12)
+    assert abs(contrib.mean() - w @ contrib / w.sum()) > 1e-3  # the two differ here
+
+
+def test_average_writes_the_front_from_the_mean_of_the_iterates() -> None:
+    """``average = β``: the written ``ρ`` is the bias-corrected exponential average of the
+    accepted iterates (``history[1:]``), the front is the manifold there, and ``rho_last`` the
+    last iterate; ``β = 0`` writes the last iterate."""
+    c = np.random.default_rng(5).normal(size=(2, 3))
+    oracle, indicator = Quadratics(c), ind.WeightedSum((1.0, 1.0), (-9.0, -9.0))
+    m = manifolds.PolynomialManifold(b=1, degree=3, dim=3, vertex_theta=c)
+    rho0 = np.random.default_rng(6).normal(size=m.n_params)
+    kw = dict(alpha=2.0, iterations=25, step="fixed", tuning="none", n_points=11,
+              quadrature="trapezoid")  # fmt: skip
+    last = pmga(oracle, m, rho0, indicator, **kw)
+    assert "rho_last" not in last.extra
+    np.testing.assert_array_equal(last.extra["rho"], last.history[-1]["rho"])
+    beta = 0.8
+    res = pmga(oracle, m, rho0, indicator, average=beta, **kw)
+    iterates = np.array([h["rho"] for h in res.history[1:]])
+    assert len(iterates) == 25
+    ema = np.zeros(m.n_params)
+    for r in iterates:
+        ema = beta * ema + (1.0 - beta) * r
+    np.testing.assert_allclose(res.extra["rho"], ema / (1.0 - beta**25), rtol=1e-12)
+    np.testing.assert_array_equal(res.extra["rho_last"], last.extra["rho"])
+    t = np.asarray(res.extra["t"])
+    np.testing.assert_allclose(res.theta, m.phi(np.asarray(res.extra["rho"]), t), rtol=1e-12)
+    assert np.abs(np.subtract(res.extra["rho"], res.extra["rho_last"])).max() > 1e-6
+    for bad in ({"average": 1.0}, {"node_weights": "cubature"}):
+        with pytest.raises(ValueError, match=r"average|node_weights"):
+            pmga(oracle, m, rho0, indicator, **{**kw, **bad})

@@ -53,7 +53,7 @@ from mopg.indicators import describe_indicator
 from mopg.manifolds import ManifoldJet, describe_manifold, simplex_points, simplex_sample
 from mopg.oracles import Estimate, Oracle
 from mopg.results import Result
-from mopg.steps import StepRule, step_rule
+from mopg.steps import IterateAverage, StepRule, step_rule
 
 __all__ = [
     "ImportanceOracle",
@@ -406,6 +406,18 @@ class ImportanceOracle:
 
 
 # --------------------------------------------------------------------------------- algorithm
+def _equal_weights(
+    nodes: Callable[[], tuple[np.ndarray, np.ndarray]],
+) -> Callable[[], tuple[np.ndarray, np.ndarray]]:
+    """``nodes`` with each evaluation's total weight ``Σ w`` shared equally among its nodes."""
+
+    def equal() -> tuple[np.ndarray, np.ndarray]:
+        t, w = nodes()
+        return t, np.full(len(w), float(np.sum(w)) / len(w))
+
+    return equal
+
+
 def integration_nodes(
     b: int,
     integration: Integration,
@@ -448,6 +460,8 @@ def pmga(
     front_t: np.ndarray | None = None,
     natural: bool = False,
     fisher_reg: float = 1e-6,
+    average: float = 0.0,
+    node_weights: str = "quadrature",
     rng: np.random.Generator | None = None,
 ) -> Result:
     """Run PMGA from ``rho0`` for ``iterations`` updates of ``ρ`` (docs/methods.md §9).
@@ -483,6 +497,17 @@ def pmga(
     Under Monte-Carlo integration the two values of ``L`` are estimated at different random
     nodes, so ``"revert_halve"`` then compares noisy estimates.
 
+    ``node_weights="equal"``: every node of the quadrature counts the same (weights
+    ``vol(T)/N``) instead of its cubature weight. On the triangular grid a vertex's cubature
+    weight is a sixth of an interior node's, so a node indicator such as the weighted sum —
+    whose maximiser is node by node, not an integral — would otherwise step the vertices and
+    edges, where the front's ends are, 6× and 2× slower (docs/methods.md §9).
+
+    ``average`` ``β ∈ [0, 1)``: the front is written from the bias-corrected exponential
+    average of the accepted iterates of ``ρ`` (:class:`mopg.steps.IterateAverage`, as RA's and
+    PFA's chains), which averages out the jitter of noisy steps; ``extra["rho"]`` is that
+    average and ``extra["rho_last"]`` the last iterate. ``β = 0``: the last iterate.
+
     Stopping (docs/methods.md §9): after ``iterations`` accepted updates (a cap), or earlier
     when ``‖∇L‖ < tol``, when ``α < min_alpha`` (which also bounds the number of consecutive
     rejections), when an accepted update improves ``L`` by less than ``rel_tol·|L|``
@@ -517,8 +542,13 @@ def pmga(
     rule = step_rule(step) if isinstance(step, str) else step
     if tuning not in ("revert_halve", "none"):
         raise ValueError(f"unknown tuning {tuning!r}; expected 'revert_halve' or 'none'")
+    IterateAverage.check(average)
+    if node_weights not in ("quadrature", "equal"):
+        raise ValueError(f"unknown node_weights {node_weights!r}; expected 'quadrature' or 'equal'")
     b = manifold.b
     nodes = integration_nodes(b, integration, n_points, quadrature, rng)
+    if node_weights == "equal":
+        nodes = _equal_weights(nodes)
 
     # independent streams: learning draws (oracle, random t) and the final front's evaluation
     learn_rng, front_rng = rng, np.random.default_rng(rng.integers(2**63 - 1))
@@ -568,6 +598,7 @@ def pmga(
     if not hit(loss):
         L, g, m = evaluate(rho)
     state = rule.init(rho)
+    avg = IterateAverage.start(average, rho[None])
     while g is not None and done < iterations:
         g_norm = float(np.linalg.norm(g))
         if g_norm < tol or alpha < min_alpha or g_norm == 0.0:
@@ -582,6 +613,7 @@ def pmga(
             if target and loss_new < target_loss:  # reached: its estimates are not needed
                 history.append(entry)
                 rho, state, loss, L, g = rho_new, new_state, loss_new, None, None
+                avg.update(np.zeros(1, dtype=int), rho[None])
                 done += 1
                 hit(loss)
                 break
@@ -593,6 +625,7 @@ def pmga(
         history.append(entry)
         improvement = L_new - L
         rho, L, g, m, state = rho_new, L_new, g_new, m_new, new_state
+        avg.update(np.zeros(1, dtype=int), rho[None])
         done += 1
         if monitor is not None:
             loss = loss_new if tuning == "none" else monitor(rho)
@@ -605,6 +638,8 @@ def pmga(
          "samples": samples, "rho": rho.tolist(), "loss": loss}
     )  # fmt: skip
 
+    rho_last = rho
+    rho = avg.result(rho[None].copy())[0]
     t_front = front_nodes(b) if front_t is None else np.asarray(front_t, dtype=float)
     theta, J = front_at(manifold, rho, t_front, oracle, rng=front_rng)
     wall = time.perf_counter() - t0
@@ -618,6 +653,7 @@ def pmga(
         history=tuple(history),
         extra={
             "rho": rho.tolist(),
+            **({"rho_last": rho_last.tolist()} if average > 0 else {}),
             "manifold": describe_manifold(manifold),
             "indicator": describe_indicator(indicator),
             "t": t_front.tolist(),

@@ -286,6 +286,10 @@ class PMGAConfig(_Exploration):
         "quadrature", "integration of L over the generative space"
     )
     n_points: int = param(512, "integration nodes (monte_carlo: fresh points per iteration)", ge=1)
+    node_weights: Literal["quadrature", "equal"] = param(
+        "quadrature",
+        "weights of the nodes in L (equal: every node the same, not its cubature weight)",
+    )
     quadrature: Literal["", "trapezoid", "grid", "gauss", "sobol"] = param(
         "", "quadrature rule ('' = the default for the dimension)"
     )
@@ -305,6 +309,12 @@ class PMGAConfig(_Exploration):
         0.0, "stop when an accepted update improves L by less than rel_tol·|L|", ge=0
     )
     alpha_decay: float = param(0.0, "update k uses alpha / (1 + alpha_decay·k)", ge=0)
+    average: float = param(
+        0.0,
+        "write the front from the exponential average of the iterates of rho (β; 0: last)",
+        ge=0,
+        lt=1,
+    )
     target_loss: float = param(
         0.0, "stop once the loss against the reference front is below (0: off)", ge=0
     )

@@ -378,7 +378,8 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         integration=cfg.integration, n_points=cfg.n_points, quadrature=cfg.quadrature or None,
         step=step_rule(cfg.step), tuning=cfg.tuning, tol=cfg.tol, min_alpha=cfg.min_alpha,
         rel_tol=cfg.rel_tol, alpha_decay=cfg.alpha_decay, monitor=monitor, target_loss=cfg.target_loss,
-        natural=natural, fisher_reg=cfg.fisher_reg, rng=np.random.default_rng(seed),
+        natural=natural, fisher_reg=cfg.fisher_reg, average=cfg.average,
+        node_weights=cfg.node_weights, rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     if _hyper(oracle) is not None and cfg.reuse == "importance":

@@ -275,6 +275,22 @@ def _(domain: Reservoir, algorithm: str, setting: str) -> dict[str, Any]:
         out.update(indicator="weighted_sum", param_basis="whitened", param_sigma=0.1,
                    learn_param_sigma=False, degree=3, rho0=None, horizon=10, episodes=100,
                    iterations=1500, alpha=0.3, learn_sigma=0.0)  # fmt: skip
+    if algorithm == "pmga" and domain.q == 3:
+        # the weighted-sum indicator on the 28 grid nodes counted alike (node_weights=equal:
+        # by their cubature weights the vertices, which hold the front's ends, would step 6×
+        # slower), fixed natural steps σ²·α·∇L as RA's and the average of the iterates
+        # (β 0.95); a sextic with free vertices, started as the affine map of the paper's
+        # vertices (ρ0 = 0): on the 28 nodes of step 1/6 it can take any policy at each node.
+        # 50 antithetic pairs of 50-step episodes (the 10-step objectives are biased here, see
+        # RA), 1,200 steps: 1.68e8 samples. Seed 100: KL steps of 0.1 on quadrature weights, a
+        # cubic, 0.0116; equal weights, fixed α 8000, β 0.95: cubic 0.0065, quartic 0.0050,
+        # sextic 0.0049; the sextic at α 5000 0.0045, 3000 0.0042, 2000 0.0043, 1200 0.0049
+        # (β 0.98 about the same). Tuned on seeds 100-109: 0.0042 ± 0.0032 (the spread is
+        # mostly each seed's evaluation draws); docs/results.md reports seeds 0-9
+        out.update(indicator="weighted_sum", node_weights="equal", param_basis="whitened",
+                   param_sigma=0.1, learn_param_sigma=False, degree=6, pin_vertices=False,
+                   rho0=None, horizon=50, episodes=100, iterations=1200, step="fixed",
+                   alpha=3000.0, alpha_decay=0.0, average=0.95, learn_sigma=0.0)  # fmt: skip
     return out
 
 

@@ -109,7 +109,7 @@ def _table1() -> list[Cell]:
 
 #: Table II's rows with parameter-space exploration (docs/methods.md §17): those with a preset
 PARAMETER_TABLE2: tuple[tuple[str, int], ...] = (
-    ("ra", 2), ("pfa", 2), ("pmga", 2), ("ra", 3), ("pfa", 3),
+    ("ra", 2), ("pfa", 2), ("pmga", 2), ("ra", 3), ("pfa", 3), ("pmga", 3),
 )  # fmt: skip
 
 
