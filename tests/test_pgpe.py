@@ -249,7 +249,7 @@ def test_raw_coordinates_give_the_gradient_and_the_action_metric_in_theta():
         ("dam2", "ra", {"param_basis": "whitened", "horizon": 10, "max_iter": 1600}),
         ("dam2", "pfa", {"param_basis": "whitened", "horizon": 10, "average": 0.95}),
         ("dam3", "pfa", {"param_basis": "whitened", "horizon": 50, "max_corr_iter": 370}),
-        ("dam3", "ra", {"warm_start": "neighbour", "root": 3, "horizon": 50, "warm_iter": 470}),
+        ("dam3", "ra", {"warm_start": "neighbour", "root": 3, "horizon": 100, "warm_iter": 766}),
         (
             "dam2",
             "pmga",

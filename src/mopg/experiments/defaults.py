@@ -230,15 +230,18 @@ def _(domain: Reservoir, algorithm: str, setting: str) -> dict[str, Any]:
         elif domain.q == 3:
             # the chains warm-started from their neighbours (warm_start=neighbour): the
             # hydropower vertex's chain from θ0 (1,500 steps), every other one from the end of
-            # its neighbour one grid step nearer that vertex (470 steps), 25 pairs of 50-step
-            # episodes, α 8000 (σ²α = 80), 3.55e7 samples. Independent chains from θ0 never
-            # reached the irrigation/hydropower edge (0.0093-0.0105 with 10-step episodes,
-            # 0.0080 with 50 on seeds 100-101), and 10- or 20-step episodes are biased there
-            # (the policy-class limit itself, learned on them, is 0.0088 / 0.0060 on seed 100
-            # against 0.0043 on 50 steps). Seeds 100-103: α 2700 0.0082, 16000 0.0063, β 0.98
-            # 0.0060, 20-step episodes (100 of them, 450 steps each) 0.0075, 30 steps 0.0081
-            out.update(warm_start="neighbour", root=3, horizon=50, episodes=50, alpha=8000.0,
-                       max_iter=1500, warm_iter=470, stop_z=0.0)  # fmt: skip
+            # its neighbour one grid step nearer that vertex (766 steps), 8 pairs of whole
+            # 100-step episodes, α 8000 (σ²α = 80), 3.55e7 samples. Independent chains from θ0
+            # never reached the irrigation/hydropower edge (0.0093-0.0105 with 10-step
+            # episodes, 0.0080 with 50 on seeds 100-101), and 10- or 20-step episodes are
+            # biased there (the policy-class limit itself, learned on them, is 0.0088 / 0.0060
+            # on seed 100 against 0.0043 on 50 steps and 0.0035 on 100). Seeds 100-109: 0.0044;
+            # 25 pairs of 50-step episodes and 470 steps a chain (the earlier preset) 0.0050,
+            # with 20 pairs 0.0049, 21 or 36 chains 0.0053 / 0.0054, α 10000 or β 0.9 / 0.97
+            # 0.0050; on 100 steps 15 / 10 / 5 pairs 0.0049 / 0.0044 / 0.0046, 10 pairs at
+            # α 5000 0.0048
+            out.update(warm_start="neighbour", root=3, horizon=100, episodes=16, alpha=8000.0,
+                       max_iter=1500, warm_iter=766, stop_z=0.0)  # fmt: skip
     if algorithm == "pfa":
         # the action preset's weighted walk from the irrigation optimum over the 11 grid weights,
         # with RA's hyper-policy and steps: 700 steps of phase 1, then corrections of 800 steps,
