@@ -678,3 +678,42 @@ def test_average_writes_the_front_from_the_mean_of_the_iterates() -> None:
     for bad in ({"average": 1.0}, {"node_weights": "cubature"}):
         with pytest.raises(ValueError, match=r"average|node_weights"):
             pmga(oracle, m, rho0, indicator, **{**kw, **bad})
+
+
+def test_average_skips_rejected_trials_and_reaches_the_runner() -> None:
+    """With ``revert_halve`` a rejected trial is not an iterate: the average runs over the
+    accepted ones only. Through the runner (``average``, ``node_weights`` of the config) the
+    run writes the averaged ``ρ`` and the last iterate; with ``target_loss`` it is refused."""
+    c = np.random.default_rng(9).normal(size=(2, 3))
+    oracle, indicator = Quadratics(c), ind.WeightedSum((1.0, 1.0), (-9.0, -9.0))
+    m = manifolds.PolynomialManifold(b=1, degree=2, dim=3, vertex_theta=c)
+    rho0 = np.random.default_rng(10).normal(size=m.n_params)
+    beta = 0.7
+    res = pmga(oracle, m, rho0, indicator, alpha=1000.0, iterations=12, step="fixed",
+               tuning="revert_halve", n_points=11, quadrature="trapezoid", average=beta)  # fmt: skip
+    assert res.extra["rejected"] > 0 and res.iterations == 12
+    ema = np.zeros(m.n_params)
+    for h in res.history[1:]:
+        ema = beta * ema + (1.0 - beta) * np.asarray(h["rho"])
+    np.testing.assert_allclose(res.extra["rho"], ema / (1.0 - beta**12), rtol=1e-12)
+    with pytest.raises(ValueError, match="target_loss"):
+        pmga(oracle, m, rho0, indicator, alpha=1.0, iterations=2, average=beta,
+             monitor=lambda r: 1.0, target_loss=1e-3)  # fmt: skip
+
+    dom = Reservoir(2)
+    cfg = algorithm_config(dom, "pmga", "sampled", exploration="parameter").replace(
+        iterations=3, episodes=4, n_points=3, quadrature="trapezoid", eval_episodes=20,
+        average=0.5, node_weights="equal",
+    )  # fmt: skip
+    out = run_pmga(dom, cfg, setting="sampled", seed=0)
+    rhos = np.array([h["rho"] for h in out.history])
+    np.testing.assert_allclose(out.extra["rho_last"], rhos[-1])
+    assert len(rhos) == 4  # rho0, then the 3 iterates
+    ema = (0.125 * rhos[1] + 0.25 * rhos[2] + 0.5 * rhos[3]) / (1.0 - 0.5**3)
+    np.testing.assert_allclose(out.extra["rho"], ema, rtol=1e-12)
+    L = {}
+    for weights in ("quadrature", "equal"):
+        run = run_pmga(dom, cfg.replace(iterations=0, node_weights=weights), setting="sampled",
+                       seed=0)  # fmt: skip
+        L[weights] = run.history[0]["L"]
+    assert L["equal"] != pytest.approx(L["quadrature"], rel=1e-6)  # the same episodes, reweighted

@@ -506,7 +506,9 @@ def pmga(
     ``average`` ``β ∈ [0, 1)``: the front is written from the bias-corrected exponential
     average of the accepted iterates of ``ρ`` (:class:`mopg.steps.IterateAverage`, as RA's and
     PFA's chains), which averages out the jitter of noisy steps; ``extra["rho"]`` is that
-    average and ``extra["rho_last"]`` the last iterate. ``β = 0``: the last iterate.
+    average and ``extra["rho_last"]`` (written only when ``β > 0``) the last iterate; ``history``
+    keeps the iterates. ``β = 0``: the last iterate. Not with ``target_loss``, which monitors the
+    iterates.
 
     Stopping (docs/methods.md §9): after ``iterations`` accepted updates (a cap), or earlier
     when ``‖∇L‖ < tol``, when ``α < min_alpha`` (which also bounds the number of consecutive
@@ -543,6 +545,9 @@ def pmga(
     if tuning not in ("revert_halve", "none"):
         raise ValueError(f"unknown tuning {tuning!r}; expected 'revert_halve' or 'none'")
     IterateAverage.check(average)
+    if average > 0 and monitor is not None and target_loss > 0:
+        raise ValueError("average > 0 writes the average of the iterates, and target_loss stops "
+                         "on the loss of the iterates: use one of them")  # fmt: skip
     if node_weights not in ("quadrature", "equal"):
         raise ValueError(f"unknown node_weights {node_weights!r}; expected 'quadrature' or 'equal'")
     b = manifold.b

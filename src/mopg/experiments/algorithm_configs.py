@@ -288,7 +288,8 @@ class PMGAConfig(_Exploration):
     n_points: int = param(512, "integration nodes (monte_carlo: fresh points per iteration)", ge=1)
     node_weights: Literal["quadrature", "equal"] = param(
         "quadrature",
-        "weights of the nodes in L (equal: every node the same, not its cubature weight)",
+        "weights of the nodes in L (equal: every node the same, not its cubature weight; no effect "
+        "on the hypervolume, which ignores them, or with monte_carlo nodes, already equal)",
     )
     quadrature: Literal["", "trapezoid", "grid", "gauss", "sobol"] = param(
         "", "quadrature rule ('' = the default for the dimension)"
@@ -311,7 +312,8 @@ class PMGAConfig(_Exploration):
     alpha_decay: float = param(0.0, "update k uses alpha / (1 + alpha_decay·k)", ge=0)
     average: float = param(
         0.0,
-        "write the front from the exponential average of the iterates of rho (β; 0: last)",
+        "write the front from the exponential average of the iterates of rho (β; 0: last; not "
+        "with target_loss)",
         ge=0,
         lt=1,
     )

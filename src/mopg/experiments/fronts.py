@@ -79,7 +79,8 @@ class ContinuousFront:
 
 def rho_history(history: Sequence[Mapping[str, Any]]) -> list[list[float]]:
     """The ``ρ`` of every entry of a PMGA ``Result.history`` that has one: ``ρ`` after ``j``
-    accepted updates at index ``j`` (``ρ0`` first), the final ``ρ`` last."""
+    accepted updates at index ``j`` (``ρ0`` first), the last iterate last (the written front's
+    ``ρ`` unless the run averaged its iterates, ``average > 0``)."""
     return [np.asarray(h["rho"], dtype=float).tolist() for h in history if "rho" in h]
 
 
@@ -141,7 +142,9 @@ def _read_record(run_dir: str | Path) -> dict[str, Any]:
 
 def load_rho_history(run_dir: str | Path) -> np.ndarray:
     """``ρ`` after each accepted update of a saved PMGA run, shape ``(updates + 1, k)``: row
-    ``j`` after ``j`` updates, row 0 ``ρ0``, the last row the final ``ρ``."""
+    ``j`` after ``j`` updates, row 0 ``ρ0``, the last row the last iterate (with ``average > 0``
+    the written front is at the average of the iterates, :func:`load_front` without
+    ``iteration``)."""
     record = _read_record(run_dir)
     rhos = record.get("rho_history")
     if not rhos:
@@ -156,7 +159,8 @@ def load_front(run_dir: str | Path, iteration: int | None = None) -> ContinuousF
     """Reload the continuous front of a PMGA run directory written by ``mopg run ... pmga``.
 
     ``iteration=j`` gives the front after ``j`` accepted updates (``0``: ``ρ0``; negative
-    counts from the end, ``-1`` the final front) from the saved ``rho_history``.
+    counts from the end, ``-1`` the last iterate) from the saved ``rho_history``; without it, the
+    written front (with ``average > 0``: at the average of the iterates).
     """
     record = _read_record(run_dir)
     rho = np.asarray(record["rho"], dtype=float)
