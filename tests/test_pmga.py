@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import itertools
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -650,6 +652,14 @@ def test_node_weights_of_the_weighted_sum(node_weights: str) -> None:
     assert abs(contrib.mean() - w @ contrib / w.sum()) > 1e-3  # the two differ here
 
 
+def _average(entries: Sequence[Mapping[str, Any]], beta: float) -> np.ndarray:
+    """The bias-corrected exponential average of the ``rho`` of history ``entries``, by hand."""
+    ema = 0.0
+    for h in entries:
+        ema = beta * ema + (1.0 - beta) * np.asarray(h["rho"], dtype=float)
+    return ema / (1.0 - beta ** len(entries))
+
+
 def test_average_writes_the_front_from_the_mean_of_the_iterates() -> None:
     """``average = β``: the written ``ρ`` is the bias-corrected exponential average of the
     accepted iterates (``history[1:]``), the front is the manifold there, and ``rho_last`` the
@@ -665,12 +675,8 @@ def test_average_writes_the_front_from_the_mean_of_the_iterates() -> None:
     np.testing.assert_array_equal(last.extra["rho"], last.history[-1]["rho"])
     beta = 0.8
     res = pmga(oracle, m, rho0, indicator, average=beta, **kw)
-    iterates = np.array([h["rho"] for h in res.history[1:]])
-    assert len(iterates) == 25
-    ema = np.zeros(m.n_params)
-    for r in iterates:
-        ema = beta * ema + (1.0 - beta) * r
-    np.testing.assert_allclose(res.extra["rho"], ema / (1.0 - beta**25), rtol=1e-12)
+    assert len(res.history[1:]) == 25
+    np.testing.assert_allclose(res.extra["rho"], _average(res.history[1:], beta), rtol=1e-12)
     np.testing.assert_array_equal(res.extra["rho_last"], last.extra["rho"])
     t = np.asarray(res.extra["t"])
     np.testing.assert_allclose(res.theta, m.phi(np.asarray(res.extra["rho"]), t), rtol=1e-12)
@@ -692,10 +698,7 @@ def test_average_skips_rejected_trials_and_reaches_the_runner() -> None:
     res = pmga(oracle, m, rho0, indicator, alpha=1000.0, iterations=12, step="fixed",
                tuning="revert_halve", n_points=11, quadrature="trapezoid", average=beta)  # fmt: skip
     assert res.extra["rejected"] > 0 and res.iterations == 12
-    ema = np.zeros(m.n_params)
-    for h in res.history[1:]:
-        ema = beta * ema + (1.0 - beta) * np.asarray(h["rho"])
-    np.testing.assert_allclose(res.extra["rho"], ema / (1.0 - beta**12), rtol=1e-12)
+    np.testing.assert_allclose(res.extra["rho"], _average(res.history[1:], beta), rtol=1e-12)
     with pytest.raises(ValueError, match="target_loss"):
         pmga(oracle, m, rho0, indicator, alpha=1.0, iterations=2, average=beta,
              monitor=lambda r: 1.0, target_loss=1e-3)  # fmt: skip
@@ -709,8 +712,7 @@ def test_average_skips_rejected_trials_and_reaches_the_runner() -> None:
     rhos = np.array([h["rho"] for h in out.history])
     np.testing.assert_allclose(out.extra["rho_last"], rhos[-1])
     assert len(rhos) == 4  # rho0, then the 3 iterates
-    ema = (0.125 * rhos[1] + 0.25 * rhos[2] + 0.5 * rhos[3]) / (1.0 - 0.5**3)
-    np.testing.assert_allclose(out.extra["rho"], ema, rtol=1e-12)
+    np.testing.assert_allclose(out.extra["rho"], _average(out.history[1:], 0.5), rtol=1e-12)
     L = {}
     for weights in ("quadrature", "equal"):
         run = run_pmga(dom, cfg.replace(iterations=0, node_weights=weights), setting="sampled",

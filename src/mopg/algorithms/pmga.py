@@ -545,7 +545,8 @@ def pmga(
     if tuning not in ("revert_halve", "none"):
         raise ValueError(f"unknown tuning {tuning!r}; expected 'revert_halve' or 'none'")
     IterateAverage.check(average)
-    if average > 0 and monitor is not None and target_loss > 0:
+    target = monitor is not None and target_loss > 0
+    if average > 0 and target:
         raise ValueError("average > 0 writes the average of the iterates, and target_loss stops "
                          "on the loss of the iterates: use one of them")  # fmt: skip
     if node_weights not in ("quadrature", "equal"):
@@ -584,7 +585,6 @@ def pmga(
 
     t0 = time.perf_counter()
     rho = np.asarray(rho0, dtype=float).copy()
-    target = monitor is not None and target_loss > 0
     reached: dict[str, Any] = {"reached_target": False, "iterations_to_target": None,
                                "samples_to_target": None}  # fmt: skip
     loss = monitor(rho) if monitor is not None else None
@@ -603,7 +603,8 @@ def pmga(
     if not hit(loss):
         L, g, m = evaluate(rho)
     state = rule.init(rho)
-    avg = IterateAverage.start(average, rho[None])
+    avg = IterateAverage.start(average, rho[None])  # one row: ρ
+    row = np.zeros(1, dtype=int)
     while g is not None and done < iterations:
         g_norm = float(np.linalg.norm(g))
         if g_norm < tol or alpha < min_alpha or g_norm == 0.0:
@@ -618,7 +619,7 @@ def pmga(
             if target and loss_new < target_loss:  # reached: its estimates are not needed
                 history.append(entry)
                 rho, state, loss, L, g = rho_new, new_state, loss_new, None, None
-                avg.update(np.zeros(1, dtype=int), rho[None])
+                avg.update(row, rho[None])
                 done += 1
                 hit(loss)
                 break
@@ -630,7 +631,7 @@ def pmga(
         history.append(entry)
         improvement = L_new - L
         rho, L, g, m, state = rho_new, L_new, g_new, m_new, new_state
-        avg.update(np.zeros(1, dtype=int), rho[None])
+        avg.update(row, rho[None])
         done += 1
         if monitor is not None:
             loss = loss_new if tuning == "none" else monitor(rho)

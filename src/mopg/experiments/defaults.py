@@ -288,8 +288,10 @@ def _(domain: Reservoir, algorithm: str, setting: str) -> dict[str, Any]:
         # RA), 1,200 steps: 1.68e8 samples. Seed 100: KL steps of 0.1 on quadrature weights, a
         # cubic, 0.0116; equal weights, fixed α 8000, β 0.95: cubic 0.0065, quartic 0.0050,
         # sextic 0.0049; the sextic at α 5000 0.0045, 3000 0.0042, 2000 0.0043, 1200 0.0049
-        # (β 0.98 about the same). Tuned on seeds 100-109: 0.0042 ± 0.0032 (the spread is
-        # mostly each seed's evaluation draws); docs/results.md reports seeds 0-9
+        # (β 0.98 about the same); the preset with the cubature weights 0.0042, with the last
+        # iterate 0.0041: neither choice matters there, the fixed steps did. Tuned on seeds
+        # 100-109: 0.0042 ± 0.0032 (the spread is mostly each seed's evaluation draws);
+        # docs/results.md reports seeds 0-9
         out.update(indicator="weighted_sum", node_weights="equal", param_basis="whitened",
                    param_sigma=0.1, learn_param_sigma=False, degree=6, pin_vertices=False,
                    rho0=None, horizon=50, episodes=100, iterations=1200, step="fixed",
