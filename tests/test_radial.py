@@ -294,3 +294,62 @@ def test_invalid_parents_are_refused_before_any_evaluation(
         radial(oracle, THETA0, LAM2, alpha=0.1, tol=1e-3, parents=np.array(parents),
                warm_iter=warm_iter)  # fmt: skip
     assert oracle.calls == []
+
+
+# ------------------------------------------------------------------ explicit preference rows
+def _ra_run(domain: str, setting: str, sets: tuple[str, ...], seed: int = 0):
+    from mopg.experiments.algorithms import run_ra
+    from mopg.experiments.configs import resolve
+
+    rc = resolve(domain, "ra", setting=setting, seed=seed, sets=sets)
+    return run_ra(rc.domain, rc.params, setting=rc.setting, seed=rc.seed)
+
+
+def test_explicit_weights_equal_to_the_grid_repeat_the_grid_run_bit_for_bit() -> None:
+    rows = (3.0 * simplex_grid(2, 4)).tolist()  # unnormalised: each row is scaled to sum 1
+    grid = _ra_run("lqg2", "exact", ("directions=4", "max_iter=20"))
+    explicit = _ra_run("lqg2", "exact", ("directions=7", "max_iter=20", f"weights={rows}"))
+    np.testing.assert_array_equal(explicit.extra["lam"], simplex_grid(2, 4))
+    np.testing.assert_array_equal(explicit.theta, grid.theta)
+    np.testing.assert_array_equal(explicit.J, grid.J)
+
+
+def test_explicit_box_weights_are_mapped_as_the_box_grid() -> None:
+    from mopg.experiments.algorithms import preferences
+    from mopg.experiments.configs import resolve
+
+    rc = resolve("dam2", "ra", setting="sampled", seed=0)
+    oracle = object()  # no learning scale: s = 1
+    mapped = preferences(rc.domain, oracle, 1, "box", [[0.0, 5.0], [1.0, 1.0], [2.0, 0.0]])
+    np.testing.assert_array_equal(mapped, preferences(rc.domain, oracle, 2, "box"))
+    c = np.asarray(rc.domain.utopia) - np.asarray(rc.domain.antiutopia)
+    np.testing.assert_allclose(mapped[1], (1 / c) / (1 / c).sum())  # λ'_j ∝ λ_j / c_j
+
+
+def test_a_repeated_row_runs_as_its_own_chain_with_its_own_noise() -> None:
+    res = _ra_run("lqg2", "sampled", ("weights=[[1,0],[1,0],[0,1]]", "max_iter=3"))
+    assert res.theta.shape[0] == 3
+    np.testing.assert_array_equal(res.extra["lam"][0], res.extra["lam"][1])
+    assert not np.array_equal(res.theta[0], res.theta[1])  # the same weight, other episodes
+
+
+@pytest.mark.parametrize(
+    ("sets", "message"),
+    [
+        (("weights=[[1,0],[1]]",), r"weights must be a list of rows of 2 weights"),
+        (("weights=[[1,0,0]]",), r"weights must be a list of rows of 2 weights"),
+        (("weights=[[1,-1]]",), r"finite non-negative weights, not all zero"),
+        (("weights=[[0,0]]",), r"finite non-negative weights, not all zero"),
+        (("weights=[[1,0]]", "warm_start=neighbour"), r"cannot be used with explicit weights"),
+    ],
+)
+def test_bad_explicit_weights_are_refused_before_any_step(sets: tuple, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        _ra_run("lqg2", "exact", sets)
+
+
+def test_the_weights_option_is_described_as_a_list_of_lists() -> None:
+    from mopg.experiments.configs import resolve
+
+    with pytest.raises(ValueError, match="expected a list of lists of numbers or null"):
+        resolve("lqg2", "ra", setting="exact", sets=("weights=1,0",))

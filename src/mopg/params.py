@@ -82,6 +82,8 @@ def describe_type(tp: Any) -> str:
         return "null"
     if get_origin(tp) is tuple:
         inner = get_args(tp)[0]
+        if get_origin(inner) is tuple:  # nested: "a list of lists of numbers"
+            return "a list of lists" + describe_type(inner).removeprefix("a list")
         return f"a list of {describe_type(inner).removeprefix('a ').removeprefix('an ')}s"
     return getattr(tp, "__name__", str(tp))
 

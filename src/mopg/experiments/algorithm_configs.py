@@ -165,6 +165,12 @@ class RAConfig(_FromTheta0):
         "grid uniform on the simplex of the learning objectives, or of the objectives "
         "normalised by utopia − antiutopia (the reference fronts' weights)",
     )
+    weights: tuple[tuple[float, ...], ...] | None = param(
+        None,
+        "the chains' preference vectors, one row of q non-negative weights per chain, on the "
+        "objectives `preferences` names; rows are normalised to sum 1, repeats run as separate "
+        "chains (null: the grid of `directions`)",
+    )
     alpha: float = param(0.1, "step size (kl: the KL bound ε)", gt=0)
     tol: float = param(0.05, "a chain stops when its Pareto direction is shorter", ge=0)
     stop_on: Literal["pareto", "direction"] = param(

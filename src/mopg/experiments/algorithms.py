@@ -156,11 +156,32 @@ def oracle_with(oracle: Any, domain: Any, setting: str, changes: dict[str, bool]
         ) from None
 
 
-def preferences(domain: Any, oracle: Any, divisions: int, kind: str) -> np.ndarray:
-    """RA's preference vectors (docs/methods.md §6): ``simplex_grid(q, divisions)`` on the
-    objectives the oracle learns (``"uniform"``), or the same grid on the box-normalised objectives
-    (``"box"``, see :func:`learning_weights`)."""
-    return learning_weights(domain, oracle, kind)(simplex_grid(domain.n_obj, divisions))
+def preferences(
+    domain: Any, oracle: Any, divisions: int, kind: str, weights: Any = None
+) -> np.ndarray:
+    """RA's preference vectors (docs/methods.md §6): ``simplex_grid(q, divisions)``, or the
+    explicit rows ``weights`` (see :func:`weight_rows`), on the objectives the oracle learns
+    (``"uniform"``) or on the box-normalised objectives (``"box"``, see
+    :func:`learning_weights`)."""
+    q = domain.n_obj
+    lam = simplex_grid(q, divisions) if weights is None else weight_rows(weights, q)
+    return learning_weights(domain, oracle, kind)(lam)
+
+
+def weight_rows(weights: Any, q: int) -> np.ndarray:
+    """The explicit preference rows ``weights[n][q]`` checked and normalised to sum 1: each row
+    has ``q`` finite non-negative entries, not all zero."""
+    try:
+        lam = np.array(weights, dtype=float)
+    except (TypeError, ValueError):  # ragged rows
+        lam = np.empty(0)
+    if lam.ndim != 2 or lam.shape[0] == 0 or lam.shape[1] != q:
+        raise ValueError(f"weights must be a list of rows of {q} weights (one row per chain), "
+                         f"e.g. {[[1.0] + [0.0] * (q - 1)]}; got {weights!r}")  # fmt: skip
+    if not np.isfinite(lam).all() or (lam < 0).any() or (lam.sum(axis=1) <= 0).any():
+        raise ValueError(f"weights: every row must hold finite non-negative weights, not all "
+                         f"zero; got {weights!r}")  # fmt: skip
+    return lam / lam.sum(axis=1, keepdims=True)
 
 
 def learning_weights(domain: Any, oracle: Any, kind: str) -> Any:
@@ -183,9 +204,13 @@ def learning_weights(domain: Any, oracle: Any, kind: str) -> Any:
 
 
 def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
-    """RA along the preferences ``simplex_grid(q, directions)`` (docs/methods.md §6)."""
+    """RA along the preferences ``simplex_grid(q, directions)`` or the rows ``weights``
+    (docs/methods.md §6)."""
     oracle, structure = learning_oracle(domain, cfg, setting)
-    lam = preferences(domain, oracle, cfg.directions, cfg.preferences)
+    if cfg.weights is not None and cfg.warm_start == "neighbour":
+        raise ValueError("warm_start=neighbour walks the grid of `directions`; it cannot be used "
+                         "with explicit weights (set weights=null or warm_start=none)")  # fmt: skip
+    lam = preferences(domain, oracle, cfg.directions, cfg.preferences, cfg.weights)
     parents = None
     if cfg.warm_start == "neighbour":  # a root beyond the objectives is refused by the tree
         parents = warm_start_tree(domain.n_obj, cfg.directions, cfg.root - 1)

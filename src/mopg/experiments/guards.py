@@ -143,6 +143,8 @@ def _grids(domain: Any, cfg: Any, algorithm: str) -> list[tuple[str, int, int, s
     if algorithm == "ra":  # a chain per preference, all estimated in one batch
         episodes = _int(cfg, "episodes")
         extra = 0 if episodes is None else rollout_bytes(1, episodes, n_obj=q, dim=1)
+        if getattr(cfg, "weights", None) is not None:  # explicit rows: no grid is built
+            return []
         return [(f"directions={cfg.directions} makes a preference grid",
                  grid_points(q, cfg.directions), extra, "use fewer directions")]  # fmt: skip
     if algorithm == "pmga":  # the integration nodes: each a policy, its returns and gradients
