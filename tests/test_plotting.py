@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import matplotlib.image as mpimg
@@ -177,3 +178,21 @@ def test_reproduce_figures_only_matches_nothing(capsys) -> None:
     assert main(["reproduce", "figures", "--only", "fig99", "--out", "/nonexistent/x"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fig6a" in err[0]
+
+
+def test_morl_plots_the_protocol_returns_and_refuses_runs_without_them(
+    runs: dict[str, Path], tmp_path: Path
+) -> None:
+    from mopg.plotting import morl_front
+
+    run = tmp_path / "morl"
+    shutil.copytree(runs["ra2"], run)
+    summary = json.loads((run / "result.json").read_text())
+    protocol_J = [[-1.0, -2.0], [-1.5, -1.2], [-3.0, -0.5]]
+    summary["morl_eval"] = {"J": protocol_J, "hypervolume": 1.0}
+    (run / "result.json").write_text(json.dumps(summary))
+    np.testing.assert_array_equal(morl_front(load_run(run)).J, protocol_J)
+    assert_image(plot_runs([run], out=tmp_path / "m.png", morl=True))
+    with pytest.raises(ValueError, match="has no morl_eval block to plot"):
+        plot_runs([runs["ra2"]], out=tmp_path / "n.png", morl=True)
+    assert not (tmp_path / "n.png").exists()

@@ -13,6 +13,7 @@ Two objectives: one panel, fronts as points, PMGA's continuous fronts as curves 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import io
 import itertools
 import re
@@ -287,12 +288,30 @@ def reference_series(config: dict[str, Any], q: int) -> Series | None:
                   zorder=1.0)  # fmt: skip
 
 
+def morl_front(run: RunFront) -> RunFront:
+    """``run`` with its returns under MORL-Baselines' protocol (the ``morl_eval`` block of its
+    ``result.json``: every policy's discounted returns, docs/methods.md §15) in place of
+    ``front.csv``'s, which for a gym run are its own evaluation's."""
+    block = run.summary.get("morl_eval")
+    if not isinstance(block, dict) or "J" not in block:
+        raise ValueError(f"{str(run.path)!r} has no morl_eval block to plot; run it with "
+                         "--set morl_eval=true")  # fmt: skip
+    J = np.asarray(block["J"], dtype=float).reshape(-1, run.q)
+    return dataclasses.replace(run, J=J, theta=np.zeros((len(J), 0)))
+
+
 def plot_runs(
-    run_dirs: Sequence[str | Path], *, out: str | Path | None = None, reference: bool = False
+    run_dirs: Sequence[str | Path],
+    *,
+    out: str | Path | None = None,
+    reference: bool = False,
+    morl: bool = False,
 ) -> Path:
     """Draw the fronts of run directories in one figure (``mopg plot``); the path written.
 
     The default ``out`` is ``RUN_DIR/front.png`` for one run, ``fronts.png`` for several.
+    ``morl``: draw every run's returns under MORL-Baselines' protocol (:func:`morl_front`), the
+    numbers a mopg gym run and a ``benchmarks/peers.py`` run are compared by.
     """
     if not run_dirs:
         raise ValueError("give at least one run directory")
@@ -301,6 +320,8 @@ def plot_runs(
                                      else Path("fronts.png"))
     )  # fmt: skip
     runs = [load_run(d) for d in run_dirs]
+    if morl:
+        runs = [morl_front(r) for r in runs]
     qs = {r.q for r in runs}
     if len(qs) > 1:
         listing = ", ".join(f"{str(r.path)!r} ({r.q})" for r in runs)
@@ -354,11 +375,16 @@ def add_plot_parser(sub: Any) -> argparse.ArgumentParser:
         "--out", metavar="FILE",
         help="image file, .png, .svg or .pdf (default RUN_DIR/front.png, or fronts.png)",
     )  # fmt: skip
+    p.add_argument(
+        "--morl", action="store_true",
+        help="draw each run's returns under MORL-Baselines' protocol (its morl_eval block: "
+        "discounted, 5 episodes) instead of front.csv; for gym runs beside benchmarks/peers.py's",
+    )  # fmt: skip
     return p
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """``mopg plot``: write the image and print its path."""
-    path = plot_runs(args.run_dirs, out=args.out, reference=args.reference)
+    path = plot_runs(args.run_dirs, out=args.out, reference=args.reference, morl=args.morl)
     print(path)
     return 0
