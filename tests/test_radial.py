@@ -353,3 +353,77 @@ def test_the_weights_option_is_described_as_a_list_of_lists() -> None:
 
     with pytest.raises(ValueError, match="expected a list of lists of numbers or null"):
         resolve("lqg2", "ra", setting="exact", sets=("weights=1,0",))
+
+
+# ------------------------------------------------------------------ ARS's top directions
+class _PairOracle:
+    """A fixed PGPE-like estimate: 4 antithetic pairs, 2 objectives, 2 parameters, whose
+    per-pair terms and returns are set by hand."""
+
+    n_obj, dim = 2, 2
+
+    def __init__(self) -> None:
+        self.terms = np.array([[[1.0, 0.0], [0.0, 1.0]], [[2.0, 0.0], [0.0, 2.0]],
+                               [[3.0, 0.0], [0.0, 3.0]], [[4.0, 0.0], [0.0, 4.0]]])  # fmt: skip
+        # (+ε, −ε) returns of each pair: for λ = (1, 0) the better episodes score 5, 1, 7, 3
+        self.R = np.array([[[5.0, 0.0], [2.0, 9.0]], [[1.0, 0.0], [0.0, 0.0]],
+                           [[0.0, 1.0], [7.0, 0.0]], [[3.0, 9.0], [3.0, 0.0]]])  # fmt: skip
+
+    def __call__(self, theta, *, order=1, rng=None):
+        from mopg.oracles import Estimate
+
+        P = len(theta)
+        terms = np.broadcast_to(self.terms, (P, 4, 2, 2)).copy()
+        R = np.broadcast_to(self.R, (P, 4, 2, 2)).copy()
+        return Estimate(J=np.zeros((P, 2)), DJ=terms.mean(1), samples=8 * P,
+                        DJ_episodes=terms, R_pairs=R)  # fmt: skip
+
+
+def test_top_pairs_keep_the_pairs_of_the_best_weighted_episode_per_chain() -> None:
+    from mopg.algorithms.radial import top_pair_estimate
+
+    oracle = _PairOracle()
+    est = oracle(np.zeros((2, 2)))
+    lam = np.array([[1.0, 0.0], [0.0, 1.0]])
+    top = top_pair_estimate(est, lam, 2)
+    # λ = (1, 0): pairs 2 (7) and 0 (5); λ = (0, 1): pairs 0 and 3 (9 each, in pair order)
+    np.testing.assert_array_equal(top.DJ[0], (oracle.terms[0] + oracle.terms[2]) / 2)
+    np.testing.assert_array_equal(top.DJ[1], (oracle.terms[0] + oracle.terms[3]) / 2)
+    np.testing.assert_array_equal(top.R_pairs[1], oracle.R[[0, 3]])
+    assert top.DJ_episodes.shape == (2, 2, 2, 2)
+    np.testing.assert_array_equal(top_pair_estimate(est, lam, 4).DJ, est.DJ)  # all: unchanged
+
+
+def test_radial_steps_along_the_top_pairs_mean() -> None:
+    oracle = _PairOracle()
+    lam = np.array([[1.0, 0.0], [0.5, 0.5]])
+    res = radial(oracle, np.zeros(2), lam, alpha=0.1, tol=0.0, max_iter=1, top_pairs=1,
+                 rng=np.random.default_rng(0))  # fmt: skip
+    # λ = (1, 0): pair 2 (7); λ = (½, ½): pair 3 (6 against pair 0's 5.5); steps α·λ·terms
+    np.testing.assert_allclose(res.theta[0], 0.1 * lam[0] @ oracle.terms[2])
+    np.testing.assert_allclose(res.theta[1], 0.1 * lam[1] @ oracle.terms[3])
+
+
+def test_top_pairs_are_refused_without_the_pairs() -> None:
+    from mopg.algorithms.radial import top_pair_estimate
+    from mopg.oracles import Estimate
+
+    with pytest.raises(ValueError, match="per-pair terms and returns"):
+        top_pair_estimate(Estimate(J=np.zeros((1, 2)), DJ=np.zeros((1, 2, 2))), np.ones((1, 2)), 1)
+    with pytest.raises(ValueError, match="at most the 4 antithetic pairs"):
+        top_pair_estimate(_PairOracle()(np.zeros((1, 2))), np.ones((1, 2)) / 2, 5)
+    with pytest.raises(ValueError, match="set exploration=parameter"):
+        _ra_run("lqg2", "sampled", ("top_pairs=2",))
+    with pytest.raises(ValueError, match="at most the 10 antithetic pairs of episodes=20"):
+        _ra_run("lqg2", "sampled", ("exploration=parameter", "top_pairs=11"))
+
+
+def test_top_pairs_on_a_pgpe_run_use_the_oracles_pair_returns() -> None:
+    """Every pair kept is the chain's best: through the runner on the LQG's PGPE oracle, with
+    all pairs kept the run is the plain run bit for bit."""
+    sets = ("exploration=parameter", "directions=2", "max_iter=3")
+    plain = _ra_run("lqg2", "sampled", sets)
+    every = _ra_run("lqg2", "sampled", (*sets, "top_pairs=10"))
+    np.testing.assert_array_equal(every.theta, plain.theta)
+    top = _ra_run("lqg2", "sampled", (*sets, "top_pairs=3"))
+    assert not np.array_equal(top.theta, plain.theta)

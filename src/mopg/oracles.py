@@ -34,7 +34,10 @@ class Estimate:
     Optional, when the oracle was built to give them: ``F[P,d,d]`` the Fisher information of the
     policy (exact or estimated; natural gradients ``F⁻¹ DJ``, docs/methods.md §4) and
     ``DJ_episodes[P,N,q,d]`` the per-episode contributions whose mean over ``N`` is ``DJ`` (for
-    standard errors of any linear function of the gradients).
+    standard errors of any linear function of the gradients); with parameter exploration
+    (:mod:`mopg.pgpe`) ``N`` counts antithetic pairs and ``R_pairs[P,N,2,q]`` holds each pair's
+    returns, ``+ε`` then ``−ε`` (to rank the pairs, :func:`mopg.algorithms.radial.radial`'s
+    ``top_pairs``).
     """
 
     J: np.ndarray
@@ -44,6 +47,7 @@ class Estimate:
     J_se: np.ndarray | None = None
     F: np.ndarray | None = None
     DJ_episodes: np.ndarray | None = None
+    R_pairs: np.ndarray | None = None
 
 
 class Oracle(Protocol):

@@ -152,7 +152,7 @@ class PGPEOracle:
 
     ``policy`` defines the controller (its mean action; its variance is not used) and ``θ``'s
     layout; ``crn`` shares each pair's environment noise; ``fisher`` adds the closed-form Fisher
-    of the hyper-policy, ``contributions`` the per-pair gradient terms."""
+    of the hyper-policy, ``contributions`` the per-pair gradient terms and returns."""
 
     domain: Simulator
     policy: LinearGaussianPolicy
@@ -264,7 +264,9 @@ class PGPEOracle:
         DJ = terms.mean(1)
         F = self.hyper.fisher(theta) if self.fisher else None
         episodes = terms if self.contributions else None
-        return Estimate(J=J, DJ=DJ, samples=samples, J_se=J_se, F=F, DJ_episodes=episodes)
+        pairs = np.stack([Rp, Rm], axis=2) if self.contributions else None
+        return Estimate(J=J, DJ=DJ, samples=samples, J_se=J_se, F=F, DJ_episodes=episodes,
+                        R_pairs=pairs)  # fmt: skip
 
     def _reuse(
         self, mu: np.ndarray, sigma: np.ndarray, theta: np.ndarray, R: np.ndarray, order: int

@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
 from mopg.directions import gradient_frame, pareto_direction, stop_threshold
-from mopg.oracles import Oracle, Tally
+from mopg.oracles import Estimate, Oracle, Tally
 from mopg.results import Result
 from mopg.steps import Fixed, IterateAverage, StepRule
 
@@ -48,6 +49,7 @@ def radial(
     max_samples: int = 0,
     parents: np.ndarray | None = None,
     warm_iter: int = 0,
+    top_pairs: int = 0,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
@@ -77,6 +79,11 @@ def radial(
     ``warm_iter`` steps of its own (0: ``max_iter``) — a neighbour's end is closer to a chain's
     optimum than ``theta0`` is, as in PFA's walk (docs/methods.md §6). Without ``parents`` every
     chain starts from ``theta0`` at once.
+    ``top_pairs = b > 0`` (parameter exploration, an oracle that gives ``DJ_episodes`` and
+    ``R_pairs``): each chain estimates its gradients from the ``b`` antithetic pairs whose better
+    episode has the largest weighted return ``max(λ·R⁺, λ·R⁻)`` — the top directions of ARS
+    (Mania et al. 2018, V2-t), which spend the step on the perturbations that improve the
+    chain's own objective; the stopping test then uses those pairs' terms.
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
@@ -95,6 +102,8 @@ def radial(
                          f"{parents.tolist()}")  # fmt: skip
     if warm_iter < 0:
         raise ValueError(f"warm_iter must be >= 0, got {warm_iter}")
+    if top_pairs < 0:
+        raise ValueError(f"top_pairs must be >= 0, got {top_pairs}")
     waiting = parents >= 0
     if len(lam) and waiting.all():
         raise ValueError("parents: at least one chain must be a root (-1)")
@@ -117,6 +126,8 @@ def radial(
         before = tally.samples
         est = tally(oracle, theta[idx], rng)
         per_chain = (tally.samples - before) / idx.size
+        if top_pairs:
+            est = top_pair_estimate(est, lam[idx], top_pairs)
         metric, H, norms = gradient_frame(
             est.DJ, est.F, natural=natural, reg=fisher_reg, unit=unit_gradients
         )
@@ -162,4 +173,26 @@ def radial(
         wall_seconds=time.perf_counter() - t0,
         history=tuple(history),
         extra={"lam": lam, "steps": avg.steps, "converged": converged},
+    )
+
+
+def top_pair_estimate(est: Estimate, lam: np.ndarray, b: int) -> Estimate:
+    """``est`` with each row's gradients (and per-pair terms) taken over its ``b`` antithetic
+    pairs of largest ``max(λ·R⁺, λ·R⁻)`` (ties: the earlier pair), ``lam[P, q]`` the rows'
+    weights; ARS's top-``b`` directions (:func:`radial`)."""
+    if est.DJ_episodes is None or est.R_pairs is None:
+        raise ValueError("top_pairs needs the per-pair terms and returns of parameter-space "
+                         "exploration (exploration=parameter)")  # fmt: skip
+    n = est.DJ_episodes.shape[1]
+    if b > n:
+        raise ValueError(f"top_pairs must be at most the {n} antithetic pairs of an estimate, "
+                         f"got {b}")  # fmt: skip
+    score = np.einsum("pq,pnsq->pns", lam, est.R_pairs).max(-1)  # (P, n)
+    keep = np.sort(np.argsort(-score, axis=1, kind="stable")[:, :b], axis=1)  # in pair order
+    terms = np.take_along_axis(est.DJ_episodes, keep[:, :, None, None], axis=1)
+    return replace(
+        est,
+        DJ=terms.mean(1),
+        DJ_episodes=terms,
+        R_pairs=np.take_along_axis(est.R_pairs, keep[:, :, None, None], axis=1),
     )

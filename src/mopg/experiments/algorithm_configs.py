@@ -200,6 +200,12 @@ class RAConfig(_FromTheta0):
     warm_iter: int = param(
         0, "warm_start=neighbour: maximum steps of a warm-started chain (0: max_iter)", ge=0
     )
+    top_pairs: int = param(
+        0,
+        "exploration=parameter: each chain's gradient from its top_pairs antithetic pairs by "
+        "the better episode's weighted return (ARS's top directions; 0: every pair)",
+        ge=0,
+    )
 
 
 @dataclass(frozen=True)

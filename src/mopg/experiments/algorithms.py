@@ -207,6 +207,14 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     """RA along the preferences ``simplex_grid(q, directions)`` or the rows ``weights``
     (docs/methods.md §6)."""
     oracle, structure = learning_oracle(domain, cfg, setting)
+    if cfg.top_pairs:
+        if not bindings.exploring_parameters(cfg):
+            raise ValueError("top_pairs ranks antithetic pairs of parameter-space exploration; "
+                             "set exploration=parameter (or top_pairs=0)")  # fmt: skip
+        if cfg.top_pairs > cfg.episodes // 2:
+            raise ValueError(f"top_pairs must be at most the {cfg.episodes // 2} antithetic pairs "
+                             f"of episodes={cfg.episodes}, got {cfg.top_pairs}")  # fmt: skip
+        oracle = oracle.replace(contributions=True)
     if cfg.weights is not None and cfg.warm_start == "neighbour":
         raise ValueError("warm_start=neighbour walks the grid of `directions`; it cannot be used "
                          "with explicit weights (set weights=null or warm_start=none)")  # fmt: skip
@@ -221,7 +229,7 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         stop_z=cfg.stop_z, stop_on=cfg.stop_on,
         stop_patience=cfg.stop_patience, average=cfg.average,
         max_samples=cfg.max_samples, parents=parents, warm_iter=cfg.warm_iter,
-        rng=np.random.default_rng(seed),
+        top_pairs=cfg.top_pairs, rng=np.random.default_rng(seed),
         project=_variance_floor(oracle, cfg.sigma_min) if cfg.sigma_min > 0 else None,
     )  # fmt: skip
     res.extra["structure"] = structure

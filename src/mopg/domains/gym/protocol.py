@@ -139,6 +139,7 @@ def _spent(P: int, q: int, dim: int, pairs: int, budget: Budget, diag: Diagnosti
         J=J, DJ=np.zeros((P, q, dim)), HJ=np.zeros((P, q, dim, dim)) if order >= 2 else None,
         samples=0, J_se=np.zeros((P, q)), F=F,
         DJ_episodes=np.zeros((P, pairs, q, dim)) if contributions else None,
+        R_pairs=np.zeros((P, pairs, 2, q)) if contributions else None,
     )  # fmt: skip
 
 
