@@ -427,3 +427,16 @@ def test_top_pairs_on_a_pgpe_run_use_the_oracles_pair_returns() -> None:
     np.testing.assert_array_equal(every.theta, plain.theta)
     top = _ra_run("lqg2", "sampled", (*sets, "top_pairs=3"))
     assert not np.array_equal(top.theta, plain.theta)
+
+
+def test_warm_start_first_starts_every_other_chain_from_the_first_chains_end() -> None:
+    sets = ("weights=[[1,0],[0.5,0.5],[0,1]]", "max_iter=5", "warm_iter=3", "tol=0")
+    star = _ra_run("lqg2", "exact", (*sets, "warm_start=first"))
+    np.testing.assert_array_equal(star.extra["steps"], [5, 3, 3])
+    first = _ra_run("lqg2", "exact", ("weights=[[1,0]]", "max_iter=5", "tol=0"))
+    # each other chain: 3 steps of its own from the first chain's end
+    for row, lam in ((1, "[[0.5,0.5]]"), (2, "[[0,1]]")):
+        theta0 = ",".join(repr(float(x)) for x in first.theta[0])
+        alone = _ra_run("lqg2", "exact", (f"weights={lam}", "max_iter=3", "tol=0",
+                                          f"theta0={theta0}"))  # fmt: skip
+        np.testing.assert_array_equal(star.theta[row], alone.theta[0])

@@ -189,16 +189,18 @@ class RAConfig(_FromTheta0):
         0, "sampled: environment steps shared by all chains (0: no shared budget)", ge=0
     )
     unit_gradients: bool = param(False, "scale every objective's gradient to unit length")
-    warm_start: Literal["none", "neighbour"] = param(
+    warm_start: Literal["none", "neighbour", "first"] = param(
         "none",
         "neighbour: only the chain of the vertex of objective `root` starts from theta0; every "
-        "other starts from the end of its grid neighbour one step closer to that vertex",
+        "other starts from the end of its grid neighbour one step closer to that vertex. "
+        "first: the first preference (the first row of `weights`, or of the grid) starts from "
+        "theta0, every other chain from its end",
     )
     root: int = param(
         1, "warm_start=neighbour: the objective (1 to q) whose vertex is the root", ge=1
     )
     warm_iter: int = param(
-        0, "warm_start=neighbour: maximum steps of a warm-started chain (0: max_iter)", ge=0
+        0, "warm_start=neighbour|first: maximum steps of a warm-started chain (0: max_iter)", ge=0
     )
     top_pairs: int = param(
         0,

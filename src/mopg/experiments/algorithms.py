@@ -222,6 +222,8 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
     parents = None
     if cfg.warm_start == "neighbour":  # a root beyond the objectives is refused by the tree
         parents = warm_start_tree(domain.n_obj, cfg.directions, cfg.root - 1)
+    elif cfg.warm_start == "first":  # a star: every chain from the first one's end
+        parents = np.r_[-1, np.zeros(len(lam) - 1, dtype=int)]
     res = radial(
         oracle, _theta0(cfg, oracle), lam, alpha=cfg.alpha, tol=cfg.tol,
         step_tol=cfg.step_tol, max_iter=cfg.max_iter, unit_gradients=cfg.unit_gradients,
