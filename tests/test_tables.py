@@ -203,3 +203,22 @@ def test_the_mujoco_cells_run_their_presets_with_the_protocol() -> None:
     assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
     assert params["exploration"] == "parameter" and params["param_sigma"] == 0.025
     assert params["morl_eval"] is True and params["max_steps"] == 5_000_000
+
+
+def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
+    """The half-cheetah cell: the same domain options, 5 chains of 16 pairs on the preset's
+    weights, 10^7 steps."""
+    pytest.importorskip("mujoco")
+    from mopg.experiments.defaults import HALFCHEETAH_WEIGHTS
+    from mopg.experiments.tables import cell_configs
+
+    (cell,) = [c for c in TABLES["mujoco"] if "halfcheetah" in c.label]
+    assert "CAPQL 46,368" in cell.paper["hypervolume"]
+    configs = cell_configs(cell)
+    assert [c["seed"] for c in configs] == [0, 1, 2, 3, 4]
+    dom, params = configs[0]["domain"], configs[0]["algorithm"]
+    assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
+    assert params["episodes"] == 32 and params["max_steps"] == 10_000_000
+    assert params["weights"] == [list(w) for w in HALFCHEETAH_WEIGHTS]
+    assert params["morl_eval"] is True and params["preferences"] == "uniform"
+

@@ -329,11 +329,28 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             out.update(param_sigma=0.025, learn_param_sigma=False, alpha=4.0, directions=2,
                        episodes=16, max_iter=100_000, max_steps=5_000_000,
                        step_tol=1e-12)  # fmt: skip
+        if domain.env_id in HALFCHEETAH:
+            # the hopper's controllers, σ and KL steps, with 16 antithetic pairs a chain and 5
+            # chains on the weights (forward, energy) ∝ (1, 0), (3, 5), (1, 5), (1, 15), (0, 1):
+            # the grid of 4 divisions on the objectives normalised by the box (600, 0) /
+            # (0, -120), so that the chains spread from the fastest gait to the zero action;
+            # 10^7 steps (2·10^6 a chain). Tuned on seeds 100-102 (docs/results.md): HV 43,995 /
+            # 42,786 / 44,017; a chain's end is a lottery between gaits (forward 250 or 400
+            # discounted), which restarts, top directions, a longer first chain, other steps,
+            # horizons and pair counts did not remove
+            out.update(param_sigma=0.025, learn_param_sigma=False, alpha=4.0, episodes=32,
+                       weights=HALFCHEETAH_WEIGHTS, max_iter=100_000, max_steps=10_000_000,
+                       step_tol=1e-12)  # fmt: skip
     return out
 
 
 #: The 2-objective hopper ids of MO-Gymnasium (v4, the published runs', and its v5 twin)
 HOPPER_2D = ("mo-hopper-2d-v4", "mo-hopper-2obj-v5")
+#: The half-cheetah ids (v4, the published runs', and its v5 twin)
+HALFCHEETAH = ("mo-halfcheetah-v4", "mo-halfcheetah-v5")
+#: The half-cheetah preset's chains: raw weights ∝ λ_j / c_j of the box grid λ ∈ {1, ¾, ½, ¼, 0}
+#: with c = (600, 120) (docs/methods.md §6's box mapping, written out so no domain option is needed)
+HALFCHEETAH_WEIGHTS = ((1.0, 0.0), (0.375, 0.625), (1 / 6, 5 / 6), (0.0625, 0.9375), (0.0, 1.0))
 
 
 # ------------------------------------------------------------------------------ the presets

@@ -134,13 +134,15 @@ MUJOCO_PUBLISHED: dict[str, str] = {
     "mo-hopper-2d-v4": "GPI-PD 107,151 · GPI-LS 105,748 · CAPQL 78,863 · PGMORL 53,128",
     "mo-halfcheetah-v4": "GPI-LS 54,967 · GPI-PD 46,809 · CAPQL 46,368 · PGMORL 20,522",
 }
+_LEARNING_OPTIONS = (  # the domain options both bodies' presets were tuned with
+    "domain.obs_norm=running",
+    "domain.returns=discounted",
+    "domain.horizon=300",
+    "domain.workers=auto",
+)
 _MUJOCO_SETS: dict[str, tuple[str, ...]] = {
-    "mo-hopper-2d-v4": (
-        "domain.obs_norm=running",
-        "domain.returns=discounted",
-        "domain.horizon=300",
-        "domain.workers=auto",
-    ),
+    "mo-hopper-2d-v4": _LEARNING_OPTIONS,
+    "mo-halfcheetah-v4": _LEARNING_OPTIONS,
 }
 
 
