@@ -221,4 +221,3 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     assert params["episodes"] == 32 and params["max_steps"] == 10_000_000
     assert params["weights"] == [list(w) for w in HALFCHEETAH_WEIGHTS]
     assert params["morl_eval"] is True and params["preferences"] == "uniform"
-
