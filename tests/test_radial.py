@@ -440,3 +440,15 @@ def test_warm_start_first_starts_every_other_chain_from_the_first_chains_end() -
         alone = _ra_run("lqg2", "exact", (f"weights={lam}", "max_iter=3", "tol=0",
                                           f"theta0={theta0}"))  # fmt: skip
         np.testing.assert_array_equal(star.theta[row], alone.theta[0])
+
+
+def test_archive_every_keeps_each_chains_iterates_after_every_kth_step() -> None:
+    sets = ("weights=[[1,0],[0,1]]", "tol=0")
+    run = _ra_run("lqg2", "exact", (*sets, "max_iter=7", "archive_every=3"))
+    np.testing.assert_array_equal(run.extra["chain"], [0, 1, 0, 1, 0, 1])
+    for steps, rows in ((7, [0, 1]), (3, [2, 3]), (6, [4, 5])):
+        alone = _ra_run("lqg2", "exact", (*sets, f"max_iter={steps}"))
+        np.testing.assert_array_equal(run.theta[rows], alone.theta)
+        np.testing.assert_array_equal(run.J[rows], alone.J)
+    plain = _ra_run("lqg2", "exact", (*sets, "max_iter=7"))
+    assert "chain" not in plain.extra and plain.theta.shape == (2, 4)

@@ -50,6 +50,7 @@ def radial(
     parents: np.ndarray | None = None,
     warm_iter: int = 0,
     top_pairs: int = 0,
+    archive_every: int = 0,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
@@ -84,6 +85,10 @@ def radial(
     episode has the largest weighted return ``max(λ·R⁺, λ·R⁻)`` — the top directions of ARS
     (Mania et al. 2018, V2-t), which spend the step on the perturbations that improve the
     chain's own objective; the stopping test then uses those pairs' terms.
+    ``archive_every = k > 0``: besides each chain's end, the result holds every chain's iterate
+    (its average with ``average > 0``) after each ``k``-th step of its own, as PGMORL keeps an
+    archive of the policies it passes; the run's non-dominated filter then picks among them
+    (``extra["chain"]`` names each row's chain, the ends first, in chain order).
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
@@ -104,6 +109,10 @@ def radial(
         raise ValueError(f"warm_iter must be >= 0, got {warm_iter}")
     if top_pairs < 0:
         raise ValueError(f"top_pairs must be >= 0, got {top_pairs}")
+    if archive_every < 0:
+        raise ValueError(f"archive_every must be >= 0, got {archive_every}")
+    archive: list[np.ndarray] = []  # iterates kept on the way (archive_every)
+    archive_chain: list[np.ndarray] = []
     waiting = parents >= 0
     if len(lam) and waiting.all():
         raise ValueError("parents: at least one chain must be a root (-1)")
@@ -146,6 +155,11 @@ def radial(
             theta[move] = project(theta[move])
         avg.update(move, theta)
         count[idx] += 1
+        if archive_every and move.size:
+            due = move[count[move] % archive_every == 0]
+            if due.size:
+                archive.append(avg.result(theta.copy())[due])
+                archive_chain.append(due)
         converged[idx[done]] = True
         ended = idx[done | (count[idx] >= cap[idx])]
         active[ended] = False
@@ -164,6 +178,10 @@ def radial(
             }
         )
     theta = avg.result(theta)
+    extra = {"lam": lam, "steps": avg.steps, "converged": converged}
+    if archive_every:
+        extra["chain"] = np.concatenate([np.arange(len(lam)), *archive_chain])
+        theta = np.concatenate([theta, *archive]) if archive else theta
     return Result(
         algorithm="ra",
         theta=theta,
@@ -172,7 +190,7 @@ def radial(
         samples=tally.samples,
         wall_seconds=time.perf_counter() - t0,
         history=tuple(history),
-        extra={"lam": lam, "steps": avg.steps, "converged": converged},
+        extra=extra,
     )
 
 

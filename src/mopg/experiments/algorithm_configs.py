@@ -202,6 +202,12 @@ class RAConfig(_FromTheta0):
     warm_iter: int = param(
         0, "warm_start=neighbour|first: maximum steps of a warm-started chain (0: max_iter)", ge=0
     )
+    archive_every: int = param(
+        0,
+        "also return every chain's iterate after each archive_every-th step (an archive the "
+        "front is filtered from, as PGMORL's; 0: the chains' ends only)",
+        ge=0,
+    )
     top_pairs: int = param(
         0,
         "exploration=parameter: each chain's gradient from its top_pairs antithetic pairs by "

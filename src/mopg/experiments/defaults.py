@@ -315,7 +315,7 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # (sigma 0.3: fuel -0.018). docs/results.md reports seed 0
             out.update(directions=4, episodes=20, max_iter=300, max_steps=10_000_000,
                        alpha=0.8, param_sigma=0.5)  # fmt: skip
-        if domain.env_id in HOPPER_2D:
+        if domain.env_id in HOPPER_2D + HOPPER_3D:
             # deterministic linear controllers on running-normalised observations (ARS-like:
             # Mania et al. 2018), σ = 0.025 fixed, 8 antithetic pairs per chain and KL steps of
             # 4 (a normalised step 2σ long in the mean), three chains (λ = 0, ½, 1), 5e6 steps.
@@ -329,6 +329,11 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             out.update(param_sigma=0.025, learn_param_sigma=False, alpha=4.0, directions=2,
                        episodes=16, max_iter=100_000, max_steps=5_000_000,
                        step_tol=1e-12)  # fmt: skip
+        if domain.env_id in HOPPER_3D:
+            # the same on (forward, height, energy): the grid of 2 divisions is 6 chains (the
+            # vertices and the edges' midpoints), 10^6 steps a chain. Checked on seed 100
+            # (docs/results.md)
+            out.update(max_steps=6_000_000)
         if domain.env_id in HALFCHEETAH:
             # the hopper's controllers, σ and KL steps, with 16 antithetic pairs a chain and 5
             # chains on the weights (forward, energy) ∝ (1, 0), (3, 5), (1, 5), (1, 15), (0, 1):
@@ -346,6 +351,8 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
 
 #: The 2-objective hopper ids of MO-Gymnasium (v4, the published runs', and its v5 twin)
 HOPPER_2D = ("mo-hopper-2d-v4", "mo-hopper-2obj-v5")
+#: The 3-objective hopper ids (forward, height, energy)
+HOPPER_3D = ("mo-hopper-v4", "mo-hopper-v5")
 #: The half-cheetah ids (v4, the published runs', and its v5 twin)
 HALFCHEETAH = ("mo-halfcheetah-v4", "mo-halfcheetah-v5")
 #: The half-cheetah preset's chains: raw weights ∝ λ_j / c_j of the box grid λ ∈ {1, ¾, ½, ¼, 0}
