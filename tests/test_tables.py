@@ -219,5 +219,6 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     dom, params = configs[0]["domain"], configs[0]["algorithm"]
     assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
     assert params["episodes"] == 32 and params["max_steps"] == 10_000_000
+    assert params["archive_every"] == 10
     assert params["weights"] == [list(w) for w in HALFCHEETAH_WEIGHTS]
     assert params["morl_eval"] is True and params["preferences"] == "uniform"

@@ -339,13 +339,16 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # chains on the weights (forward, energy) ∝ (1, 0), (3, 5), (1, 5), (1, 15), (0, 1):
             # the grid of 4 divisions on the objectives normalised by the box (600, 0) /
             # (0, -120), so that the chains spread from the fastest gait to the zero action;
-            # 10^7 steps (2·10^6 a chain). Tuned on seeds 100-102 (docs/results.md): HV 43,995 /
-            # 42,786 / 44,017; a chain's end is a lottery between gaits (forward 250 or 400
-            # discounted), which restarts, top directions, a longer first chain, other steps,
-            # horizons and pair counts did not remove
+            # 10^7 steps (2·10^6 a chain), and an archive of every chain's iterate after every
+            # 10th step (about 100 policies scored; the front is filtered from them). Tuned on
+            # seeds 100-101 (docs/results.md): HV 43,545 / 47,573 with the archive (the chains'
+            # ends alone 42,151 / 45,390). A chain's end is a lottery between gaits (forward
+            # 234-440 discounted), which restarts, top directions, a longer first chain, other
+            # steps, horizons and pair counts did not remove; the archive fills the front
+            # between the ends
             out.update(param_sigma=0.025, learn_param_sigma=False, alpha=4.0, episodes=32,
-                       weights=HALFCHEETAH_WEIGHTS, max_iter=100_000, max_steps=10_000_000,
-                       step_tol=1e-12)  # fmt: skip
+                       weights=HALFCHEETAH_WEIGHTS, archive_every=10, max_iter=100_000,
+                       max_steps=10_000_000, step_tol=1e-12)  # fmt: skip
     return out
 
 
