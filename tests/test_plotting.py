@@ -196,3 +196,13 @@ def test_morl_plots_the_protocol_returns_and_refuses_runs_without_them(
     with pytest.raises(ValueError, match="has no morl_eval block to plot"):
         plot_runs([runs["ra2"]], out=tmp_path / "n.png", morl=True)
     assert not (tmp_path / "n.png").exists()
+
+
+def test_an_algorithm_mopg_does_not_style_gets_a_colour_no_known_one_has() -> None:
+    from mopg.plotting import _STYLE, algorithm_style
+
+    known = {colour for colour, _ in _STYLE.values()}
+    for index in range(8):
+        colour, marker = algorithm_style("capql", index)
+        assert colour not in known and marker == "X"
+    assert algorithm_style("ra") == _STYLE["ra"]

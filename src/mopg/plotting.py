@@ -54,6 +54,8 @@ _STYLE = {
 }
 _PALETTE = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
             "tab:pink", "tab:olive", "tab:cyan", "tab:gray")  # fmt: skip
+#: colours of algorithms mopg does not style (e.g. benchmarks/peers.py's CAPQL), none of _STYLE's
+_OTHER = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black")
 REFERENCE_COLOR = "0.6"
 
 
@@ -109,8 +111,9 @@ def objective_names(domain_name: str, q: int, domain: Any = None) -> list[str]:
 
 
 def algorithm_style(algorithm: str, index: int = 0) -> tuple[str, str]:
-    """``(colour, marker)`` of an algorithm (a palette colour by ``index`` for unknown ones)."""
-    return _STYLE.get(algorithm, (_PALETTE[index % len(_PALETTE)], "o"))
+    """``(colour, marker)`` of an algorithm (for unknown ones, e.g. a peer's, a colour by ``index``
+    that no known algorithm has, and crosses)."""
+    return _STYLE.get(algorithm, (_OTHER[index % len(_OTHER)], "X"))
 
 
 # ------------------------------------------------------------------------------ drawing
