@@ -331,8 +331,8 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
                        step_tol=1e-12)  # fmt: skip
         if domain.env_id in HOPPER_3D:
             # the same on (forward, height, energy): the grid of 2 divisions is 6 chains (the
-            # vertices and the edges' midpoints), 10^6 steps a chain. Checked on seed 100
-            # (docs/results.md)
+            # vertices and the edges' midpoints), 10^6 steps a chain. Run on seed 100 only
+            # (HV 16.0e6 against (-100, -100, -100), docs/results.md); not tuned further
             out.update(max_steps=6_000_000)
         if domain.env_id in HALFCHEETAH:
             # the hopper's controllers, σ and KL steps, with 16 antithetic pairs a chain and 5
