@@ -452,3 +452,19 @@ def test_archive_every_keeps_each_chains_iterates_after_every_kth_step() -> None
         np.testing.assert_array_equal(run.J[rows], alone.J)
     plain = _ra_run("lqg2", "exact", (*sets, "max_iter=7"))
     assert "chain" not in plain.extra and plain.theta.shape == (2, 4)
+
+
+def test_a_chains_last_step_is_not_archived_twice() -> None:
+    run = _ra_run("lqg2", "exact", ("weights=[[1,0],[0,1]]", "tol=0", "max_iter=6",
+                                    "archive_every=3"))  # fmt: skip
+    np.testing.assert_array_equal(run.extra["chain"], [0, 1, 0, 1])  # the ends, then step 3
+
+
+def test_top_pairs_step_from_the_top_pairs_but_stop_by_every_pair() -> None:
+    """With one pair kept, that pair's gradients are all multiples of one perturbation, whose
+    min-norm Pareto direction is 0 where the objectives disagree: the test must not see it."""
+    sets = ("exploration=parameter", "directions=2", "max_iter=20")
+    one = _ra_run("lqg2", "sampled", (*sets, "top_pairs=1"))
+    assert (one.extra["steps"] > 0).all()
+    with pytest.raises(ValueError, match="set learn_param_sigma=false"):
+        _ra_run("lqg2", "sampled", (*sets, "top_pairs=3", "learn_param_sigma=true"))

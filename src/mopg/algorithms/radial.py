@@ -84,9 +84,11 @@ def radial(
     ``R_pairs``): each chain estimates its gradients from the ``b`` antithetic pairs whose better
     episode has the largest weighted return ``max(λ·R⁺, λ·R⁻)`` — the top directions of ARS
     (Mania et al. 2018, V2-t), which spend the step on the perturbations that improve the
-    chain's own objective; the stopping test then uses those pairs' terms.
+    chain's own objective. The stopping test still uses every pair (with a few pairs the
+    objectives' gradients span only as many directions, and the min-norm Pareto direction of
+    that estimate vanishes where no real one does).
     ``archive_every = k > 0``: besides each chain's end, the result holds every chain's iterate
-    (its average with ``average > 0``) after each ``k``-th step of its own, as PGMORL keeps an
+    (its average with ``average > 0``) after each ``k``-th step of its own short of its last, as PGMORL keeps an
     archive of the policies it passes; the run's non-dominated filter then picks among them
     (``extra["chain"]`` names each row's chain, the ends first, in chain order).
     ``project`` optionally maps parameters back to a feasible set after each step.
@@ -135,8 +137,6 @@ def radial(
         before = tally.samples
         est = tally(oracle, theta[idx], rng)
         per_chain = (tally.samples - before) / idx.size
-        if top_pairs:
-            est = top_pair_estimate(est, lam[idx], top_pairs)
         metric, H, norms = gradient_frame(
             est.DJ, est.F, natural=natural, reg=fisher_reg, unit=unit_gradients
         )
@@ -146,6 +146,12 @@ def radial(
         test_norm = np.linalg.norm(S_h, axis=-1) if by_direction else pareto_norm
         test_lam = lam[idx] if by_direction else lam_star
         threshold = stop_threshold(tol, stop_z, est.DJ_episodes, metric, test_lam, norms)
+        if top_pairs:  # the step from the top pairs; the test above from every pair
+            top = top_pair_estimate(est, lam[idx], top_pairs)
+            metric, H_top, _ = gradient_frame(
+                top.DJ, top.F, natural=natural, reg=fisher_reg, unit=unit_gradients
+            )
+            S_h = np.einsum("pi,pid->pd", lam[idx], H_top)
         delta, _ = rule.update(metric.ascent(S_h), None, alpha, norm2=(S_h * S_h).sum(-1))
         passed[idx] = np.where(test_norm < threshold, passed[idx] + 1, 0)
         done = (passed[idx] >= stop_patience) | (np.linalg.norm(delta, axis=-1) < step_tol)
@@ -156,7 +162,7 @@ def radial(
         avg.update(move, theta)
         count[idx] += 1
         if archive_every and move.size:
-            due = move[count[move] % archive_every == 0]
+            due = move[(count[move] % archive_every == 0) & (count[move] < cap[move])]
             if due.size:
                 archive.append(avg.result(theta.copy())[due])
                 archive_chain.append(due)

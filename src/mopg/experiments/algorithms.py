@@ -211,6 +211,10 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         if not bindings.exploring_parameters(cfg):
             raise ValueError("top_pairs ranks antithetic pairs of parameter-space exploration; "
                              "set exploration=parameter (or top_pairs=0)")  # fmt: skip
+        if cfg.learn_param_sigma:
+            raise ValueError("top_pairs ranks the pairs by their returns, which depend on the "
+                             "perturbations' size and bias the σ gradient; set "
+                             "learn_param_sigma=false (or top_pairs=0)")  # fmt: skip
         if cfg.top_pairs > cfg.episodes // 2:
             raise ValueError(f"top_pairs must be at most the {cfg.episodes // 2} antithetic pairs "
                              f"of episodes={cfg.episodes}, got {cfg.top_pairs}")  # fmt: skip
