@@ -130,14 +130,15 @@ def run_mofqi(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
 
 def learning_oracle(domain: Any, cfg: Any, setting: str) -> tuple[Any, str]:
     """The domain's oracle, asked for the Fisher information (natural gradients) and the
-    per-episode gradient terms (statistical stopping) when ``cfg`` needs them."""
+    per-episode gradient terms (statistical stopping, RA's ``top_pairs``) when ``cfg`` needs
+    them."""
     oracle, structure = bindings.oracle(domain, cfg, setting)
     oracle = guarded(oracle, domain, structure)
     changes: dict[str, bool] = {}
     if cfg.gradient == "natural":
         changes["fisher"] = True
-    if cfg.stop_z > 0 and setting == "sampled":
-        changes["contributions"] = True
+    if (cfg.stop_z > 0 or getattr(cfg, "top_pairs", 0)) and setting == "sampled":
+        changes["contributions"] = True  # the stopping test's terms, or RA's pair ranking
     hint = "use gradient=vanilla and stop_z=0 there"
     return oracle_with(oracle, domain, setting, changes, hint), structure
 
@@ -218,7 +219,6 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         if cfg.top_pairs > cfg.episodes // 2:
             raise ValueError(f"top_pairs must be at most the {cfg.episodes // 2} antithetic pairs "
                              f"of episodes={cfg.episodes}, got {cfg.top_pairs}")  # fmt: skip
-        oracle = oracle.replace(contributions=True)
     if cfg.weights is not None and cfg.warm_start == "neighbour":
         raise ValueError("warm_start=neighbour walks the grid of `directions`; it cannot be used "
                          "with explicit weights (set weights=null or warm_start=none)")  # fmt: skip
