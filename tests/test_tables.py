@@ -222,3 +222,19 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     assert params["archive_every"] == 10
     assert params["weights"] == [list(w) for w in HALFCHEETAH_WEIGHTS]
     assert params["morl_eval"] is True and params["preferences"] == "uniform"
+
+
+def test_the_three_objective_hopper_cell_runs_its_preset() -> None:
+    """The 3-objective hopper cell (forward, height, energy): the hopper's preset on 6 chains,
+    6·10⁶ steps, no published run to stand beside."""
+    pytest.importorskip("mujoco")
+    from mopg.experiments.tables import cell_configs
+
+    (cell,) = [c for c in TABLES["mujoco"] if "mo-hopper-v4" in c.label]
+    assert "none re-scored" in cell.paper["hypervolume"]
+    configs = cell_configs(cell)
+    assert [c["seed"] for c in configs] == [0, 1, 2, 3, 4]
+    dom, params = configs[0]["domain"], configs[0]["algorithm"]
+    assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
+    assert params["directions"] == 2 and params["max_steps"] == 6_000_000
+    assert params["morl_eval"] is True and params["param_sigma"] == 0.025

@@ -133,6 +133,7 @@ def _table2() -> list[Cell]:
 MUJOCO_PUBLISHED: dict[str, str] = {
     "mo-hopper-2d-v4": "GPI-PD 107,151 · GPI-LS 105,748 · CAPQL 78,863 · PGMORL 53,128",
     "mo-halfcheetah-v4": "GPI-LS 54,967 · GPI-PD 46,809 · CAPQL 46,368 · PGMORL 20,522",
+    "mo-hopper-v4": "none re-scored (3 objectives; reference point (−100, −100, −100))",
 }
 _LEARNING_OPTIONS = (  # the domain options both bodies' presets were tuned with
     "domain.obs_norm=running",
@@ -143,6 +144,7 @@ _LEARNING_OPTIONS = (  # the domain options both bodies' presets were tuned with
 _MUJOCO_SETS: dict[str, tuple[str, ...]] = {
     "mo-hopper-2d-v4": _LEARNING_OPTIONS,
     "mo-halfcheetah-v4": _LEARNING_OPTIONS,
+    "mo-hopper-v4": _LEARNING_OPTIONS,
 }
 
 
