@@ -219,6 +219,7 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     dom, params = configs[0]["domain"], configs[0]["algorithm"]
     assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
     assert params["episodes"] == 32 and params["max_steps"] == 10_000_000
+    assert params["param_sigma"] == 0.05 and params["learn_param_sigma"] is False
     assert params["archive_every"] == 10
     assert params["weights"] == [list(w) for w in HALFCHEETAH_WEIGHTS]
     assert params["morl_eval"] is True and params["preferences"] == "uniform"
@@ -238,3 +239,20 @@ def test_the_three_objective_hopper_cell_runs_its_preset() -> None:
     assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
     assert params["directions"] == 2 and params["max_steps"] == 6_000_000
     assert params["morl_eval"] is True and params["param_sigma"] == 0.025
+
+
+def test_the_half_cheetah_v5_preset_rescales_the_energy_weight() -> None:
+    """v5 scores the energy without v4's factor 0.1: its chains weigh it a tenth as much, so
+    that they are v4's chains (the same ratios of forward to v4's energy)."""
+    pytest.importorskip("mujoco")
+    import numpy as np
+
+    from mopg.experiments.configs import resolve
+    from mopg.experiments.defaults import HALFCHEETAH_WEIGHTS
+
+    v5 = resolve("gym:mo-halfcheetah-v5", "ra", setting="sampled",
+                 sets=("exploration=parameter",)).params.weights  # fmt: skip
+    v4 = np.array(HALFCHEETAH_WEIGHTS)
+    ratio = np.array(v5)[:, 1] / np.array(v5)[:, 0]
+    np.testing.assert_allclose(ratio, v4[:, 1] / v4[:, 0] / 10)
+    np.testing.assert_allclose(np.array(v5).sum(1), 1.0)

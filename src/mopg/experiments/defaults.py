@@ -335,19 +335,23 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # (HV 16.0e6 against (-100, -100, -100), docs/results.md); not tuned further
             out.update(max_steps=6_000_000)
         if domain.env_id in HALFCHEETAH:
-            # the hopper's controllers, σ and KL steps, with 16 antithetic pairs a chain and 5
-            # chains on the weights (forward, energy) ∝ (1, 0), (3, 5), (1, 5), (1, 15), (0, 1):
-            # the grid of 4 divisions on the objectives normalised by the box (600, 0) /
-            # (0, -120), so that the chains spread from the fastest gait to the zero action;
-            # 10^7 steps (2·10^6 a chain), and an archive of every chain's iterate after every
-            # 10th step (about 100 policies scored; the front is filtered from them). Tuned on
-            # seeds 100-101 (docs/results.md): HV 43,545 / 47,573 with the archive (the chains'
-            # ends alone 42,151 / 45,390). A chain's end is a lottery between gaits (forward
-            # 234-440 discounted), which restarts, top directions, a longer first chain, other
-            # steps, horizons and pair counts did not remove; the archive fills the front
-            # between the ends
-            out.update(param_sigma=0.025, learn_param_sigma=False, alpha=4.0, episodes=32,
-                       weights=HALFCHEETAH_WEIGHTS, archive_every=10, max_iter=100_000,
+            # the hopper's controllers and KL steps with σ = 0.05, 16 antithetic pairs a chain and
+            # 5 chains on the raw weights (forward, energy) ∝ (1, 1), (3, 5), (1, 3), (1, 5),
+            # (1, 15); 10^7 steps (2·10^6 a chain), and an archive of every chain's iterate after
+            # every 10th step (about 100 policies scored; the front is filtered from them). A
+            # chain's end is a lottery between gaits (forward 234-440 discounted); the chains that
+            # weigh the energy too end at the faster gaits more often than the pure-forward one,
+            # and the zero action's corner is covered by the archive's first iterates, so every
+            # chain weighs both. Tuned on seeds 100-101 (docs/results.md): HV 46,724 / 47,166
+            # (σ 0.025 on these weights 44,979 / 45,388; the earlier weights (1, 0) … (0, 1)
+            # 43,545 / 47,573 at σ 0.025, 45,158 / 40,680 at σ 0.05). Seeds 0-4: 45,991 ± 1,687
+            # v5 scores the energy without v4's factor 0.1 (MO-Gymnasium's version history):
+            # its weights are v4's with the energy's share divided by 10, the same chains
+            weights = HALFCHEETAH_WEIGHTS
+            if domain.env_id == "mo-halfcheetah-v5":
+                weights = tuple(_normalised((f, e / 10)) for f, e in HALFCHEETAH_WEIGHTS)
+            out.update(param_sigma=0.05, learn_param_sigma=False, alpha=4.0, episodes=32,
+                       weights=weights, archive_every=10, max_iter=100_000,
                        max_steps=10_000_000, step_tol=1e-12)  # fmt: skip
     return out
 
@@ -358,9 +362,14 @@ HOPPER_2D = ("mo-hopper-2d-v4", "mo-hopper-2obj-v5")
 HOPPER_3D = ("mo-hopper-v4", "mo-hopper-v5")
 #: The half-cheetah ids (v4, the published runs', and its v5 twin)
 HALFCHEETAH = ("mo-halfcheetah-v4", "mo-halfcheetah-v5")
-#: The half-cheetah preset's chains: raw weights ∝ λ_j / c_j of the box grid λ ∈ {1, ¾, ½, ¼, 0}
-#: with c = (600, 120) (docs/methods.md §6's box mapping, written out so no domain option is needed)
-HALFCHEETAH_WEIGHTS = ((1.0, 0.0), (0.375, 0.625), (1 / 6, 5 / 6), (0.0625, 0.9375), (0.0, 1.0))
+#: The half-cheetah preset's chains: raw weights (forward, energy), every one on both objectives
+#: (the forward share 1/2, 3/8, 1/4, 1/6, 1/16)
+HALFCHEETAH_WEIGHTS = ((0.5, 0.5), (0.375, 0.625), (0.25, 0.75), (1 / 6, 5 / 6), (0.0625, 0.9375))
+
+
+def _normalised(w: tuple[float, ...]) -> tuple[float, ...]:
+    """``w`` scaled to sum 1."""
+    return tuple(x / sum(w) for x in w)
 
 
 # ------------------------------------------------------------------------------ the presets
