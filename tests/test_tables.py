@@ -222,6 +222,8 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     assert params["param_sigma"] == 0.05 and params["learn_param_sigma"] is False
     assert params["archive_every"] == 10
     assert params["weights"] == [list(w) for w in HALFCHEETAH_WEIGHTS]
+    assert HALFCHEETAH_WEIGHTS == ((0.5, 0.5), (0.375, 0.625), (0.25, 0.75), (1 / 6, 5 / 6),
+                                   (0.0625, 0.9375))  # fmt: skip
     assert params["morl_eval"] is True and params["preferences"] == "uniform"
 
 
@@ -237,6 +239,7 @@ def test_the_three_objective_hopper_cell_runs_its_preset() -> None:
     assert [c["seed"] for c in configs] == [0, 1, 2, 3, 4]
     dom, params = configs[0]["domain"], configs[0]["algorithm"]
     assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
+    # the grid of 2 divisions on 3 objectives: 6 chains
     assert params["directions"] == 2 and params["max_steps"] == 6_000_000
     assert params["morl_eval"] is True and params["param_sigma"] == 0.025
 
@@ -250,8 +253,10 @@ def test_the_half_cheetah_v5_preset_rescales_the_energy_weight() -> None:
     from mopg.experiments.configs import resolve
     from mopg.experiments.defaults import HALFCHEETAH_WEIGHTS
 
-    v5 = resolve("gym:mo-halfcheetah-v5", "ra", setting="sampled",
-                 sets=("exploration=parameter",)).params.weights  # fmt: skip
+    rc = resolve("gym:mo-halfcheetah-v5", "ra", setting="sampled", sets=("exploration=parameter",))
+    rc.domain.close()
+    v5 = rc.params.weights
+    assert rc.params.param_sigma == 0.05
     v4 = np.array(HALFCHEETAH_WEIGHTS)
     ratio = np.array(v5)[:, 1] / np.array(v5)[:, 0]
     np.testing.assert_allclose(ratio, v4[:, 1] / v4[:, 0] / 10)

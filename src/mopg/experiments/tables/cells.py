@@ -126,7 +126,7 @@ def _table2() -> list[Cell]:
 
 
 #: Beyond the paper: MO-MuJoCo fronts scored by MORL-Baselines' evaluation protocol (discounted
-#: returns γ = 0.99 of the mean actions, 5 episodes a policy, hypervolume against (−100, −100);
+#: returns γ = 0.99 of the mean actions, 5 episodes a policy, hypervolume against −100 on every objective;
 #: docs/methods.md §15), seeds 0-4, beside MORL-Baselines' published runs (openrlbenchmark's
 #: final fronts re-scored by that protocol). Each cell's sets are its tuned preset: the domain
 #: options it learned with, then the algorithm's ``exploration=parameter`` preset.
@@ -135,7 +135,7 @@ MUJOCO_PUBLISHED: dict[str, str] = {
     "mo-halfcheetah-v4": "GPI-LS 54,967 · GPI-PD 46,809 · CAPQL 46,368 · PGMORL 20,522",
     "mo-hopper-v4": "none re-scored (3 objectives; reference point (−100, −100, −100))",
 }
-_LEARNING_OPTIONS = (  # the domain options both bodies' presets were tuned with
+_LEARNING_OPTIONS = (  # the domain options the bodies' presets were tuned with
     "domain.obs_norm=running",
     "domain.returns=discounted",
     "domain.horizon=300",
