@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -189,18 +190,27 @@ def test_format_mujoco_reports_the_protocols_block_beside_the_published_runs() -
     assert "CAPQL 78,863" in cell.paper["hypervolume"]
 
 
-def test_the_mujoco_cells_run_their_presets_with_the_protocol() -> None:
-    """``mopg reproduce mujoco``'s hopper cell: seeds 0-4 of RA's parameter-space preset on the
-    domain options it was tuned with (discounted 300-step returns, running observation
-    statistics), scored by MORL-Baselines' protocol."""
+def _mujoco_cell(label: str) -> tuple[Any, dict[str, Any]]:
+    """The ``mopg reproduce mujoco`` cell whose label holds ``label``, and its seed-0
+    algorithm config, after checking what every MuJoCo cell shares: seeds 0-4 on the domain
+    options the presets were tuned with (discounted 300-step returns, running observation
+    statistics)."""
     pytest.importorskip("mujoco")
     from mopg.experiments.tables import cell_configs
 
-    (cell,) = [c for c in TABLES["mujoco"] if "hopper-2d" in c.label]
+    (cell,) = [c for c in TABLES["mujoco"] if label in c.label]
     configs = cell_configs(cell)
     assert [c["seed"] for c in configs] == [0, 1, 2, 3, 4]
     dom, params = configs[0]["domain"], configs[0]["algorithm"]
     assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
+    return cell, params
+
+
+def test_the_mujoco_cells_run_their_presets_with_the_protocol() -> None:
+    """``mopg reproduce mujoco``'s hopper cell: seeds 0-4 of RA's parameter-space preset on the
+    domain options it was tuned with (discounted 300-step returns, running observation
+    statistics), scored by MORL-Baselines' protocol."""
+    _, params = _mujoco_cell("hopper-2d")
     assert params["exploration"] == "parameter" and params["param_sigma"] == 0.025
     assert params["morl_eval"] is True and params["max_steps"] == 5_000_000
 
@@ -208,16 +218,10 @@ def test_the_mujoco_cells_run_their_presets_with_the_protocol() -> None:
 def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     """The half-cheetah cell: the same domain options, 5 chains of 16 pairs on the preset's
     weights, 10^7 steps."""
-    pytest.importorskip("mujoco")
     from mopg.experiments.defaults import HALFCHEETAH_WEIGHTS
-    from mopg.experiments.tables import cell_configs
 
-    (cell,) = [c for c in TABLES["mujoco"] if "halfcheetah" in c.label]
+    cell, params = _mujoco_cell("halfcheetah")
     assert "CAPQL 46,368" in cell.paper["hypervolume"]
-    configs = cell_configs(cell)
-    assert [c["seed"] for c in configs] == [0, 1, 2, 3, 4]
-    dom, params = configs[0]["domain"], configs[0]["algorithm"]
-    assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
     assert params["episodes"] == 32 and params["max_steps"] == 10_000_000
     assert params["param_sigma"] == 0.05 and params["learn_param_sigma"] is False
     assert params["archive_every"] == 10
@@ -230,15 +234,8 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
 def test_the_three_objective_hopper_cell_runs_its_preset() -> None:
     """The 3-objective hopper cell (forward, height, energy): the hopper's preset on 6 chains,
     6·10⁶ steps, no published run to stand beside."""
-    pytest.importorskip("mujoco")
-    from mopg.experiments.tables import cell_configs
-
-    (cell,) = [c for c in TABLES["mujoco"] if "mo-hopper-v4" in c.label]
+    cell, params = _mujoco_cell("mo-hopper-v4")
     assert "none re-scored" in cell.paper["hypervolume"]
-    configs = cell_configs(cell)
-    assert [c["seed"] for c in configs] == [0, 1, 2, 3, 4]
-    dom, params = configs[0]["domain"], configs[0]["algorithm"]
-    assert (dom["returns"], dom["horizon"], dom["obs_norm"]) == ("discounted", 300, "running")
     # the grid of 2 divisions on 3 objectives: 6 chains
     assert params["directions"] == 2 and params["max_steps"] == 6_000_000
     assert params["morl_eval"] is True and params["param_sigma"] == 0.025

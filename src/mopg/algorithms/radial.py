@@ -88,8 +88,8 @@ def radial(
     objectives' gradients span only as many directions, and the min-norm Pareto direction of
     that estimate vanishes where no real one does).
     ``archive_every = k > 0``: besides each chain's end, the result holds every chain's iterate
-    (its average with ``average > 0``) after each ``k``-th step of its own short of its last, as PGMORL keeps an
-    archive of the policies it passes; the run's non-dominated filter then picks among them
+    (its average with ``average > 0``) after each ``k``-th step of its own short of its last,
+    as PGMORL keeps an archive of the policies it passes; the run's non-dominated filter then picks among them
     (``extra["chain"]`` names each row's chain, the ends first, in chain order).
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).

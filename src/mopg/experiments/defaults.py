@@ -27,6 +27,7 @@ from mopg.domains.gym import GymDomain, default_budget
 from mopg.domains.lqg import LQG
 from mopg.domains.reservoir import THETA0, VERTICES, Reservoir
 from mopg.experiments import protocols as P
+from mopg.metrics import check_weights
 from mopg.params import Config
 from mopg.simulator import ExactOracle
 
@@ -341,16 +342,16 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # every 10th step (about 100 policies scored; the front is filtered from them). A
             # chain's end is a lottery between gaits (forward 234-440 discounted); the chains that
             # weigh the energy too ended at the faster gaits more often than the pure-forward one
-            # (5 of 6 box runs on seed 100),
-            # and the zero action's corner is covered by the archive's first iterates, so every
-            # chain weighs both. Tuned on seeds 100-101 (docs/results.md): HV 46,724 / 47,166
+            # (5 of 6 box runs on seed 100), and the zero action's corner is covered by the
+            # archive's first iterates, so every chain weighs both. Tuned on seeds 100-101 (docs/results.md): HV 46,724 / 47,166
             # (σ 0.025 on these weights 44,979 / 45,388; the earlier weights (1, 0) … (0, 1)
             # 43,545 / 47,573 at σ 0.025, 45,158 / 40,680 at σ 0.05). Seeds 0-4: 45,991 ± 1,687.
             # v5 scores the energy without v4's factor 0.1 (MO-Gymnasium's version history):
             # its weights are v4's with the energy's share divided by 10, the same chains
             weights = HALFCHEETAH_WEIGHTS
             if domain.env_id == "mo-halfcheetah-v5":
-                weights = tuple(_normalised((f, e / 10)) for f, e in HALFCHEETAH_WEIGHTS)
+                rows = [(f, e / 10) for f, e in HALFCHEETAH_WEIGHTS]
+                weights = tuple(map(tuple, check_weights(rows, 2, normalise=True).tolist()))
             out.update(param_sigma=0.05, learn_param_sigma=False, alpha=4.0, episodes=32,
                        weights=weights, archive_every=10, max_iter=100_000,
                        max_steps=10_000_000, step_tol=1e-12)  # fmt: skip
@@ -366,11 +367,6 @@ HALFCHEETAH = ("mo-halfcheetah-v4", "mo-halfcheetah-v5")
 #: The half-cheetah preset's chains: raw weights (forward, energy), every one on both objectives
 #: (the forward share 1/2, 3/8, 1/4, 1/6, 1/16)
 HALFCHEETAH_WEIGHTS = ((0.5, 0.5), (0.375, 0.625), (0.25, 0.75), (1 / 6, 5 / 6), (0.0625, 0.9375))
-
-
-def _normalised(w: tuple[float, ...]) -> tuple[float, ...]:
-    """``w`` scaled to sum 1."""
-    return tuple(x / sum(w) for x in w)
 
 
 # ------------------------------------------------------------------------------ the presets

@@ -126,8 +126,8 @@ def _table2() -> list[Cell]:
 
 
 #: Beyond the paper: MO-MuJoCo fronts scored by MORL-Baselines' evaluation protocol (discounted
-#: returns γ = 0.99 of the mean actions, 5 episodes a policy, hypervolume against −100 on every objective;
-#: docs/methods.md §15), seeds 0-4, beside MORL-Baselines' published runs (openrlbenchmark's
+#: returns γ = 0.99 of the mean actions, 5 episodes a policy, hypervolume against −100 on every
+#: objective; docs/methods.md §15), seeds 0-4, beside MORL-Baselines' published runs (openrlbenchmark's
 #: final fronts re-scored by that protocol). Each cell's sets are its tuned preset: the domain
 #: options it learned with, then the algorithm's ``exploration=parameter`` preset.
 MUJOCO_PUBLISHED: dict[str, str] = {
