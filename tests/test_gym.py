@@ -602,7 +602,8 @@ def test_budget_in_environment_steps(mo_gym):
                 "eval_episodes=2"])  # fmt: skip
     s = out.summary
     one_call = 2 * 4 * 999  # 2 chains x 4 episodes x the horizon
-    assert 20_000 <= s["samples"] < 20_000 + one_call
+    # a hard cap: the estimate that could pass it is not run, and no more than one is left
+    assert 20_000 - one_call < s["samples"] <= 20_000
     assert s["domain_state"]["budget_exhausted"] is True
 
 
@@ -644,7 +645,7 @@ def test_parameter_exploration_on_gym(mo_gym, algorithm, tmp_path):
     assert out.result.theta.shape[1] == 3  # [1, position, velocity] -> one force, no variance
     assert s["exploration"] == "parameter" and len(s["hyper_sigma"]) == len(out.result.theta)
     one_call = 2 * 2 * 4 * 999  # at most 2 chains x 4 episodes (2 pairs) x the horizon
-    assert 30_000 <= s["samples"] < 30_000 + one_call
+    assert 30_000 - one_call < s["samples"] <= 30_000
     assert s["domain_state"]["budget_exhausted"] is True
     path = write_run(tmp_path / "run", out)
     again = reevaluate_run(path, episodes=2, seed=s["seed"])
@@ -661,11 +662,12 @@ def test_parameter_exploration_budget_stops_with_a_defined_fisher(mo_gym):
     try:
         pol = dom.policy(variance="fixed")
         hyper = HyperPolicy(pol.d_mean, sigma=0.5)
+        one_call = 2 * 2 * 2 * dom.horizon  # 2 rows x 2 pairs x 2 episodes x the horizon
         oracle = GymPGPEOracle(dom, pol, hyper, pairs=2, horizon=dom.horizon, fisher=True,
-                               budget=Budget(max_steps=1))  # fmt: skip
+                               budget=Budget(max_steps=one_call + 1))  # fmt: skip
         xi = np.tile(hyper.xi0(np.zeros(3)), (2, 1))
         first = oracle(xi, rng=np.random.default_rng(0))
-        assert first.samples > 0 and oracle.budget.exhausted
+        assert 0 < first.samples <= one_call and not oracle.budget.affords(one_call)
         spent = oracle(xi, rng=np.random.default_rng(1))
         assert spent.samples == 0 and not spent.DJ.any()
         assert np.array_equal(spent.F, hyper.fisher(xi))

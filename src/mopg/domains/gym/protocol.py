@@ -90,6 +90,11 @@ class Budget:
     def exhausted(self) -> bool:
         return self.max_steps is not None and self.used >= self.max_steps
 
+    def affords(self, steps: int) -> bool:
+        """Whether an estimate of at most ``steps`` env steps keeps the run within
+        ``max_steps``: the budget is a hard cap, so the estimate that would pass it is not run."""
+        return self.max_steps is None or self.used + steps <= self.max_steps
+
 
 def gradient_snr(episodes: np.ndarray) -> np.ndarray:
     """Signal-to-noise ratio ``‖ĝ_i‖ / se(ĝ_i)`` per policy and objective, ``[P, q]``, from the
@@ -118,7 +123,8 @@ class GymOracle(SampledOracle):
         theta = self.policy.check_theta(np.atleast_2d(theta))
         P, q, d = theta.shape[0], self.n_obj, self.policy.d
         budget, diag = self.budget, self.diagnostics
-        if budget.exhausted:  # the budget is spent: zero gradients stop every algorithm
+        if not budget.affords(P * self.episodes * self.horizon):  # zero gradients stop every
+            # algorithm once the next estimate would pass the budget
             F = np.zeros((P, d, d)) if self.fisher else None
             return _spent(P, q, d, self.episodes, budget, diag, F, self.contributions, order)
         inner = SampledOracle.replace(self, contributions=True)
@@ -194,7 +200,8 @@ class GymPGPEOracle(PGPEOracle):
         self, theta: np.ndarray, *, order: int = 1, rng: np.random.Generator | None = None
     ) -> Estimate:
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        if order >= 1 and self.budget.exhausted:
+        planned = theta.shape[0] * 2 * self.pairs * self.horizon  # at most; episodes may end early
+        if order >= 1 and not self.budget.affords(planned):
             F = self.hyper.fisher(theta) if self.fisher else None  # natural steps stay defined
             return _spent(theta.shape[0], self.n_obj, self.dim, self.pairs, self.budget,
                           self.diagnostics, F, self.contributions, order)  # fmt: skip
