@@ -120,3 +120,24 @@ def test_mapping_forms_round_trip():
     assert {k: v for k, v in changed["algorithm"].items() if k not in ("iterations",
             "eval_episodes")} == {k: v for k, v in cfg["algorithm"].items() if k not in (
             "iterations", "eval_episodes")}  # fmt: skip
+
+
+def test_a_grid_asked_for_replaces_a_presets_chains(monkeypatch):
+    """A preset's explicit chains (``weights``) yield to ``directions`` or ``preferences`` set by
+    the user, which they would otherwise override without a word; ``weights`` set by the user,
+    and a saved configuration's, are kept."""
+    preset = {"weights": [[1.0, 0.0], [0.0, 1.0]]}
+    monkeypatch.setattr(defaults, "parameter_defaults", lambda *args: dict(preset))
+    base = ("exploration=parameter",)
+
+    def weights(*sets: str):
+        rc = resolve("lqg2", "ra", setting="sampled", sets=(*base, *sets))
+        return rc, rc.params.weights
+
+    rc, w = weights()
+    assert w == ((1.0, 0.0), (0.0, 1.0))
+    assert from_dict(rc.to_dict()).params.weights == w  # a saved run keeps its chains
+    rc, w = weights("directions=3")
+    assert w is None and rc.params.directions == 3
+    assert weights("preferences=uniform")[1] is None
+    assert weights("directions=3", "weights=[[0.5,0.5]]")[1] == ((0.5, 0.5),)

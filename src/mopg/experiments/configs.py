@@ -246,6 +246,8 @@ def algorithm_config(
     values = defaults.algorithm_defaults(domain, algorithm, setting)
     if overrides.get("exploration", values.get("exploration")) == "parameter":
         values.update(defaults.parameter_defaults(domain, algorithm, setting))
+    if "weights" not in overrides and overrides.keys() & {"directions", "preferences"}:
+        values.pop("weights", None)  # a preset's explicit chains yield to the grid asked for
     return cls.from_mapping({**values, **overrides}, where="algorithm")
 
 
