@@ -196,6 +196,13 @@ def test_morl_plots_the_protocol_returns_and_refuses_runs_without_them(
     with pytest.raises(ValueError, match="has no morl_eval block to plot"):
         plot_runs([runs["ra2"]], out=tmp_path / "n.png", morl=True)
     assert not (tmp_path / "n.png").exists()
+    for bad in ([[1.0, 2.0, 3.0]], [], [[1.0, "x"]], [[1.0, float("nan")]], "J"):
+        summary["morl_eval"] = {"J": bad}
+        (run / "result.json").write_text(json.dumps(summary))
+        with pytest.raises(ValueError, match=r"morl_eval block's J must be a non-empty list of "
+                                             r"rows of 2 finite returns"):  # fmt: skip
+            plot_runs([run], out=tmp_path / "b.png", morl=True)
+    assert not (tmp_path / "b.png").exists()
 
 
 def test_an_algorithm_mopg_does_not_style_gets_a_colour_no_known_one_has() -> None:

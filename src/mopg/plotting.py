@@ -299,7 +299,14 @@ def morl_front(run: RunFront) -> RunFront:
     if not isinstance(block, dict) or "J" not in block:
         raise ValueError(f"{str(run.path)!r} has no morl_eval block to plot; run it with "
                          "--set morl_eval=true")  # fmt: skip
-    J = np.asarray(block["J"], dtype=float).reshape(-1, run.q)
+    try:
+        J = np.asarray(block["J"], dtype=float)
+    except (TypeError, ValueError):
+        J = np.empty(0)
+    if J.ndim != 2 or J.shape[1] != run.q or not len(J) or not np.isfinite(J).all():
+        raise ValueError(f"{str(run.path)!r}: its morl_eval block's J must be a non-empty list "
+                         f"of rows of {run.q} finite returns; run it again with --set "
+                         "morl_eval=true")  # fmt: skip
     return dataclasses.replace(run, J=J, theta=np.zeros((len(J), 0)))
 
 
