@@ -652,6 +652,24 @@ def test_parameter_exploration_on_gym(mo_gym, algorithm, tmp_path):
     assert np.array_equal(again["J"], out.result.J)
 
 
+def test_pmga_with_parameter_exploration_on_gym(mo_gym):
+    """PMGA's gym manifold with ``exploration = parameter``: its vertices are found by the
+    run's parameter-space estimates over the controllers' mean weights (no variance weight),
+    ``vertex_iters`` unit steps of ``vertex_alpha`` from zero, charged to the run's setup."""
+    out = _run("gym:mo-mountaincarcontinuous-v0", "pmga",
+               ["exploration=parameter", "learn_param_sigma=false", "indicator=weighted_sum",
+                "p_U=0,0", "p_AU=-200,-200", "iterations=2", "vertex_iters=3",
+                "vertex_alpha=0.2", "n_points=2", "episodes=4", "eval_episodes=2"])  # fmt: skip
+    s = out.summary
+    V = np.asarray(s["domain_state"]["vertex_theta"])
+    assert V.shape == (2, 3)  # [1, position, velocity] -> one force, per objective
+    norms = np.linalg.norm(V, axis=1)
+    assert np.all(norms > 0) and np.all(norms <= 3 * 0.2 + 1e-12)
+    assert not np.allclose(V[0], V[1])  # each vertex follows its own objective
+    assert out.result.theta.shape[1] == 3 and s["exploration"] == "parameter"
+    assert 0 < s["setup_samples"] < s["samples"]
+
+
 def test_parameter_exploration_budget_stops_with_a_defined_fisher(mo_gym):
     """Once the budget is spent the parameter-space oracle returns zero gradients and, for
     natural steps, the hyper-policy's Fisher (not a singular zero matrix)."""

@@ -11,6 +11,7 @@ dependencies (the fitted-Q baselines import scikit-learn and numba, the SDP scip
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -381,7 +382,10 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         if cfg.learn_param_sigma:
             raise ValueError("PMGA's manifold gives the hyper-policy's mean: use "
                              "learn_param_sigma=false with exploration=parameter")  # fmt: skip
-    manifold, structure = pmga_manifold(domain, cfg)
+    vertices = None  # a gym vertex search by the run's parameter-space estimates
+    if bindings.exploring_parameters(cfg):
+        vertices = functools.partial(bindings.gym_pgpe_oracle, domain, cfg)
+    manifold, structure = pmga_manifold(domain, cfg, vertices)
     oracle, _ = bindings.oracle(domain, cfg, setting, structure)
     if bindings.exploring_parameters(cfg) and cfg.param_basis == "whitened":
         oracle = RawCoordinates(oracle)  # the manifold stays over θ, the noise whitened

@@ -129,10 +129,7 @@ def _(domain: GymDomain, cfg: Any, setting: str, structure: str | None = None) -
         raise _no_exact(domain)
     domain.start_learning()
     if exploring_parameters(cfg):  # deterministic controllers: the mean action, no variance
-        learner = _pgpe(
-            domain.learning_domain(cfg.horizon), domain.policy(variance="fixed"), cfg, setting,
-            GymPGPEOracle, budget=Budget(max_steps=cfg.max_steps), label=domain.name,
-        )  # fmt: skip
+        learner = gym_pgpe_oracle(domain, cfg, Budget(max_steps=cfg.max_steps), setting)
         domain.watch(learner.diagnostics)
         return learner, structure or "policy"
     learner = GymOracle(
@@ -142,6 +139,16 @@ def _(domain: GymDomain, cfg: Any, setting: str, structure: str | None = None) -
     )  # fmt: skip
     domain.watch(learner.diagnostics)
     return learner, structure or "policy"
+
+
+def gym_pgpe_oracle(
+    domain: GymDomain, cfg: Any, budget: Budget | None = None, setting: str = "sampled"
+) -> GymPGPEOracle:
+    """The parameter-space oracle of a gym run: deterministic linear controllers (the mean
+    action of the fixed-variance policy) on the learning domain, charged to ``budget``
+    (``None``: a budget of its own without a cap)."""
+    return _pgpe(domain.learning_domain(cfg.horizon), domain.policy(variance="fixed"), cfg,
+                 setting, GymPGPEOracle, budget=budget or Budget(), label=domain.name)  # fmt: skip
 
 
 # ------------------------------------------------------------------------------ evaluation

@@ -5,6 +5,7 @@ single-objective policies the manifold is pinned at."""
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -80,9 +81,14 @@ def reservoir(
 
 # ------------------------------------------------------------------------------ per family
 @functools.singledispatch
-def manifold(domain: Any, cfg: Any) -> tuple[Any, str]:
+def manifold(
+    domain: Any, cfg: Any, vertex_oracle: Callable[[], Any] | None = None
+) -> tuple[Any, str]:
     """PMGA's manifold for ``cfg`` on ``domain`` and the policy structure of its points; generic
-    domains: a polynomial of ``cfg.degree`` pinned at ``cfg.vertex_theta``."""
+    domains: a polynomial of ``cfg.degree`` pinned at ``cfg.vertex_theta``. ``vertex_oracle``
+    builds the learning oracle of a vertex search where one runs (gym: the run's
+    parameter-space oracle with ``exploration = parameter``; otherwise its own)."""
+    del vertex_oracle
     if cfg.vertex_theta is None:
         raise ValueError(
             f"PMGA on {domain.name} needs vertex_theta: one policy per objective at the "
@@ -95,7 +101,7 @@ def manifold(domain: Any, cfg: Any) -> tuple[Any, str]:
 
 
 @manifold.register
-def _(domain: LQG, cfg: Any) -> tuple[Any, str]:
+def _(domain: LQG, cfg: Any, vertex_oracle: Callable[[], Any] | None = None) -> tuple[Any, str]:
     """PMGA's pinned sigmoid manifolds of diagonal gains (paper VI-A-1, Fig. 7)."""
     if domain.q not in (2, 3):
         raise ValueError(f"PMGA manifolds exist for lqg2 and lqg3, not lqg{domain.q}")
@@ -110,7 +116,9 @@ def _(domain: LQG, cfg: Any) -> tuple[Any, str]:
 
 
 @manifold.register
-def _(domain: Reservoir, cfg: Any) -> tuple[Any, str]:
+def _(
+    domain: Reservoir, cfg: Any, vertex_oracle: Callable[[], Any] | None = None
+) -> tuple[Any, str]:
     """Polynomial manifolds of the mean weights pinned at ``vertex_theta`` (paper VI-B)."""
     V = None if cfg.vertex_theta is None else np.asarray(cfg.vertex_theta, dtype=float)
     degree = cfg.degree if V is not None else None
@@ -118,13 +126,16 @@ def _(domain: Reservoir, cfg: Any) -> tuple[Any, str]:
 
 
 @manifold.register
-def _(domain: GymDomain, cfg: Any) -> tuple[Any, str]:
+def _(
+    domain: GymDomain, cfg: Any, vertex_oracle: Callable[[], Any] | None = None
+) -> tuple[Any, str]:
     """A second-degree polynomial pinned at ``vertex_theta``, else at single-objective optima
     found first (paper VI-B, as on the reservoir; :func:`find_vertices`)."""
     V = np.asarray(cfg.vertex_theta, dtype=float) if cfg.vertex_theta is not None else None
     if V is None:
-        V = find_vertices(domain, cfg)
-    d = domain.policy().d
+        V = find_vertices(domain, cfg, vertex_oracle)
+    # with parameter exploration the manifold gives the controllers' mean weights (no variance)
+    d = domain.policy(variance="fixed" if cfg.exploration == "parameter" else None).d
     if V.shape != (domain.n_obj, d):
         raise ValueError(
             f"vertex_theta must be {domain.n_obj} policies of {d} values, got shape {V.shape}"
@@ -134,18 +145,28 @@ def _(domain: GymDomain, cfg: Any) -> tuple[Any, str]:
     return m, "policy"
 
 
-def find_vertices(domain: GymDomain, cfg: Any) -> np.ndarray:
+def find_vertices(
+    domain: GymDomain, cfg: Any, vertex_oracle: Callable[[], Any] | None = None
+) -> np.ndarray:
     """One single-objective policy-gradient ascent per objective: from θ0, ``vertex_iters`` unit
     steps of length ``vertex_alpha`` along each objective's estimated gradient, all objectives
-    in one batch on the learning oracle; its environment steps count as the run's setup."""
+    in one batch on the learning oracle; its environment steps count as the run's setup. With
+    ``vertex_oracle`` (``exploration = parameter``) the ascent is over the deterministic
+    controllers' mean weights by the run's parameter-space estimates (σ = ``param_sigma`` fixed:
+    a unit step of length ``2σ`` is RA's KL step of 4, docs/methods.md §17)."""
     domain.start_learning()
-    learner = GymOracle(
-        domain.learning_domain(cfg.horizon), domain.policy(), episodes=cfg.episodes,
-        horizon=cfg.horizon or domain.horizon, estimator=cfg.estimator, label=domain.name,
-    )  # fmt: skip
+    if vertex_oracle is not None:
+        learner = vertex_oracle()
+        theta0 = np.zeros(learner.policy.d)
+    else:
+        learner = GymOracle(
+            domain.learning_domain(cfg.horizon), domain.policy(), episodes=cfg.episodes,
+            horizon=cfg.horizon or domain.horizon, estimator=cfg.estimator, label=domain.name,
+        )  # fmt: skip
+        theta0 = domain.theta0()
     rng = np.random.default_rng([cfg.vertex_seed, 2])
     q = domain.n_obj
-    theta = np.tile(domain.theta0(), (q, 1))
+    theta = np.tile(theta0, (q, 1))
     active = np.ones(q, dtype=bool)
     for _ in range(cfg.vertex_iters):
         idx = np.flatnonzero(active)
