@@ -258,3 +258,25 @@ def test_the_half_cheetah_v5_preset_rescales_the_energy_weight() -> None:
     ratio = np.array(v5)[:, 1] / np.array(v5)[:, 0]
     np.testing.assert_allclose(ratio, v4[:, 1] / v4[:, 0] / 10)
     np.testing.assert_allclose(np.array(v5).sum(1), 1.0)
+
+
+@pytest.mark.parametrize("env", ["mo-hopper-2d-v4", "mo-hopper-2obj-v5"])
+def test_the_hopper_pfa_preset_walks_with_the_ra_presets_steps(env: str) -> None:
+    """PFA's 2-objective hopper preset: RA's controllers and KL steps (σ 0.025 fixed, 8 pairs)
+    for phase 1 and the corrections, 5·10⁶ steps, 10 evaluation episodes a point; a value set
+    beside it wins."""
+    pytest.importorskip("mujoco")
+    from mopg.experiments.configs import resolve
+
+    rc = resolve(f"gym:{env}", "pfa", setting="sampled", sets=("exploration=parameter",))
+    rc.domain.close()
+    p = rc.params
+    assert (p.gradient, p.step, p.unit_gradients) == ("natural", "kl", False)
+    assert (p.alpha_opt, p.alpha_corr, p.alpha) == (4.0, 4.0, 2.0)
+    assert (p.param_sigma, p.learn_param_sigma, p.episodes) == (0.025, False, 16)
+    assert (p.max_opt_iter, p.max_corr_iter, p.max_points) == (400, 3, 300)
+    assert p.max_steps == 5_000_000 and p.eval_episodes == 10
+    rc = resolve(f"gym:{env}", "pfa", setting="sampled",
+                 sets=("exploration=parameter", "max_points=20"))  # fmt: skip
+    rc.domain.close()
+    assert rc.params.max_points == 20 and rc.params.alpha_opt == 4.0

@@ -355,6 +355,19 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             out.update(param_sigma=0.05, learn_param_sigma=False, alpha=4.0, episodes=32,
                        weights=weights, archive_every=10, max_iter=100_000,
                        max_steps=10_000_000, step_tol=1e-12)  # fmt: skip
+    if algorithm == "pfa" and domain.env_id in HOPPER_2D:
+        # RA's hopper controllers and steps (σ = 0.025 fixed, 8 antithetic pairs, natural KL
+        # steps of 4) for phase 1 (400 steps towards the forward optimum) and the corrections (3
+        # a point), moves of KL 2 along the front, up to 300 points within 5·10⁶ steps; each point
+        # evaluated on 10 episodes (the controllers are deterministic: only the initial states
+        # vary; 100 for 300 points cost as long as the learning). Seed 100: HV 91,814 under the
+        # protocol (13 of 300 points non-dominated), 874 s learning on one core beside another
+        # run (docs/results.md)
+        out.update(gradient="natural", unit_gradients=False, step="kl", alpha_opt=4.0,
+                   alpha_corr=4.0, alpha=2.0, max_opt_iter=400, max_corr_iter=3, tol_opt=0.0,
+                   tol_corr=0.0, require_improvement=False, max_points=300, param_sigma=0.025,
+                   learn_param_sigma=False, episodes=16, max_steps=5_000_000,
+                   eval_episodes=10)  # fmt: skip
     return out
 
 
