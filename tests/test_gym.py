@@ -659,8 +659,10 @@ def test_pmga_with_parameter_exploration_on_gym(mo_gym):
     out = _run("gym:mo-mountaincarcontinuous-v0", "pmga",
                ["exploration=parameter", "learn_param_sigma=false", "indicator=weighted_sum",
                 "p_U=0,0", "p_AU=-200,-200", "iterations=2", "vertex_iters=3",
-                "vertex_alpha=0.2", "n_points=2", "episodes=4", "eval_episodes=2"])  # fmt: skip
+                "vertex_alpha=0.2", "n_points=2", "episodes=4", "eval_episodes=2",
+                "front_points=7"])  # fmt: skip
     s = out.summary
+    assert len(out.result.theta) == 7 and s["points_written"] == 7  # the front asked for
     V = np.asarray(s["domain_state"]["vertex_theta"])
     assert V.shape == (2, 3)  # [1, position, velocity] -> one force, per objective
     norms = np.linalg.norm(V, axis=1)
@@ -668,6 +670,16 @@ def test_pmga_with_parameter_exploration_on_gym(mo_gym):
     assert not np.allclose(V[0], V[1])  # each vertex follows its own objective
     assert out.result.theta.shape[1] == 3 and s["exploration"] == "parameter"
     assert 0 < s["setup_samples"] < s["samples"]
+
+
+def test_pmga_front_points_below_two_are_refused_before_learning(mo_gym, tmp_path, capsys):
+    from mopg.cli import main
+
+    code = main(["run", "gym:mo-mountaincarcontinuous-v0", "pmga", "--set", "front_points=1",
+                 "p_U=0,0", "p_AU=-200,-200", "--out", str(tmp_path / "r")])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and err == ["mopg: error: a front needs at least 2 points, got 1"]
+    assert not (tmp_path / "r").exists()
 
 
 def test_parameter_exploration_budget_stops_with_a_defined_fisher(mo_gym):

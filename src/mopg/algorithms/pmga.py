@@ -257,15 +257,17 @@ def front_at(
     return theta, oracle(theta, order=0, rng=rng).J
 
 
-def front_nodes(b: int) -> np.ndarray:
-    """Default discretisation of ``T`` for the returned front: 1001 equispaced points on ``[0, 1]``
-    (``b = 1``); the triangular grid of step 1/44 (1035 points) for ``b = 2``; a Sobol' set of
-    1024 points otherwise."""
+def front_nodes(b: int, n: int | None = None) -> np.ndarray:
+    """Discretisation of ``T`` for the returned front: ``n`` (default 1001) equispaced points on
+    ``[0, 1]`` (``b = 1``); the triangular grid of about ``n`` points (default step 1/44, 1035
+    points) for ``b = 2``; a Sobol' set of ``n`` (default 1024) points otherwise."""
+    if n is not None and n < 2:
+        raise ValueError(f"a front needs at least 2 points, got {n}")
     if b == 1:
-        return np.linspace(0.0, 1.0, 1001)[:, None]
+        return np.linspace(0.0, 1.0, n or 1001)[:, None]
     if b == 2:
-        return simplex_points(2, 1035, "grid")[0]
-    return simplex_points(b, 1024, "sobol")[0]
+        return simplex_points(2, n or 1035, "grid")[0]
+    return simplex_points(b, n or 1024, "sobol")[0]
 
 
 # --------------------------------------------------------------------------------- sample reuse

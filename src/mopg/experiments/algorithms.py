@@ -382,6 +382,8 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         if cfg.learn_param_sigma:
             raise ValueError("PMGA's manifold gives the hyper-policy's mean: use "
                              "learn_param_sigma=false with exploration=parameter")  # fmt: skip
+    points = getattr(cfg, "front_points", 0)  # gym runs: each front point costs episodes
+    front_t = front_nodes(domain.n_obj - 1, points) if points else None
     vertices = None  # a gym vertex search by the run's parameter-space estimates
     if bindings.exploring_parameters(cfg):
         vertices = functools.partial(bindings.gym_pgpe_oracle, domain, cfg)
@@ -422,7 +424,7 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         step=step_rule(cfg.step), tuning=cfg.tuning, tol=cfg.tol, min_alpha=cfg.min_alpha,
         rel_tol=cfg.rel_tol, alpha_decay=cfg.alpha_decay, monitor=monitor, target_loss=cfg.target_loss,
         natural=natural, fisher_reg=cfg.fisher_reg, average=cfg.average,
-        node_weights=cfg.node_weights, rng=np.random.default_rng(seed),
+        node_weights=cfg.node_weights, rng=np.random.default_rng(seed), front_t=front_t,
     )  # fmt: skip
     res.extra["structure"] = structure
     if _hyper(oracle) is not None and cfg.reuse == "importance":

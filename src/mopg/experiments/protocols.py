@@ -136,3 +136,9 @@ class GymPMGAProtocol(GymProtocol):
     vertex_iters: int = param(30, "single-objective gradient steps per vertex policy", ge=0)
     vertex_alpha: float = param(0.2, "step length of the vertex search (unit gradients)", gt=0)
     vertex_seed: int = param(0, "random stream of the vertex search", ge=0)
+    front_points: int = param(
+        0,
+        "points of the returned front, each one evaluated (0: 1001 on 2 objectives, the grid of "
+        "1035 on 3; at least 2 otherwise)",
+        ge=0,
+    )
