@@ -703,3 +703,40 @@ def test_parameter_exploration_budget_stops_with_a_defined_fisher(mo_gym):
         assert np.array_equal(spent.F, hyper.fisher(xi))
     finally:
         dom.close()
+
+
+def test_archived_controllers_keep_their_actions_when_the_statistics_move(mo_gym):
+    """RA's archive on a gym domain with running observation normalisation: a controller frozen
+    on the raw observations under one set of statistics and thawed under later ones acts as it
+    did when it was kept (exactly, away from the ±10σ clip); identity features are untouched."""
+    from mopg.domains.gym import make_gym_domain
+
+    rng = np.random.default_rng(3)
+    dom = make_gym_domain("gym:mo-mountaincarcontinuous-v0", obs_norm="running")
+    try:
+        m, f = 1, 3  # one force; features [1, position, velocity]
+        theta = rng.normal(size=(4, f * m))
+        s = np.column_stack([rng.uniform(-1.2, 0.6, 50), rng.uniform(-0.07, 0.07, 50)])
+
+        def actions(th):  # a = M φ(s), M[a, j] = θ[j·m + a]
+            return np.einsum("nj,pja->pna", dom.phi(s), th.reshape(len(th), f, m))
+
+        dom._norm.record(s[:20] * 0.5 + 0.1)  # first statistics
+        dom._norm.fold()
+        before = actions(theta)
+        raw = dom.raw_controllers(theta)
+        np.testing.assert_allclose(dom.raw_controllers(raw, inverse=True), theta, atol=1e-12)
+        dom._norm.record(s * 2.0 - 0.3)  # the statistics move on
+        dom._norm.fold()
+        assert not np.allclose(actions(theta), before)  # the same θ is another controller now
+        np.testing.assert_allclose(actions(dom.raw_controllers(raw, inverse=True)), before,
+                                   rtol=1e-10, atol=1e-10)  # fmt: skip
+    finally:
+        dom.close()
+    plain = make_gym_domain("gym:mo-mountaincarcontinuous-v0", obs_norm="running",
+                            features="identity")  # fmt: skip
+    try:
+        th = rng.normal(size=(2, 2))
+        assert np.array_equal(plain.raw_controllers(th), th)
+    finally:
+        plain.close()

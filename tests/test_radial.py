@@ -454,6 +454,26 @@ def test_archive_every_keeps_each_chains_iterates_after_every_kth_step() -> None
     assert "chain" not in plain.extra and plain.theta.shape == (2, 4)
 
 
+def test_the_archive_keeps_its_iterates_in_frozen_coordinates() -> None:
+    """``archive_coordinates = (freeze, thaw)``: each archived iterate is frozen when kept and
+    thawed at the end (the ends are not touched); the chains themselves are unchanged."""
+    from mopg.algorithms.radial import radial
+    from mopg.domains import LQG
+    from mopg.domains.lqg_oracle import ExactLQGOracle
+
+    oracle = ExactLQGOracle(LQG(2))
+    lam = np.array([[1.0, 0.0], [0.0, 1.0]])
+    kw = dict(alpha=0.01, tol=0.0, max_iter=7, archive_every=3, unit_gradients=True)
+    theta0 = np.full(2, -0.5)
+    plain = radial(oracle, theta0, lam, **kw)
+    frozen = []
+    coords = (lambda t: frozen.append(t.copy()) or 2.0 * t, lambda t: t / 2.0 + 0.01)
+    moved = radial(oracle, theta0, lam, archive_coordinates=coords, **kw)
+    np.testing.assert_array_equal(moved.theta[:2], plain.theta[:2])
+    np.testing.assert_allclose(moved.theta[2:], plain.theta[2:] + 0.01)
+    np.testing.assert_array_equal(np.concatenate(frozen), plain.theta[2:])  # at steps 3, 6
+
+
 def test_a_chains_last_step_is_not_archived_twice() -> None:
     run = _ra_run("lqg2", "exact", ("weights=[[1,0],[0,1]]", "tol=0", "max_iter=6",
                                     "archive_every=3"))  # fmt: skip

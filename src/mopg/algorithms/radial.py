@@ -51,6 +51,10 @@ def radial(
     warm_iter: int = 0,
     top_pairs: int = 0,
     archive_every: int = 0,
+    archive_coordinates: tuple[
+        Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]
+    ]
+    | None = None,
     rng: np.random.Generator | None = None,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
@@ -91,6 +95,9 @@ def radial(
     (its average with ``average > 0``) after each ``k``-th step of its own short of its last,
     as PGMORL keeps an archive of the policies it passes; the run's non-dominated filter then picks among them
     (``extra["chain"]`` names each row's chain, the ends first, in chain order).
+    ``archive_coordinates = (freeze, thaw)``: an iterate is archived as ``freeze(θ)`` and returned
+    as ``thaw`` of that at the end — for coordinates that move while learning (a gym domain's
+    running observation normalisation), so that a kept iterate stays the controller it was.
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
@@ -164,7 +171,10 @@ def radial(
         if archive_every and move.size:
             due = move[(count[move] % archive_every == 0) & (count[move] < cap[move])]
             if due.size:
-                archive.append(avg.result(theta.copy())[due])
+                kept = avg.result(theta.copy())[due]
+                archive.append(
+                    kept if archive_coordinates is None else archive_coordinates[0](kept)
+                )
                 archive_chain.append(due)
         converged[idx[done]] = True
         ended = idx[done | (count[idx] >= cap[idx])]
@@ -187,7 +197,10 @@ def radial(
     extra = {"lam": lam, "steps": avg.steps, "converged": converged}
     if archive_every:
         extra["chain"] = np.concatenate([np.arange(len(lam)), *archive_chain])
-        theta = np.concatenate([theta, *archive]) if archive else theta
+        if archive:
+            kept = np.concatenate(archive)
+            thawed = kept if archive_coordinates is None else archive_coordinates[1](kept)
+            theta = np.concatenate([theta, thawed])
     return Result(
         algorithm="ra",
         theta=theta,

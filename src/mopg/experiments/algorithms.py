@@ -236,7 +236,8 @@ def run_ra(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         stop_z=cfg.stop_z, stop_on=cfg.stop_on,
         stop_patience=cfg.stop_patience, average=cfg.average,
         max_samples=cfg.max_samples, parents=parents, warm_iter=cfg.warm_iter,
-        top_pairs=cfg.top_pairs, archive_every=cfg.archive_every, rng=np.random.default_rng(seed),
+        top_pairs=cfg.top_pairs, archive_every=cfg.archive_every,
+        archive_coordinates=bindings.archive_coordinates(domain), rng=np.random.default_rng(seed),
         project=_variance_floor(oracle, cfg.sigma_min) if cfg.sigma_min > 0 else None,
     )  # fmt: skip
     res.extra["structure"] = structure

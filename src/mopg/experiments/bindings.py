@@ -151,6 +151,21 @@ def gym_pgpe_oracle(
                  setting, GymPGPEOracle, budget=budget or Budget(), label=domain.name)  # fmt: skip
 
 
+@functools.singledispatch
+def archive_coordinates(domain: Any) -> tuple[Any, Any] | None:
+    """``(freeze, thaw)`` for RA's archive on ``domain`` (:func:`~mopg.algorithms.radial.radial`):
+    none where a policy's parameters mean the same controller throughout learning."""
+    del domain
+    return None
+
+
+@archive_coordinates.register
+def _(domain: GymDomain) -> tuple[Any, Any] | None:
+    """Gym domains: the controllers on the raw observations (``GymDomain.raw_controllers``),
+    so that the running normalisation's later statistics do not change an archived one."""
+    return domain.raw_controllers, functools.partial(domain.raw_controllers, inverse=True)
+
+
 # ------------------------------------------------------------------------------ evaluation
 @functools.singledispatch
 def evaluate(domain: Any, theta: np.ndarray, cfg: Any, *, seed: int, structure: str) -> np.ndarray:

@@ -248,6 +248,35 @@ class GymDomain(DomainBase):
         s = normalise(s, self.obs_norm, self._obs_low, self._obs_high, self._norm)
         return feature_map(s, self.features, self._c, self._w)
 
+    def raw_controllers(self, theta: np.ndarray, *, inverse: bool = False) -> np.ndarray:
+        """Linear controllers ``θ[P, ≥ d_mean]`` learned on the running-normalised observations
+        as they are now, re-expressed on the raw observations (``inverse``: back from them).
+
+        With affine features ``a = M[:, 0] + Σ_j M[:, j] (s_j − μ_j)/σ_j`` is the same map of ``s``
+        as ``b + Σ_j W[:, j] s_j`` for ``W[:, j] = M[:, j]/σ_j``, ``b = M[:, 0] − Σ_j W[:, j] μ_j``
+        (exact away from the ±10σ clip of the normalisation). An iterate kept while learning
+        (RA's archive) is frozen this way and thawed by the statistics at the end, so that it is
+        evaluated as the controller it was when kept, not through the statistics of the end of
+        learning. The entries after the mean weights (a variance) are kept; other features or
+        normalisations return ``theta`` unchanged."""
+        theta = np.array(theta, dtype=float, copy=True)
+        if self.obs_norm != "running" or self.features != "affine":
+            return theta
+        self._norm.fold()
+        m = self._action_dim
+        mean, std = (self._norm.mean, self._norm.std) if self._norm.count >= 2 else (
+            np.zeros(self._state_dim), np.ones(self._state_dim))  # fmt: skip
+        M = theta[:, : (1 + self._state_dim) * m].reshape(len(theta), 1 + self._state_dim, m)
+        if not inverse:  # normalised -> raw: W = M_s / σ, b = M_0 − W μ
+            W = M[:, 1:] / std[None, :, None]
+            b = M[:, 0] - np.einsum("pja,j->pa", W, mean)
+        else:  # raw -> normalised: M_s = W σ, M_0 = b + W μ
+            W = M[:, 1:] * std[None, :, None]
+            b = M[:, 0] + np.einsum("pja,j->pa", M[:, 1:], mean)
+        M[:, 0], M[:, 1:] = b, W
+        theta[:, : (1 + self._state_dim) * m] = M.reshape(len(theta), -1)
+        return theta
+
     def frozen_features(self) -> FrozenFeatures:
         """:meth:`phi` with the observation statistics as they are now (a copy, frozen): what a
         learned policy sees when it is evaluated or loaded (:func:`mopg.load_policies`)."""
