@@ -26,6 +26,18 @@ KW = {"alpha_opt": 0.2, "alpha": 0.1, "alpha_corr": 0.2, "tol_opt": 1e-3, "tol_c
 BENT = np.array([np.diag([1.0, 4.0]), np.diag([4.0, 1.0])])
 
 
+def test_points_are_kept_in_frozen_coordinates() -> None:
+    """``archive_coordinates = (freeze, thaw)``: every point is frozen when found and thawed at
+    the end; the walk itself (its estimates, its points' returns) is unchanged."""
+    plain = pareto_following(Quadratics(C2), THETA0, **KW)
+    frozen: list[np.ndarray] = []
+    coords = (lambda t: frozen.append(t.copy()) or 2.0 * t, lambda t: t / 2.0 + 0.5)
+    moved = pareto_following(Quadratics(C2), THETA0, archive_coordinates=coords, **KW)
+    np.testing.assert_array_equal(moved.J, plain.J)
+    np.testing.assert_allclose(moved.theta, plain.theta + 0.5)
+    np.testing.assert_array_equal(np.concatenate(frozen), plain.theta)
+
+
 def test_the_walk_along_a_segment_front_is_the_closed_form_one() -> None:
     """From ``c1`` the k-th point is ``c1 + (1 − 0.8^k)(c2 − c1)`` (``α = 0.1``), every point lies
     on the segment within ``tol_corr/2``, and the walk ends at the first point optimal for

@@ -209,6 +209,10 @@ def pareto_following(
     weights: Callable[[np.ndarray], np.ndarray] | None = None,
     first: int = 0,
     widen_every: bool = False,
+    archive_coordinates: tuple[
+        Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]
+    ]
+    | None = None,
     rng: np.random.Generator | None = None,
 ) -> Result:
     """Run PFA from ``theta0[d]``; see the module docstring.
@@ -234,7 +238,11 @@ def pareto_following(
     preferences of RA); identity when ``None``. ``first`` is the objective of phase 1 (the paper's
     is objective 1, index 0); the others are followed in their order after it. ``widen_every``
     applies ``widen`` to every child's start, before its correction, as well.
+    ``archive_coordinates = (freeze, thaw)``: each point is kept as ``freeze(θ)`` when it is found
+    and returned as ``thaw`` of that at the end (RA's archive: a gym domain's running
+    observation normalisation moves on while the walk goes on).
     """
+    freeze, thaw = archive_coordinates or (lambda t: t, lambda t: t)
     t0 = time.perf_counter()
     q = oracle.n_obj
     if not 0 <= first < q:
@@ -278,7 +286,7 @@ def pareto_following(
         oracle, theta, alpha_corr=alpha_corr, tol_corr=tol_corr, max_corr_iter=max_corr_iter,
         geometry=geo, rng=rng, tally=tally, lam=lam_of(counts), patience=patience,
     )  # fmt: skip
-    points_theta, points_J, points_counts = [pts.theta], [pts.J], [counts]
+    points_theta, points_J, points_counts = [freeze(pts.theta)], [pts.J], [counts]
     # frontier: points with the index of the last objective followed and their estimates
     front = pts
     front_i = np.zeros(1, dtype=int)
@@ -326,13 +334,13 @@ def pareto_following(
         noise = np.hypot(kids.J_se[rows, k_a], front.J_se[parent_a, k_a])
         improved = gain > -geo.improve_z * noise if geo.improve_z > 0 else gain > 0
         keep = improved if require_improvement else np.ones(len(k_a), dtype=bool)
-        points_theta.append(kids.theta[keep])
+        points_theta.append(freeze(kids.theta[keep]))
         points_J.append(kids.J[keep])
         points_counts.append(kid_counts[keep])
         n_points += int(keep.sum())
         history.append({"generation": generations, "expanded": len(k_a), "kept": int(keep.sum())})
         front, front_i, counts = kids.take(np.flatnonzero(keep)), k_a[keep], kid_counts[keep]
-    theta_all = np.concatenate(points_theta)
+    theta_all = thaw(np.concatenate(points_theta))
     extra: dict = {"generations": generations}
     if weighted:
         extra["lam"] = np.concatenate(points_counts)[:, inv] / divisions

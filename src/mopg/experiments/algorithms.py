@@ -268,7 +268,8 @@ def run_pfa(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         widen=_widen(oracle, theta0) if cfg.widen_variance else None,
         divisions=cfg.divisions if cfg.correction == "weighted" else 0,
         weights=learning_weights(domain, oracle, cfg.preferences), first=cfg.first - 1,
-        widen_every=cfg.widen_every, rng=np.random.default_rng(seed),
+        widen_every=cfg.widen_every, archive_coordinates=bindings.archive_coordinates(domain),
+        rng=np.random.default_rng(seed),
     )  # fmt: skip
     res.extra["structure"] = structure
     return _controllers(res, oracle)
