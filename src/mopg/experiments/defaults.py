@@ -338,8 +338,8 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         if domain.env_id in HALFCHEETAH:
             # the hopper's controllers and KL steps with σ = 0.05, 16 antithetic pairs a chain and
             # 5 chains on the raw weights (forward, energy) ∝ (1, 1), (3, 5), (1, 3), (1, 5),
-            # (1, 15); 10^7 steps (2·10^6 a chain), and an archive of every chain's iterate after
-            # every 10th step (about 100 policies scored; the front is filtered from them). A
+            # (1, 15); 10^7 steps (2·10^6 a chain), and an archive of every chain's iterates
+            # (below; the front is filtered from them). A
             # chain's end is a lottery between gaits (forward 234-440 discounted); the chains that
             # weigh the energy too ended at the faster gaits more often than the pure-forward one
             # (5 of 6 box runs on seed 100), and the zero action's corner is covered by the
@@ -352,9 +352,15 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             if domain.env_id == "mo-halfcheetah-v5":
                 rows = [(f, e / 10) for f, e in HALFCHEETAH_WEIGHTS]
                 weights = tuple(map(tuple, check_weights(rows, 2, normalise=True).tolist()))
+            # The archive keeps every 2nd iterate (about 525 policies): a chain's fast end moves
+            # by ±25 forward from one KL step to the next, and the front takes the best of the
+            # iterates it is shown (the archive of every 10th is a subset: the hypervolume can
+            # only rise; seed 100: 45,541 with every 10th, see docs/results.md); each policy
+            # is evaluated on 10 episodes (deterministic controllers, only the initial states
+            # vary), the protocol's 5 apart
             out.update(param_sigma=0.05, learn_param_sigma=False, alpha=4.0, episodes=32,
-                       weights=weights, archive_every=10, max_iter=100_000,
-                       max_steps=10_000_000, step_tol=1e-12)  # fmt: skip
+                       weights=weights, archive_every=2, max_iter=100_000,
+                       max_steps=10_000_000, step_tol=1e-12, eval_episodes=10)  # fmt: skip
     if algorithm == "pfa" and domain.env_id in HOPPER_2D:
         # RA's hopper controllers and steps (σ = 0.025 fixed, 8 antithetic pairs, natural KL
         # steps of 4) for phase 1 (400 steps towards the forward optimum) and the corrections (3
