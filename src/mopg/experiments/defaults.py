@@ -366,8 +366,8 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # steps of 4) for phase 1 (400 steps towards the forward optimum) and the corrections (3
         # a point), moves of KL 2 along the front, up to 300 points within 5·10⁶ steps; each point
         # evaluated on 10 episodes (the controllers are deterministic: only the initial states
-        # vary; 100 for 300 points cost as long as the learning). Seed 100: HV 91,814 under the
-        # protocol (13 of 300 points non-dominated), 874 s learning on one core beside another
+        # vary; 100 for 300 points cost as long as the learning). Seed 100: HV 104,193 under the
+        # protocol (47 of 300 points non-dominated), 613 s learning on one worker beside another
         # run (docs/results.md)
         out.update(gradient="natural", unit_gradients=False, step="kl", alpha_opt=4.0,
                    alpha_corr=4.0, alpha=2.0, max_opt_iter=400, max_corr_iter=3, tol_opt=0.0,
