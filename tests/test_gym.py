@@ -740,3 +740,21 @@ def test_archived_controllers_keep_their_actions_when_the_statistics_move(mo_gym
         assert np.array_equal(plain.raw_controllers(th), th)
     finally:
         plain.close()
+
+
+def test_the_evaluation_does_not_depend_on_how_many_iterates_the_archive_keeps(mo_gym):
+    """The algorithm's final ``J`` estimate of every returned policy must not feed the running
+    observation statistics the evaluation then uses: with and without an archive, the chains'
+    ends and the frozen statistics are the same, and so are the ends' returns by the protocol
+    (its episodes are seeded alike for every policy)."""
+    base = ["exploration=parameter", "directions=1", "max_iter=6", "episodes=4",
+            "eval_episodes=2", "domain.obs_norm=running", "learn_param_sigma=false",
+            "morl_eval=true"]  # fmt: skip
+    plain = _run("gym:mo-mountaincarcontinuous-v0", "ra", base)
+    kept = _run("gym:mo-mountaincarcontinuous-v0", "ra", [*base, "archive_every=1"])
+    assert len(kept.result.theta) > len(plain.result.theta) == 2
+    np.testing.assert_array_equal(kept.result.theta[:2], plain.result.theta)
+    a, b = plain.summary["domain_state"], kept.summary["domain_state"]
+    assert a["obs_count"] == b["obs_count"] and a["obs_mean"] == b["obs_mean"]
+    ends = np.asarray(kept.summary["morl_eval"]["J"])[:2]
+    np.testing.assert_array_equal(ends, plain.summary["morl_eval"]["J"])

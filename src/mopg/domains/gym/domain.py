@@ -5,9 +5,10 @@ state, :class:`ParallelGymDomain` (one whose environments are stepped by worker 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -375,6 +376,18 @@ class GymDomain(DomainBase):
     def freeze(self) -> None:
         """Evaluation follows: the observation statistics stay as they are."""
         self._norm.frozen = True
+
+    @contextlib.contextmanager
+    def statistics_frozen(self) -> Iterator[None]:
+        """Rollouts inside leave the observation statistics as they are (an algorithm's final
+        ``J`` estimate: what the run evaluates must not depend on how many policies it returns);
+        the earlier state is restored after."""
+        was = self._norm.frozen
+        self._norm.frozen = True
+        try:
+            yield
+        finally:
+            self._norm.frozen = was
 
     def watch(self, diagnostics: Diagnostics) -> None:
         """Keep the learning oracle's diagnostics for :meth:`run_state` and :meth:`cannot_move`."""

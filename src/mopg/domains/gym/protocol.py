@@ -119,7 +119,8 @@ class GymOracle(SampledOracle):
     ) -> Estimate:
         if order == 0:  # an algorithm's final J, which the run replaces by its evaluation
             quick = SampledOracle.replace(self, episodes=min(self.episodes, FINAL_EPISODES))
-            return SampledOracle.__call__(quick, theta, order=0, rng=rng)
+            with self.domain.statistics_frozen():
+                return SampledOracle.__call__(quick, theta, order=0, rng=rng)
         theta = self.policy.check_theta(np.atleast_2d(theta))
         P, q, d = theta.shape[0], self.n_obj, self.policy.d
         budget, diag = self.budget, self.diagnostics
@@ -207,7 +208,8 @@ class GymPGPEOracle(PGPEOracle):
                           self.diagnostics, F, self.contributions, order)  # fmt: skip
         if order == 0:  # an algorithm's final J, which the run replaces by its evaluation
             quick = PGPEOracle.replace(self, pairs=FINAL_EPISODES, reuse_iterations=1)
-            return PGPEOracle.__call__(quick, theta, order=0, rng=rng)
+            with self.domain.statistics_frozen():
+                return PGPEOracle.__call__(quick, theta, order=0, rng=rng)
         # the per-pair terms for the diagnostics (a copy has no reuse memory: only without reuse)
         inner = self if self.reuse_iterations > 1 else PGPEOracle.replace(self, contributions=True)
         est = PGPEOracle.__call__(inner, theta, order=order, rng=rng)
