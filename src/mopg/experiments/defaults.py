@@ -345,7 +345,8 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # (5 of 6 box runs on seed 100), and the zero action's corner is covered by the
             # archive's first iterates, so every chain weighs both. Tuned on seeds 100-101 (docs/results.md): HV 46,724 / 47,166
             # (σ 0.025 on these weights 44,979 / 45,388; the earlier weights (1, 0) … (0, 1)
-            # 43,545 / 47,573 at σ 0.025, 45,158 / 40,680 at σ 0.05). Seeds 0-4: 45,991 ± 1,687.
+            # 43,545 / 47,573 at σ 0.025, 45,158 / 40,680 at σ 0.05; seed 102 46,469; with every
+            # 2nd iterate archived, seed 100 46,967). Seeds 0-4 now: 46,327 ± 1,349.
             # v5 scores the energy without v4's factor 0.1 (MO-Gymnasium's version history):
             # its weights are v4's with the energy's share divided by 10, the same chains
             weights = HALFCHEETAH_WEIGHTS
