@@ -758,3 +758,14 @@ def test_the_evaluation_does_not_depend_on_how_many_iterates_the_archive_keeps(m
     assert a["obs_count"] == b["obs_count"] and a["obs_mean"] == b["obs_mean"]
     ends = np.asarray(kept.summary["morl_eval"]["J"])[:2]
     np.testing.assert_array_equal(ends, plain.summary["morl_eval"]["J"])
+
+
+def test_a_budget_below_one_estimate_is_refused_in_one_line(mo_gym, tmp_path, capsys):
+    from mopg.cli import main
+
+    code = main(["run", "gym:mo-mountaincarcontinuous-v0", "ra", "--set", "max_steps=100",
+                 "directions=1", "episodes=4", "--out", str(tmp_path / "r")])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and len(err) == 1
+    assert err[0].startswith("mopg: error: max_steps=100 is below one estimate of up to 7,992")
+    assert not (tmp_path / "r").exists()

@@ -719,3 +719,12 @@ def test_average_skips_rejected_trials_and_reaches_the_runner() -> None:
                        seed=0)  # fmt: skip
         L[weights] = run.history[0]["L"]
     assert L["equal"] != pytest.approx(L["quadrature"], rel=1e-6)  # the same episodes, reweighted
+
+
+@pytest.mark.parametrize(("n", "size"), [(2, 3), (21, 21), (100, 105), (1035, 1035)])
+def test_front_nodes_on_three_objectives_take_the_nearest_triangular_grid(n, size):
+    from mopg.algorithms.pmga import front_nodes
+
+    t = front_nodes(2, n)
+    assert t.shape == (size, 2) and np.all(t >= 0) and np.all(t.sum(1) <= 1 + 1e-12)
+    np.testing.assert_array_equal(front_nodes(2), front_nodes(2, 1035))  # the default grid

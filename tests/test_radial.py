@@ -471,7 +471,28 @@ def test_the_archive_keeps_its_iterates_in_frozen_coordinates() -> None:
     moved = radial(oracle, theta0, lam, archive_coordinates=coords, **kw)
     np.testing.assert_array_equal(moved.theta[:2], plain.theta[:2])
     np.testing.assert_allclose(moved.theta[2:], plain.theta[2:] + 0.01)
-    np.testing.assert_array_equal(np.concatenate(frozen), plain.theta[2:])  # at steps 3, 6
+    kept = np.concatenate(frozen)  # the archive at steps 3 and 6, then the ends at step 7
+    np.testing.assert_array_equal(kept[:4], plain.theta[2:])
+    np.testing.assert_array_equal(kept[4:], plain.theta[:2])
+
+
+def test_a_chain_that_ends_before_the_others_is_thawed_from_its_end() -> None:
+    """With warm starts the parent chain ends first; its end is frozen then and thawed at the
+    end (the coordinates moved on while its child learned); the child's end, from the last
+    generation, is returned as it is."""
+    from mopg.algorithms.radial import radial
+    from mopg.domains import LQG
+    from mopg.domains.lqg_oracle import ExactLQGOracle
+
+    oracle = ExactLQGOracle(LQG(2))
+    lam = np.array([[1.0, 0.0], [0.0, 1.0]])
+    kw = dict(alpha=0.01, tol=0.0, max_iter=5, unit_gradients=True, parents=np.array([-1, 0]),
+              warm_iter=3)  # fmt: skip
+    plain = radial(oracle, np.full(2, -0.5), lam, **kw)
+    coords = (lambda t: 2.0 * t, lambda t: t / 2.0 + 0.01)
+    moved = radial(oracle, np.full(2, -0.5), lam, archive_coordinates=coords, **kw)
+    np.testing.assert_allclose(moved.theta[0], plain.theta[0] + 0.01)
+    np.testing.assert_array_equal(moved.theta[1], plain.theta[1])
 
 
 def test_a_chains_last_step_is_not_archived_twice() -> None:

@@ -259,14 +259,15 @@ def front_at(
 
 def front_nodes(b: int, n: int | None = None) -> np.ndarray:
     """Discretisation of ``T`` for the returned front: ``n`` (default 1001) equispaced points on
-    ``[0, 1]`` (``b = 1``); the triangular grid of about ``n`` points (default step 1/44, 1035
-    points) for ``b = 2``; a Sobol' set of ``n`` (default 1024) points otherwise."""
+    ``[0, 1]`` (``b = 1``); the triangular grid whose size is nearest ``n`` (default step 1/44,
+    1035 points) for ``b = 2``; a Sobol' set of ``n`` (default 1024) points otherwise."""
     if n is not None and n < 2:
         raise ValueError(f"a front needs at least 2 points, got {n}")
     if b == 1:
         return np.linspace(0.0, 1.0, n or 1001)[:, None]
     if b == 2:
-        return simplex_points(2, n or 1035, "grid")[0]
+        k = 44 if n is None else max(1, round((np.sqrt(8 * n + 1) - 3) / 2))
+        return simplex_points(2, (k + 1) * (k + 2) // 2, "grid")[0]
     return simplex_points(b, n or 1024, "sobol")[0]
 
 

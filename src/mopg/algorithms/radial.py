@@ -97,7 +97,8 @@ def radial(
     (``extra["chain"]`` names each row's chain, the ends first, in chain order).
     ``archive_coordinates = (freeze, thaw)``: an iterate is archived as ``freeze(θ)`` and returned
     as ``thaw`` of that at the end — for coordinates that move while learning (a gym domain's
-    running observation normalisation), so that a kept iterate stays the controller it was.
+    running observation normalisation with affine features), so that a kept iterate stays the
+    controller it was; so is the end of a chain that ends before the others.
     ``project`` optionally maps parameters back to a feasible set after each step.
     ``iterations`` counts gradient evaluations at one θ, summed over the chains (docs/methods.md §8).
     """
@@ -121,6 +122,8 @@ def radial(
     if archive_every < 0:
         raise ValueError(f"archive_every must be >= 0, got {archive_every}")
     archive: list[np.ndarray] = []  # iterates kept on the way (archive_every)
+    frozen_ends: dict[int, tuple[int, np.ndarray]] = {}  # chain -> (generation it ended, frozen)
+    generation = 0
     archive_chain: list[np.ndarray] = []
     waiting = parents >= 0
     if len(lam) and waiting.all():
@@ -178,6 +181,12 @@ def radial(
                 archive_chain.append(due)
         converged[idx[done]] = True
         ended = idx[done | (count[idx] >= cap[idx])]
+        if archive_coordinates is not None and ended.size:  # kept as it is now (see below)
+            ends_now = archive_coordinates[0](avg.result(theta.copy())[ended])
+            frozen_ends.update(
+                {int(c): (generation, row) for c, row in zip(ended, ends_now, strict=True)}
+            )
+        generation += 1
         active[ended] = False
         if waiting.any() and ended.size:  # the ended chains' children start from their results
             ends = avg.result(theta.copy())
@@ -194,6 +203,11 @@ def radial(
             }
         )
     theta = avg.result(theta)
+    # a chain that ended before the last generation is thawed from when it ended: the
+    # coordinates moved on while the others learned (the last generation's ends are as they are)
+    early = [c for c, (g, _) in frozen_ends.items() if g < generation - 1]
+    if early:
+        theta[early] = archive_coordinates[1](np.stack([frozen_ends[c][1] for c in early]))
     extra = {"lam": lam, "steps": avg.steps, "converged": converged}
     if archive_every:
         extra["chain"] = np.concatenate([np.arange(len(lam)), *archive_chain])

@@ -139,6 +139,6 @@ class GymPMGAProtocol(GymProtocol):
     front_points: int = param(
         0,
         "points of the returned front, each one evaluated (0: 1001 on 2 objectives, the grid of "
-        "1035 on 3; at least 2 otherwise)",
+        "1035 on 3; at least 2 otherwise, on 3 objectives the triangular grid nearest)",
         ge=0,
     )

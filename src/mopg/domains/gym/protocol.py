@@ -92,7 +92,12 @@ class Budget:
 
     def affords(self, steps: int) -> bool:
         """Whether an estimate of at most ``steps`` env steps keeps the run within
-        ``max_steps``: the budget is a hard cap, so the estimate that would pass it is not run."""
+        ``max_steps``: the budget is a hard cap, so the estimate that would pass it is not run.
+        A budget below the first estimate is refused (nothing could be learned)."""
+        if self.max_steps is not None and self.used == 0 and steps > self.max_steps:
+            raise ValueError(f"max_steps={self.max_steps:,} is below one estimate of up to "
+                             f"{steps:,} env steps (policies × episodes × horizon); raise it "
+                             "or lower episodes / the horizon")  # fmt: skip
         return self.max_steps is None or self.used + steps <= self.max_steps
 
 
