@@ -280,3 +280,26 @@ def test_the_hopper_pfa_preset_walks_with_the_ra_presets_steps(env: str) -> None
                  sets=("exploration=parameter", "max_points=20"))  # fmt: skip
     rc.domain.close()
     assert rc.params.max_points == 20 and rc.params.alpha_opt == 4.0
+
+
+@pytest.mark.parametrize("env", ["mo-hopper-2d-v4", "mo-hopper-2obj-v5"])
+def test_the_hopper_pmga_preset_pins_a_quadratic_at_parameter_space_vertices(env: str) -> None:
+    """PMGA's 2-objective hopper preset: vertices by 200 unit steps of 2σ (σ 0.025 fixed), the
+    pinned quadratic by the weighted-sum indicator with natural KL steps, 3·10⁶ steps, 21 front
+    points."""
+    pytest.importorskip("mujoco")
+    from mopg.experiments.configs import resolve
+
+    rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=("exploration=parameter",))
+    rc.domain.close()
+    p = rc.params
+    assert (p.indicator, p.degree, p.gradient, p.step, p.alpha) == (
+        "weighted_sum",
+        2,
+        "natural",
+        "kl",
+        2.0,
+    )
+    assert (p.vertex_iters, p.vertex_alpha, p.param_sigma) == (200, 0.05, 0.025)
+    assert p.learn_param_sigma is False and p.front_points == 21 and p.max_steps == 3_000_000
+    assert tuple(p.p_U) == (1.0, 1.0) and tuple(p.p_AU) == (0.0, 0.0)

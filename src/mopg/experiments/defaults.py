@@ -375,6 +375,20 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
                    tol_corr=0.0, require_improvement=False, max_points=300, param_sigma=0.025,
                    learn_param_sigma=False, episodes=16, max_steps=5_000_000,
                    eval_episodes=10)  # fmt: skip
+    if algorithm == "pmga" and domain.env_id in HOPPER_2D:
+        # the vertices by RA's hopper steps (200 unit steps of 2σ, σ = 0.025 fixed, 8 antithetic
+        # pairs, per objective; 1.46·10⁶ steps on seed 100), then the pinned quadratic between
+        # them by the weighted-sum indicator on the raw objectives (p_U = (1, 1), p_AU = 0) at 5
+        # trapezoid nodes counted alike, natural KL steps of 2 (the middle node moves about 2σ),
+        # 3·10⁶ steps; the front returned at 21 points, each evaluated on 5 episodes. Seed 100:
+        # HV 106,054 under the protocol, 4,445,644 steps, 476 s learning on one worker while the
+        # test suite shared the cores (docs/results.md)
+        out.update(learn_param_sigma=False, param_sigma=0.025, indicator="weighted_sum",
+                   p_U=[1.0, 1.0], p_AU=[0.0, 0.0], vertex_iters=200, vertex_alpha=0.05,
+                   episodes=16, degree=2, integration="quadrature", quadrature="trapezoid",
+                   n_points=5, node_weights="equal", gradient="natural", step="kl", alpha=2.0,
+                   iterations=100_000, max_steps=3_000_000, eval_episodes=5,
+                   front_points=21)  # fmt: skip
     return out
 
 
