@@ -55,8 +55,8 @@ REDUCED: dict[str, str] = {
     # printed, 70 s with episodes=2 eval_episodes=2 at its 100-step horizon, 4.6 s at 10 steps
     "gym:water-reservoir-v0 pmga": "--set domain.horizon=10 iterations=1 vertex_iters=1 "
     "episodes=2 eval_episodes=1",
-    "gym:mo-halfcheetah-v5": "--set directions=1 episodes=4 max_iter=1 max_steps=2000",  # mujoco
-    "gym:mo-hopper-2d-v4": "--set directions=1 episodes=4 max_iter=1 max_steps=2000",  # mujoco
+    "gym:mo-halfcheetah-v5": "--set directions=1 episodes=4 max_iter=1 max_steps=2400",  # mujoco
+    "gym:mo-hopper-2d-v4": "--set directions=1 episodes=4 max_iter=1 max_steps=2400",  # mujoco
     "reproduce table1": "--only 'RA ex. 2-obj' --seeds 1",  # 0.7 s
     "reproduce table2": "--only 'RA 2-obj' --seeds 1",  # 25 s
     "reproduce table3": "--only '#steps = 50' --seeds 1",  # 3.6 s
