@@ -84,7 +84,7 @@ def test_lqg_run_builds_its_domain_once(monkeypatch, tmp_path, capsys):
 @pytest.mark.skipif(not HAVE_GYM, reason="mo_gymnasium is not installed")
 def test_gym_run_builds_its_domain_once(monkeypatch, tmp_path, capsys):
     calls = _count_constructions(monkeypatch, GymDomain)
-    argv = ["run", "gym:water-reservoir-v0", "ra", "--set", "max_steps=1000", "directions=2",
+    argv = ["run", "gym:water-reservoir-v0", "ra", "--set", "max_steps=6000", "directions=2",
             "max_iter=2", "eval_episodes=5", "--out", str(tmp_path / "g")]  # fmt: skip
     rc = main(argv)
     assert rc == 0, capsys.readouterr().err
