@@ -93,8 +93,8 @@ def radial(
     that estimate vanishes where no real one does).
     ``archive_every = k > 0``: besides each chain's end, the result holds every chain's iterate
     (its average with ``average > 0``) after each ``k``-th step of its own short of its last,
-    as PGMORL keeps an archive of the policies it passes; the run's non-dominated filter then picks among them
-    (``extra["chain"]`` names each row's chain, the ends first, in chain order).
+    as PGMORL keeps an archive of the policies it passes; the run's non-dominated filter then
+    picks among them (``extra["chain"]`` names each row's chain, the ends first, in chain order).
     ``archive_coordinates = (freeze, thaw)``: an iterate is archived as ``freeze(θ)`` and returned
     as ``thaw`` of that at the end — for coordinates that move while learning (a gym domain's
     running observation normalisation with affine features), so that a kept iterate stays the
@@ -121,7 +121,8 @@ def radial(
         raise ValueError(f"top_pairs must be >= 0, got {top_pairs}")
     if archive_every < 0:
         raise ValueError(f"archive_every must be >= 0, got {archive_every}")
-    archive: list[np.ndarray] = []  # iterates kept on the way (archive_every)
+    freeze, thaw = archive_coordinates or (lambda t: t, lambda t: t)
+    archive: list[np.ndarray] = []  # iterates kept on the way (archive_every), frozen
     frozen_ends: dict[int, tuple[int, np.ndarray]] = {}  # chain -> (generation it ended, frozen)
     generation = 0
     archive_chain: list[np.ndarray] = []
@@ -174,15 +175,12 @@ def radial(
         if archive_every and move.size:
             due = move[(count[move] % archive_every == 0) & (count[move] < cap[move])]
             if due.size:
-                kept = avg.result(theta.copy())[due]
-                archive.append(
-                    kept if archive_coordinates is None else archive_coordinates[0](kept)
-                )
+                archive.append(freeze(avg.result(theta.copy())[due]))
                 archive_chain.append(due)
         converged[idx[done]] = True
         ended = idx[done | (count[idx] >= cap[idx])]
         if archive_coordinates is not None and ended.size:  # kept as it is now (see below)
-            ends_now = archive_coordinates[0](avg.result(theta.copy())[ended])
+            ends_now = freeze(avg.result(theta.copy())[ended])
             frozen_ends.update(
                 {int(c): (generation, row) for c, row in zip(ended, ends_now, strict=True)}
             )
@@ -207,14 +205,12 @@ def radial(
     # coordinates moved on while the others learned (the last generation's ends are as they are)
     early = [c for c, (g, _) in frozen_ends.items() if g < generation - 1]
     if early:
-        theta[early] = archive_coordinates[1](np.stack([frozen_ends[c][1] for c in early]))
+        theta[early] = thaw(np.stack([frozen_ends[c][1] for c in early]))
     extra = {"lam": lam, "steps": avg.steps, "converged": converged}
     if archive_every:
         extra["chain"] = np.concatenate([np.arange(len(lam)), *archive_chain])
         if archive:
-            kept = np.concatenate(archive)
-            thawed = kept if archive_coordinates is None else archive_coordinates[1](kept)
-            theta = np.concatenate([theta, thawed])
+            theta = np.concatenate([theta, thaw(np.concatenate(archive))])
     return Result(
         algorithm="ra",
         theta=theta,

@@ -339,11 +339,11 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # the hopper's controllers and KL steps with σ = 0.05, 16 antithetic pairs a chain and
             # 5 chains on the raw weights (forward, energy) ∝ (1, 1), (3, 5), (1, 3), (1, 5),
             # (1, 15); 10^7 steps (2·10^6 a chain), and an archive of every chain's iterates
-            # (below; the front is filtered from them). A
-            # chain's end is a lottery between gaits (forward 234-440 discounted); the chains that
-            # weigh the energy too ended at the faster gaits more often than the pure-forward one
-            # (5 of 6 box runs on seed 100), and the zero action's corner is covered by the
-            # archive's first iterates, so every chain weighs both. Tuned on seeds 100-101 (docs/results.md): HV 46,724 / 47,166
+            # (below; the front is filtered from them). A chain's end is a lottery between gaits
+            # (forward 234-440 discounted); the chains that weigh the energy too ended at the
+            # faster gaits more often than the pure-forward one (5 of 6 box runs on seed 100),
+            # and the zero action's corner is covered by the archive's first iterates, so every
+            # chain weighs both. Tuned on seeds 100-101 (docs/results.md): HV 46,724 / 47,166
             # (σ 0.025 on these weights 44,979 / 45,388; the earlier weights (1, 0) … (0, 1)
             # 43,545 / 47,573 at σ 0.025, 45,158 / 40,680 at σ 0.05; seed 102 46,469; with every
             # 2nd iterate archived, seed 100 46,967). Seeds 0-4 now: 46,327 ± 1,349.

@@ -265,8 +265,7 @@ class GymDomain(DomainBase):
             return theta
         self._norm.fold()
         m = self._action_dim
-        mean, std = (self._norm.mean, self._norm.std) if self._norm.count >= 2 else (
-            np.zeros(self._state_dim), np.ones(self._state_dim))  # fmt: skip
+        mean, std = self._norm.affine()
         M = theta[:, : (1 + self._state_dim) * m].reshape(len(theta), 1 + self._state_dim, m)
         if not inverse:  # normalised -> raw: W = M_s / σ, b = M_0 − W μ
             W = M[:, 1:] / std[None, :, None]

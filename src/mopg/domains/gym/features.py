@@ -48,10 +48,18 @@ class RunningNorm:
             return np.ones_like(self.mean)
         return np.sqrt(self.m2 / self.count + 1e-8)
 
-    def __call__(self, s: np.ndarray) -> np.ndarray:
+    def affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(shift, scale)`` of the standardisation ``(s − shift) / scale`` that :meth:`__call__`
+        applies (then clipped to ±10): zero and one until there are statistics."""
         if self.count < 2:  # no statistics yet: the raw observation
+            return np.zeros_like(self.mean), np.ones_like(self.mean)
+        return self.mean, self.std
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        if self.count < 2:  # no statistics yet: the raw observation (not clipped)
             return s
-        return np.clip((s - self.mean) / self.std, -10.0, 10.0)
+        shift, scale = self.affine()
+        return np.clip((s - shift) / scale, -10.0, 10.0)
 
     def state(self) -> dict[str, Any]:
         self.fold()

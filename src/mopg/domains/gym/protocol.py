@@ -86,10 +86,6 @@ class Budget:
     started: float = field(default_factory=time.perf_counter)
     last_print: float = field(default_factory=time.perf_counter)
 
-    @property
-    def exhausted(self) -> bool:
-        return self.max_steps is not None and self.used >= self.max_steps
-
     def affords(self, steps: int) -> bool:
         """Whether an estimate of at most ``steps`` env steps keeps the run within
         ``max_steps``: the budget is a hard cap, so the estimate that would pass it is not run.
