@@ -210,9 +210,22 @@ def test_the_mujoco_cells_run_their_presets_with_the_protocol() -> None:
     """``mopg reproduce mujoco``'s hopper cell: seeds 0-4 of RA's parameter-space preset on the
     domain options it was tuned with (discounted 300-step returns, running observation
     statistics), scored by MORL-Baselines' protocol."""
-    _, params = _mujoco_cell("hopper-2d")
+    _, params = _mujoco_cell("RA parameter, mo-hopper-2d")
     assert params["exploration"] == "parameter" and params["param_sigma"] == 0.025
     assert params["morl_eval"] is True and params["max_steps"] == 5_000_000
+
+
+def test_the_hoppers_pfa_and_pmga_cells_run_their_presets() -> None:
+    """PFA's and PMGA's 2-objective hopper cells: their parameter-space presets (natural KL
+    steps, σ 0.025 fixed) on the same domain options, scored by the protocol."""
+    _, pfa = _mujoco_cell("PFA parameter, mo-hopper-2d")
+    assert pfa["max_points"] == 300 and pfa["max_steps"] == 5_000_000 and pfa["alpha"] == 2.0
+    _, pmga = _mujoco_cell("PMGA parameter, mo-hopper-2d")
+    assert pmga["indicator"] == "weighted_sum" and pmga["front_points"] == 21
+    assert pmga["max_steps"] == 3_000_000
+    for params in (pfa, pmga):
+        assert params["exploration"] == "parameter" and params["param_sigma"] == 0.025
+        assert params["morl_eval"] is True and params["gradient"] == "natural"
 
 
 def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
@@ -220,7 +233,7 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     weights, 10^7 steps."""
     from mopg.experiments.defaults import HALFCHEETAH_WEIGHTS
 
-    cell, params = _mujoco_cell("halfcheetah")
+    cell, params = _mujoco_cell("RA parameter, mo-halfcheetah")
     assert "CAPQL 46,368" in cell.paper["hypervolume"]
     assert params["episodes"] == 32 and params["max_steps"] == 10_000_000
     assert params["param_sigma"] == 0.05 and params["learn_param_sigma"] is False

@@ -148,11 +148,16 @@ _MUJOCO_SETS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: The (algorithm, env) pairs of the MuJoCo table beyond RA's: those with a tuned preset
+MUJOCO_MORE: tuple[tuple[str, str], ...] = (("pfa", "mo-hopper-2d-v4"), ("pmga", "mo-hopper-2d-v4"))
+
+
 def _mujoco() -> list[Cell]:
-    return [Cell(f"RA parameter, {env}", f"gym:{env}", "ra", "sampled", 5,
+    pairs = [("ra", env) for env in _MUJOCO_SETS] + list(MUJOCO_MORE)
+    return [Cell(f"{alg.upper()} parameter, {env}", f"gym:{env}", alg, "sampled", 5,
                  {"hypervolume": MUJOCO_PUBLISHED[env]},
-                 (*sets, "exploration=parameter", "morl_eval=true"))
-            for env, sets in _MUJOCO_SETS.items()]  # fmt: skip
+                 (*_MUJOCO_SETS[env], "exploration=parameter", "morl_eval=true"))
+            for alg, env in pairs]  # fmt: skip
 
 
 TABLES: dict[str, list[Cell]] = {"table1": _table1(), "table2": _table2(), "table3": table3_cells(),
