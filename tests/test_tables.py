@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,34 @@ def test_parallel_equals_serial_and_is_cached(tmp_path: Path) -> None:
     cached = run_many(configs, cache_dir=tmp_path / "a", workers=1)
     assert [c["wall_seconds"] for c in cached] == [s["wall_seconds"] for s in serial]
     assert all((tmp_path / "a" / config_key(c) / "front.csv").exists() for c in configs)
+
+
+def test_fresh_computes_every_run_again_and_replaces_its_entry(tmp_path: Path) -> None:
+    """``fresh=True`` (``mopg reproduce --fresh``): no entry is served, each is rewritten with
+    the run just made (the same numbers at the same seed, another wall time)."""
+    configs = small_configs()[:2]
+    first = run_many(configs, cache_dir=tmp_path, workers=1)
+    entry = tmp_path / config_key(configs[0]) / "result.json"
+    before = entry.read_text()
+    seen: list[int] = []
+
+    class Seen:
+        cached = -1
+
+        def start(self, total: int, cached: int) -> None:
+            self.cached = cached
+
+        def __call__(self, summary: dict) -> None:
+            seen.append(summary["seed"])
+
+    progress = Seen()
+    again = run_many(configs, cache_dir=tmp_path, workers=1, progress=progress, fresh=True)
+    assert progress.cached == 0 and seen == [0, 1]
+    for a, b in zip(first, again, strict=True):
+        assert {k: a[k] for k in KEYS} == {k: b[k] for k in KEYS}
+        assert a["wall_seconds"] != b["wall_seconds"]
+    assert entry.read_text() != before
+    assert json.loads(entry.read_text())["wall_seconds"] == again[0]["wall_seconds"]
 
 
 def test_config_key_changes_with_any_setting() -> None:

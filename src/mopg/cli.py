@@ -272,6 +272,10 @@ def build_parser() -> argparse.ArgumentParser:
                      "or auto; default $RAY_ADDRESS, else a private local Ray)")  # fmt: skip
     rep.add_argument("--quiet", action="store_true",
                      help="no progress (default: a bar on a terminal, else a line per run)")  # fmt: skip
+    rep.add_argument("--fresh", action="store_true",
+                     help="compute every selected run again and replace its cache entry (the "
+                     "cache is keyed by the configuration, not by the code: after an upgrade "
+                     "that changes results, the earlier runs would be served)")  # fmt: skip
     return parser
 
 
@@ -295,7 +299,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             os.environ["RAY_ADDRESS"] = args.address
         text = reproduce(
             args.table, out_dir=args.out, workers=args.workers, seeds=args.seeds,
-            only=args.only, backend=args.backend, progress=progress, **extra,
+            only=args.only, backend=args.backend, progress=progress, fresh=args.fresh, **extra,
         )  # fmt: skip
     finally:
         progress.close()

@@ -349,12 +349,13 @@ def reproduce_figures(table: str = "figures", **options: Any) -> str:
     Called like :func:`mopg.experiments.tables.reproduce` (``table`` must be ``"figures"``);
     ``seeds`` is ignored, each figure draws one run (seed 0) per algorithm. ``only``: the
     figures whose name contains one of the strings (e.g. ``fig7``). ``workers``, ``backend``,
-    ``address`` and ``progress`` go to :func:`~mopg.experiments.tables.run_many`."""
+    ``address``, ``progress`` and ``fresh`` go to :func:`~mopg.experiments.tables.run_many`."""
 
     out_dir = options.get("out_dir", "runs")
     only: Sequence[str] = options.get("only", ())
     address = options.get("address")
-    run_options = {k: options[k] for k in ("workers", "backend", "progress") if k in options}
+    run_options = {k: options[k] for k in ("workers", "backend", "progress", "fresh")
+                   if k in options}  # fmt: skip
     if table != "figures":
         raise ValueError(f"reproduce_figures draws 'figures', not {table!r}")
 

@@ -84,6 +84,7 @@ def run_many(
     backend: str = "local",
     address: str | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    fresh: bool = False,
 ) -> list[dict[str, Any]]:
     """Run configurations, each once, through the cache ``cache_dir`` and return their summaries
     in the order of ``configs``, whatever the backend and the number of workers.
@@ -95,6 +96,10 @@ def run_many(
     as Ray tasks (``backend="ray"``; ``address`` or ``RAY_ADDRESS`` joins an existing cluster);
     workers return their files and this process writes each entry whole
     (:func:`mopg.io.write_directory_atomically`), so no shared file system is needed.
+
+    ``fresh=True`` computes every run again and replaces its entry: the key is a hash of the
+    configuration, not of the code, so a cache made before a change of what the code computes
+    would otherwise serve the earlier runs.
 
     ``progress(summary)`` is called as each run finishes; when ``progress`` also has
     ``start(total, cached)`` it is called once before, and ``write(line)`` is used for warnings.
@@ -112,7 +117,7 @@ def run_many(
     for k, c in zip(keys, configs, strict=True):
         first.setdefault(k, c)
     summaries: dict[str, dict[str, Any]] = {}
-    for k in first:
+    for k in () if fresh else first:
         summary, _ = read_entry(cache / k, k)
         if summary is not None:
             summaries[k] = summary
@@ -122,7 +127,7 @@ def run_many(
     pending = [k for k in first if k not in summaries]
     if pending:
         _schedule(pending, first, summaries, cache, _executor(backend, workers, address),
-                  progress, write)  # fmt: skip
+                  progress, write, fresh)  # fmt: skip
     return [summaries[k] for k in keys]
 
 
@@ -134,9 +139,11 @@ def _schedule(
     executor: Any,
     progress: Callable[[dict[str, Any]], None] | None,
     write: Callable[[str], None],
+    fresh: bool = False,
 ) -> None:
-    """Compute the ``pending`` keys (:func:`run_many`): lock an entry, check it again, dispatch
-    it, write it when its files come back; entries another process holds are waited for."""
+    """Compute the ``pending`` keys (:func:`run_many`): lock an entry, check it again (unless
+    ``fresh``), dispatch it, write it when its files come back; entries another process holds
+    are waited for."""
     total = len(configs)
     running: dict[Any, tuple[str, _EntryLock]] = {}
     told_waiting = False
@@ -150,7 +157,7 @@ def _schedule(
                 if not lock.acquire():
                     continue  # another process computes it: come back later
                 pending.remove(k)
-                summary, why = read_entry(cache / k, k)
+                summary, why = (None, None) if fresh else read_entry(cache / k, k)
                 if summary is None:
                     if why:
                         write(f"mopg: warning: cache entry {cache / k} is not usable ({why}); "
@@ -203,11 +210,13 @@ def reproduce(
     backend: str = "local",
     address: str | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    fresh: bool = False,
 ) -> str:
     """Run (or resume) a paper table (docs/methods.md §13) and return it as markdown; also
     written to ``out_dir/TABLE.md`` and ``out_dir/TABLE.json``; runs as in :func:`run_many`.
 
-    ``out_dir`` is checked before any run starts (a file, a read-only or an impossible location
+    ``fresh=True`` computes every selected run again (:func:`run_many`). ``out_dir`` is
+    checked before any run starts (a file, a read-only or an impossible location
     is refused with one line)."""
     if table not in TABLES:
         raise ValueError(f"unknown table {table!r}; valid tables: {', '.join(TABLES)}")
@@ -220,7 +229,7 @@ def reproduce(
     check_output_directory(out_dir, whole=False)
     results = run_many(
         flat, cache_dir=Path(out_dir) / "cache", workers=workers, backend=backend,
-        address=address, progress=progress,
+        address=address, progress=progress, fresh=fresh,
     )  # fmt: skip
     summaries, i = [], 0
     for g in groups:
