@@ -266,7 +266,7 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     assert "CAPQL 46,368" in cell.paper["hypervolume"]
     assert params["episodes"] == 32 and params["max_steps"] == 10_000_000
     assert params["param_sigma"] == 0.05 and params["learn_param_sigma"] is False
-    assert params["archive_every"] == 2 and params["eval_episodes"] == 10
+    assert params["archive_every"] == 1 and params["eval_episodes"] == 10
     assert params["weights"] == [list(w) for w in HALFCHEETAH_WEIGHTS]
     assert HALFCHEETAH_WEIGHTS == ((0.5, 0.5), (0.375, 0.625), (0.25, 0.75), (1 / 6, 5 / 6),
                                    (0.0625, 0.9375))  # fmt: skip

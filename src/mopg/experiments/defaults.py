@@ -346,21 +346,22 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # chain weighs both. Tuned on seeds 100-101 (docs/results.md): HV 46,724 / 47,166
             # (σ 0.025 on these weights 44,979 / 45,388; the earlier weights (1, 0) … (0, 1)
             # 43,545 / 47,573 at σ 0.025, 45,158 / 40,680 at σ 0.05; seed 102 46,469; with every
-            # 2nd iterate archived, seed 100 46,967). Seeds 0-4 now: 46,327 ± 1,349.
+            # 2nd iterate archived, seed 100 46,967; with every iterate, below).
             # v5 scores the energy without v4's factor 0.1 (MO-Gymnasium's version history):
             # its weights are v4's with the energy's share divided by 10, the same chains
             weights = HALFCHEETAH_WEIGHTS
             if domain.env_id == "mo-halfcheetah-v5":
                 rows = [(f, e / 10) for f, e in HALFCHEETAH_WEIGHTS]
                 weights = tuple(map(tuple, check_weights(rows, 2, normalise=True).tolist()))
-            # The archive keeps every 2nd iterate (about 525 policies): a chain's fast end moves
+            # The archive keeps every iterate (about 1,045 policies): a chain's fast end moves
             # by ±25 forward from one KL step to the next, and the front takes the best of the
-            # iterates it is shown (the archive of every 10th is a subset: the hypervolume can
-            # only rise; seed 100: 45,541 with every 10th, see docs/results.md); each policy
-            # is evaluated on 10 episodes (deterministic controllers, only the initial states
-            # vary), the protocol's 5 apart
+            # iterates it is shown (the archive of every 2nd is a subset; seeds 100-102, the
+            # same chains: 47,093 / 47,646 / 46,208 against 46,872 / 47,218 / 45,861 with every
+            # 2nd, +332 on average; every 10th on seed 100: 45,541, see docs/results.md); each
+            # policy is evaluated on 10 episodes (deterministic controllers, only the initial
+            # states vary), the protocol's 5 apart
             out.update(param_sigma=0.05, learn_param_sigma=False, alpha=4.0, episodes=32,
-                       weights=weights, archive_every=2, max_iter=100_000,
+                       weights=weights, archive_every=1, max_iter=100_000,
                        max_steps=10_000_000, step_tol=1e-12, eval_episodes=10)  # fmt: skip
     if algorithm == "pfa" and domain.env_id in HOPPER_2D:
         # RA's hopper controllers and steps (σ = 0.025 fixed, 8 antithetic pairs, natural KL
