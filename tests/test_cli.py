@@ -380,9 +380,8 @@ def test_reproduce_progress_lines_and_quiet(capsys, tmp_path):
     assert rc == 0 and err == "  2 of 2 runs already in the cache\n"
     rc, out, err = cli(capsys, *argv, "--out", "r", "--quiet")
     assert rc == 0 and err == "" and "| PFA ex. 2-obj |" in out
-    rc, again, err = cli(capsys, *argv, "--out", "r", "--fresh")  # both computed again
-    assert rc == 0 and len(err.splitlines()) == 2 and err.startswith("  done lqg2 ra exact")
-    assert again == out  # the same table
+    rc, again, err = cli(capsys, *argv, "--out", "r", "--fresh")  # made by this code: served
+    assert rc == 0 and err == "  2 of 2 runs already in the cache\n" and again == out
 
 
 def test_error_during_run_writes_nothing(capsys, tmp_path):

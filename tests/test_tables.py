@@ -40,32 +40,47 @@ def test_parallel_equals_serial_and_is_cached(tmp_path: Path) -> None:
     assert all((tmp_path / "a" / config_key(c) / "front.csv").exists() for c in configs)
 
 
-def test_fresh_computes_every_run_again_and_replaces_its_entry(tmp_path: Path) -> None:
-    """``fresh=True`` (``mopg reproduce --fresh``): no entry is served, each is rewritten with
-    the run just made (the same numbers at the same seed, another wall time)."""
+def test_fresh_recomputes_the_entries_other_code_made(tmp_path: Path, monkeypatch) -> None:
+    """``fresh=True`` (``mopg reproduce --fresh``): the entries another version of the code made
+    (another ``code_digest``) are computed again and replaced, with the same numbers at the same
+    seed; the entries this code made are served, so a fresh reproduction resumes."""
+    import mopg.experiments.runner as runner
+    import mopg.experiments.tables as tables
+
     configs = small_configs()[:2]
     first = run_many(configs, cache_dir=tmp_path, workers=1)
     entry = tmp_path / config_key(configs[0]) / "result.json"
-    before = entry.read_text()
-    seen: list[int] = []
+    assert json.loads(entry.read_text())["code_digest"] == tables.code_digest()
 
     class Seen:
         cached = -1
+
+        def __init__(self) -> None:
+            self.seen: list[int] = []
 
         def start(self, total: int, cached: int) -> None:
             self.cached = cached
 
         def __call__(self, summary: dict) -> None:
-            seen.append(summary["seed"])
+            self.seen.append(summary["seed"])
 
-    progress = Seen()
-    again = run_many(configs, cache_dir=tmp_path, workers=1, progress=progress, fresh=True)
-    assert progress.cached == 0 and seen == [0, 1]
+    same = Seen()
+    run_many(configs, cache_dir=tmp_path, workers=1, progress=same, fresh=True)
+    assert same.cached == 2 and same.seen == []  # this code made them: served
+    for module in (runner, tables):  # an upgrade: another version of the code
+        monkeypatch.setattr(module, "code_digest", lambda: "0123456789abcdef")
+    plain = Seen()
+    run_many(configs, cache_dir=tmp_path, workers=1, progress=plain)
+    assert plain.cached == 2  # without fresh the cache serves what it holds
+    upgraded = Seen()
+    again = run_many(configs, cache_dir=tmp_path, workers=1, progress=upgraded, fresh=True)
+    assert upgraded.cached == 0 and upgraded.seen == [0, 1]
     for a, b in zip(first, again, strict=True):
         assert {k: a[k] for k in KEYS} == {k: b[k] for k in KEYS}
-        assert a["wall_seconds"] != b["wall_seconds"]
-    assert entry.read_text() != before
-    assert json.loads(entry.read_text())["wall_seconds"] == again[0]["wall_seconds"]
+    assert json.loads(entry.read_text())["code_digest"] == "0123456789abcdef"
+    resumed = Seen()
+    run_many(configs, cache_dir=tmp_path, workers=1, progress=resumed, fresh=True)
+    assert resumed.cached == 2 and resumed.seen == []
 
 
 def test_config_key_changes_with_any_setting() -> None:

@@ -273,9 +273,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--quiet", action="store_true",
                      help="no progress (default: a bar on a terminal, else a line per run)")  # fmt: skip
     rep.add_argument("--fresh", action="store_true",
-                     help="compute every selected run again and replace its cache entry (the "
-                     "cache is keyed by the configuration, not by the code: after an upgrade "
-                     "that changes results, the earlier runs would be served)")  # fmt: skip
+                     help="compute again, and replace, the cached runs another version of "
+                     "mopg's code made (the cache is keyed by the configuration, not by the "
+                     "code: after an upgrade that changes results, the earlier runs would be "
+                     "served); resumable like any reproduction")  # fmt: skip
     return parser
 
 

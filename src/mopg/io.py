@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import functools
 import glob
 import hashlib
 import json
@@ -27,6 +28,20 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+
+
+@functools.cache
+def code_digest() -> str:
+    """A hash of the installed mopg package's source (every ``.py`` and ``.toml`` file, paths
+    and bytes): the code a run was made by, recorded in its summary, so that ``mopg reproduce
+    --fresh`` can tell the cache entries another version of the code made."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.suffix in (".py", ".toml") and "__pycache__" not in path.parts and path.is_file():
+            h.update(path.relative_to(root).as_posix().encode() + b"\0")
+            h.update(hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()[:16]
 
 
 def _jsonable(x: Any) -> Any:

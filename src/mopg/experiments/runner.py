@@ -34,7 +34,7 @@ from mopg.experiments.fronts import MANIFOLD_FILE, manifold_record
 from mopg.experiments.guards import BudgetError, DivergenceError, check_budget
 from mopg.experiments.references import reference_front
 from mopg.experiments.rundirs import RunFront, load_run
-from mopg.io import MANIFEST_FILE, front_csv, to_json, write_directory_atomically
+from mopg.io import MANIFEST_FILE, code_digest, front_csv, to_json, write_directory_atomically
 from mopg.results import Result
 from mopg.simplex import simplex_grid
 from mopg.simulator import Diagnosed, RefPoint, RunState
@@ -208,6 +208,7 @@ def run(rc: RunConfig) -> RunOutput:
         "reference_key": measured["reference_key"],
         "config": config,
         "mopg_version": __version__,
+        "code_digest": code_digest(),
         "python": platform.python_version(),
         "numpy": np.__version__,
     }

@@ -49,6 +49,7 @@ from mopg.experiments.tables.progress import Progress, _stderr
 from mopg.io import (
     OutputError,
     check_output_directory,
+    code_digest,
     remove_stale_temporaries,
     to_json,
     write_directory_atomically,
@@ -97,9 +98,11 @@ def run_many(
     workers return their files and this process writes each entry whole
     (:func:`mopg.io.write_directory_atomically`), so no shared file system is needed.
 
-    ``fresh=True`` computes every run again and replaces its entry: the key is a hash of the
+    ``fresh=True`` also computes again, and replaces, every entry another version of mopg's code
+    made (:func:`mopg.io.code_digest` in its summary differs): the key is a hash of the
     configuration, not of the code, so a cache made before a change of what the code computes
-    would otherwise serve the earlier runs.
+    would otherwise serve the earlier runs. The entries this code made are served, so a fresh
+    reproduction resumes as any other, and concurrent ones compute each run once.
 
     ``progress(summary)`` is called as each run finishes; when ``progress`` also has
     ``start(total, cached)`` it is called once before, and ``write(line)`` is used for warnings.
@@ -117,8 +120,9 @@ def run_many(
     for k, c in zip(keys, configs, strict=True):
         first.setdefault(k, c)
     summaries: dict[str, dict[str, Any]] = {}
-    for k in () if fresh else first:
-        summary, _ = read_entry(cache / k, k)
+    code = code_digest() if fresh else None
+    for k in first:
+        summary, _ = read_entry(cache / k, k, code=code)
         if summary is not None:
             summaries[k] = summary
     start = getattr(progress, "start", None)
@@ -127,7 +131,7 @@ def run_many(
     pending = [k for k in first if k not in summaries]
     if pending:
         _schedule(pending, first, summaries, cache, _executor(backend, workers, address),
-                  progress, write, fresh)  # fmt: skip
+                  progress, write, code)  # fmt: skip
     return [summaries[k] for k in keys]
 
 
@@ -139,11 +143,11 @@ def _schedule(
     executor: Any,
     progress: Callable[[dict[str, Any]], None] | None,
     write: Callable[[str], None],
-    fresh: bool = False,
+    code: str | None = None,
 ) -> None:
-    """Compute the ``pending`` keys (:func:`run_many`): lock an entry, check it again (unless
-    ``fresh``), dispatch it, write it when its files come back; entries another process holds
-    are waited for."""
+    """Compute the ``pending`` keys (:func:`run_many`): lock an entry, check it again (made by
+    the code ``code``, when given), dispatch it, write it when its files come back; entries
+    another process holds are waited for."""
     total = len(configs)
     running: dict[Any, tuple[str, _EntryLock]] = {}
     told_waiting = False
@@ -157,7 +161,7 @@ def _schedule(
                 if not lock.acquire():
                     continue  # another process computes it: come back later
                 pending.remove(k)
-                summary, why = (None, None) if fresh else read_entry(cache / k, k)
+                summary, why = read_entry(cache / k, k, code=code)
                 if summary is None:
                     if why:
                         write(f"mopg: warning: cache entry {cache / k} is not usable ({why}); "
@@ -215,7 +219,8 @@ def reproduce(
     """Run (or resume) a paper table (docs/methods.md §13) and return it as markdown; also
     written to ``out_dir/TABLE.md`` and ``out_dir/TABLE.json``; runs as in :func:`run_many`.
 
-    ``fresh=True`` computes every selected run again (:func:`run_many`). ``out_dir`` is
+    ``fresh=True`` computes again the selected runs another version of the code made
+    (:func:`run_many`). ``out_dir`` is
     checked before any run starts (a file, a read-only or an impossible location
     is refused with one line)."""
     if table not in TABLES:

@@ -42,7 +42,7 @@ _SUMMARY_KEYS = (
 
 
 def read_entry(
-    run_dir: str | os.PathLike[str], key: str
+    run_dir: str | os.PathLike[str], key: str, *, code: str | None = None
 ) -> tuple[dict[str, Any] | None, str | None]:
     """The summary of the complete cache entry ``run_dir`` of configuration ``key``.
 
@@ -50,7 +50,8 @@ def read_entry(
     ``result.json`` is a summary and its configuration hashes to ``key``; ``(None, None)`` when
     there is no entry; ``(None, why)`` when the entry is incomplete, corrupt or foreign. A run
     measured against an earlier reference front is measured again against the current one
-    (:func:`_rescored`), or is stale if its algorithm used the reference itself.
+    (:func:`_rescored`), or is stale if its algorithm used the reference itself. With ``code``
+    (a :func:`mopg.io.code_digest`), an entry another version of the code made is stale too.
     """
     d = Path(run_dir)
     if not (d.exists() or d.is_symlink()):
@@ -68,6 +69,8 @@ def read_entry(
         return None, "its result.json is not a run summary"
     if not isinstance(summary["config"], dict) or config_key(summary["config"]) != key:
         return None, "it holds the run of another configuration"
+    if code is not None and summary.get("code_digest") != code:
+        return None, "another version of mopg's code made it (--fresh)"
     if summary.get("loss") is None:  # measured against no reference (e.g. a gym domain)
         return summary, None
     try:
