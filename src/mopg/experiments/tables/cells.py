@@ -148,7 +148,7 @@ _MUJOCO_SETS: dict[str, tuple[str, ...]] = {
 }
 
 
-#: The (algorithm, env) pairs of the MuJoCo table beyond RA's: those with a tuned preset
+#: The (algorithm, env) pairs of the MuJoCo table beyond RA's: those with a preset (chosen on seed 100)
 MUJOCO_MORE: tuple[tuple[str, str], ...] = (("pfa", "mo-hopper-2d-v4"), ("pmga", "mo-hopper-2d-v4"))
 
 
