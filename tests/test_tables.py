@@ -22,6 +22,20 @@ from mopg.experiments.tables import (
 KEYS = ("loss", "iterations", "solutions", "samples", "hypervolume")
 
 
+class Seen:
+    """A ``run_many`` progress recorder: the totals ``start`` was given, the seeds finished."""
+
+    def __init__(self) -> None:
+        self.total = self.cached = -1
+        self.seen: list[int] = []
+
+    def start(self, total: int, cached: int) -> None:
+        self.total, self.cached = total, cached
+
+    def __call__(self, summary: dict) -> None:
+        self.seen.append(summary["seed"])
+
+
 def small_configs() -> list[dict]:
     base = ["episodes=20", "directions=4", "max_iter=15"]
     return [apply_sets(default_config("lqg2", "ra", "sampled", seed=s), base) for s in range(3)]
@@ -51,18 +65,6 @@ def test_fresh_recomputes_the_entries_other_code_made(tmp_path: Path, monkeypatc
     first = run_many(configs, cache_dir=tmp_path, workers=1)
     entry = tmp_path / config_key(configs[0]) / "result.json"
     assert json.loads(entry.read_text())["code_digest"] == tables.code_digest()
-
-    class Seen:
-        cached = -1
-
-        def __init__(self) -> None:
-            self.seen: list[int] = []
-
-        def start(self, total: int, cached: int) -> None:
-            self.cached = cached
-
-        def __call__(self, summary: dict) -> None:
-            self.seen.append(summary["seed"])
 
     same = Seen()
     run_many(configs, cache_dir=tmp_path, workers=1, progress=same, fresh=True)
@@ -111,25 +113,13 @@ def test_format_table_mean_and_std() -> None:
 
 def test_duplicate_configs_run_once_and_progress_counts(tmp_path: Path) -> None:
     configs = small_configs()
-    seen: list[int] = []
-
-    class Seen:
-        cached = -1
-
-        def start(self, total: int, cached: int) -> None:
-            assert total == 3
-            self.cached = cached
-
-        def __call__(self, summary: dict) -> None:
-            seen.append(summary["seed"])
-
     progress = Seen()
     out = run_many([*configs, configs[0]], cache_dir=tmp_path, workers=1, progress=progress)
-    assert progress.cached == 0 and seen == [0, 1, 2]
+    assert progress.total == 3 and progress.cached == 0 and progress.seen == [0, 1, 2]
     assert out[3] == out[0]
     again = Seen()
     run_many(configs, cache_dir=tmp_path, workers=1, progress=again)
-    assert again.cached == 3 and seen == [0, 1, 2]
+    assert again.total == 3 and again.cached == 3 and again.seen == []  # nothing recomputed
 
 
 def test_progress_bar_and_plain_lines() -> None:
