@@ -123,8 +123,7 @@ def radial(
         raise ValueError(f"archive_every must be >= 0, got {archive_every}")
     freeze, thaw = archive_coordinates or (lambda t: t, lambda t: t)
     archive: list[np.ndarray] = []  # iterates kept on the way (archive_every), frozen
-    frozen_ends: dict[int, tuple[int, np.ndarray]] = {}  # chain -> (generation it ended, frozen)
-    generation = 0
+    frozen_ends: dict[int, tuple[int, np.ndarray]] = {}  # chain -> (iteration it ended, frozen)
     archive_chain: list[np.ndarray] = []
     waiting = parents >= 0
     if len(lam) and waiting.all():
@@ -172,27 +171,6 @@ def radial(
             theta[move] = project(theta[move])
         avg.update(move, theta)
         count[idx] += 1
-        if archive_every and move.size:
-            due = move[(count[move] % archive_every == 0) & (count[move] < cap[move])]
-            if due.size:
-                archive.append(freeze(avg.result(theta.copy())[due]))
-                archive_chain.append(due)
-        converged[idx[done]] = True
-        ended = idx[done | (count[idx] >= cap[idx])]
-        if archive_coordinates is not None and ended.size:  # kept as it is now (see below)
-            ends_now = freeze(avg.result(theta.copy())[ended])
-            frozen_ends.update(
-                {int(c): (generation, row) for c, row in zip(ended, ends_now, strict=True)}
-            )
-        generation += 1
-        active[ended] = False
-        if waiting.any() and ended.size:  # the ended chains' children start from their results
-            ends = avg.result(theta.copy())
-            for c in ended:
-                children = np.flatnonzero(waiting & (parents == c))
-                theta[children] = ends[c]
-                waiting[children] = False
-                active[children] = True
         history.append(
             {
                 "active": int(idx.size),
@@ -200,10 +178,32 @@ def radial(
                 "pareto_norm_median": float(np.median(pareto_norm)),
             }
         )
+        converged[idx[done]] = True
+        ended = idx[done | (count[idx] >= cap[idx])]
+        due = move[:0]  # the chains whose iterate the archive keeps after this step
+        if archive_every:
+            due = move[(count[move] % archive_every == 0) & (count[move] < cap[move])]
+        if not (due.size or ended.size):
+            continue
+        now = avg.result(theta.copy())  # the chains' results (their averages) after this step
+        if due.size:
+            archive.append(freeze(now[due]))
+            archive_chain.append(due)
+        if archive_coordinates is not None and ended.size:  # kept as it is now (see below)
+            frozen_ends.update(
+                {int(c): (len(history) - 1, row)
+                 for c, row in zip(ended, freeze(now[ended]), strict=True)}
+            )  # fmt: skip
+        active[ended] = False
+        for c in ended if waiting.any() else ():  # the ended chains' children start from them
+            children = np.flatnonzero(waiting & (parents == c))
+            theta[children] = now[c]
+            waiting[children] = False
+            active[children] = True
     theta = avg.result(theta)
-    # a chain that ended before the last generation is thawed from when it ended: the
-    # coordinates moved on while the others learned (the last generation's ends are as they are)
-    early = [c for c, (g, _) in frozen_ends.items() if g < generation - 1]
+    # a chain that ended before the last iteration is thawed from when it ended: the
+    # coordinates moved on while the others learned (the last iteration's ends are as they are)
+    early = [c for c, (g, _) in frozen_ends.items() if g < len(history) - 1]
     if early:
         theta[early] = thaw(np.stack([frozen_ends[c][1] for c in early]))
     extra = {"lam": lam, "steps": avg.steps, "converged": converged}

@@ -220,9 +220,8 @@ def reproduce(
     written to ``out_dir/TABLE.md`` and ``out_dir/TABLE.json``; runs as in :func:`run_many`.
 
     ``fresh=True`` computes again the selected runs another version of the code made
-    (:func:`run_many`). ``out_dir`` is
-    checked before any run starts (a file, a read-only or an impossible location
-    is refused with one line)."""
+    (:func:`run_many`). ``out_dir`` is checked before any run starts (a file, a read-only or an
+    impossible location is refused with one line)."""
     if table not in TABLES:
         raise ValueError(f"unknown table {table!r}; valid tables: {', '.join(TABLES)}")
     cells = [c for c in TABLES[table] if not only or any(_selects(o, c, table) for o in only)]
