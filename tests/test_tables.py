@@ -262,6 +262,16 @@ def test_the_hoppers_pfa_and_pmga_cells_run_their_presets() -> None:
         assert params["morl_eval"] is True and params["gradient"] == "natural"
 
 
+def test_the_half_cheetah_pmga_cell_runs_its_preset() -> None:
+    """PMGA's half-cheetah cell: its parameter-space preset on the cell's domain options, scored
+    by the protocol beside the published runs."""
+    cell, params = _mujoco_cell("PMGA parameter, mo-halfcheetah")
+    assert "CAPQL 46,368" in cell.paper["hypervolume"]
+    assert params["indicator"] == "weighted_sum" and params["front_points"] == 81
+    assert params["param_sigma"] == 0.05 and params["max_steps"] == 6_000_000
+    assert params["morl_eval"] is True and params["exploration"] == "parameter"
+
+
 def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     """The half-cheetah cell: the same domain options, 5 chains of 16 pairs on the preset's
     weights, 10^7 steps."""
@@ -350,3 +360,33 @@ def test_the_hopper_pmga_preset_pins_a_quadratic_at_parameter_space_vertices(env
     assert (p.vertex_iters, p.vertex_alpha, p.param_sigma) == (200, 0.05, 0.025)
     assert p.learn_param_sigma is False and p.front_points == 21 and p.max_steps == 3_000_000
     assert tuple(p.p_U) == (1.0, 1.0) and tuple(p.p_AU) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(("env", "energy"), [("mo-halfcheetah-v4", 1 / 3),
+                                             ("mo-halfcheetah-v5", 10 / 3)])  # fmt: skip
+def test_the_half_cheetah_pmga_preset_weighs_the_energy_like_ras_chains(
+    env: str, energy: float
+) -> None:
+    """PMGA's half-cheetah preset: RA's half-cheetah controllers (σ 0.05 fixed, 16 pairs), the
+    pinned quadratic by the weighted-sum indicator with the energy scored 3× on v4 (10× that on
+    v5, which drops v4's factor 0.1), vertices and curve within 10⁷ steps, 81 front points."""
+    pytest.importorskip("mujoco")
+    from mopg.experiments.configs import resolve
+
+    rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=("exploration=parameter",))
+    rc.domain.close()
+    p = rc.params
+    assert (p.indicator, p.degree, p.gradient, p.step, p.alpha) == (
+        "weighted_sum",
+        2,
+        "natural",
+        "kl",
+        2.0,
+    )
+    assert (p.param_sigma, p.learn_param_sigma, p.episodes) == (0.05, False, 32)
+    assert (p.vertex_iters, p.vertex_alpha) == (200, 0.1)
+    # the vertices' steps (2 objectives x 200 estimates of 16 pairs of 300-step episodes) and the
+    # curve's budget stay within the acceptance's 10^7
+    assert 2 * p.vertex_iters * p.episodes * 300 + p.max_steps <= 10_000_000
+    assert tuple(p.p_U) == pytest.approx((1.0, energy)) and tuple(p.p_AU) == (0.0, 0.0)
+    assert p.front_points == 81 and (p.front_points - 1) % 20 == 0  # holds the 21 points'

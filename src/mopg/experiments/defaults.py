@@ -376,6 +376,18 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
                    tol_corr=0.0, require_improvement=False, max_points=300, param_sigma=0.025,
                    learn_param_sigma=False, episodes=16, max_steps=5_000_000,
                    eval_episodes=10)  # fmt: skip
+    if algorithm == "pfa" and domain.env_id in HALFCHEETAH:
+        # the hopper's PFA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs): phase 1
+        # is a chain on the forward objective, and the front is only as fast as the gait it
+        # ends at, so it gets 600 steps (5.76·10⁶ env steps); the walk then moves by KL 0.5
+        # towards the energy (with KL 2 it reached the zero action's corner within 6 points
+        # and spent the rest of its 300 there), 10⁷ steps in all. Seed 100: 400 phase-1 steps,
+        # KL 2: 41,300; 600, KL 2: 42,226; 600, KL 0.5: 44,722 (docs/results.md)
+        out.update(gradient="natural", unit_gradients=False, step="kl", alpha_opt=4.0,
+                   alpha_corr=4.0, alpha=0.5, max_opt_iter=600, max_corr_iter=3, tol_opt=0.0,
+                   tol_corr=0.0, require_improvement=False, max_points=300, param_sigma=0.05,
+                   learn_param_sigma=False, episodes=32, max_steps=10_000_000,
+                   eval_episodes=10, first=1)  # fmt: skip
     if algorithm == "pmga" and domain.env_id in HOPPER_2D:
         # the vertices by RA's hopper steps (200 unit steps of 2σ, σ = 0.025 fixed, 8 antithetic
         # pairs, per objective; 1.46·10⁶ steps on seed 100), then the pinned quadratic between
@@ -390,6 +402,23 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
                    n_points=5, node_weights="equal", gradient="natural", step="kl", alpha=2.0,
                    iterations=100_000, max_steps=3_000_000, eval_episodes=5,
                    front_points=21)  # fmt: skip
+    if algorithm == "pmga" and domain.env_id in HALFCHEETAH:
+        # the hopper's PMGA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs;
+        # vertex steps of 2σ): vertices 3.84·10⁶ steps, the quadratic 6·10⁶ (≤ 10⁷ in all). The
+        # energy is scored 3× in the weighted-sum indicator (p_U = (1, 1/3) on v4): the nodes'
+        # weights (t, 1 − t) are then the raw weights (t, 3(1 − t)), whose forward shares span
+        # RA's chains' (1/2 … 1/16) in the middle of the curve; with p_U = (1, 1) the nodes
+        # chase the forward objective alone (seed 100: 41,591 against 46,021, 13.8·10⁶ steps
+        # each). The front is returned at 81 points (a superset of 21's: the curve's fast end
+        # and its drop to the zero action want more than 21). v5 scores the energy 10× v4's.
+        # Tuned on seeds 100-102 (docs/results.md)
+        energy = 1 / 3 if domain.env_id == "mo-halfcheetah-v4" else 10 / 3
+        out.update(learn_param_sigma=False, param_sigma=0.05, indicator="weighted_sum",
+                   p_U=[1.0, energy], p_AU=[0.0, 0.0], vertex_iters=200, vertex_alpha=0.1,
+                   episodes=32, degree=2, integration="quadrature", quadrature="trapezoid",
+                   n_points=5, node_weights="equal", gradient="natural", step="kl", alpha=2.0,
+                   iterations=100_000, max_steps=6_000_000, eval_episodes=5,
+                   front_points=81)  # fmt: skip
     return out
 
 

@@ -148,8 +148,12 @@ _MUJOCO_SETS: dict[str, tuple[str, ...]] = {
 }
 
 
-#: The (algorithm, env) pairs of the MuJoCo table beyond RA's: those with a preset (chosen on seed 100)
-MUJOCO_MORE: tuple[tuple[str, str], ...] = (("pfa", "mo-hopper-2d-v4"), ("pmga", "mo-hopper-2d-v4"))
+#: The (algorithm, env) pairs of the MuJoCo table beyond RA's: those with a preset (chosen on
+#: seeds 100 and above)
+MUJOCO_MORE: tuple[tuple[str, str], ...] = (
+    ("pfa", "mo-hopper-2d-v4"), ("pmga", "mo-hopper-2d-v4"),
+    ("pfa", "mo-halfcheetah-v4"), ("pmga", "mo-halfcheetah-v4"),
+)  # fmt: skip
 
 
 def _mujoco() -> list[Cell]:
