@@ -262,14 +262,46 @@ def test_the_hoppers_pfa_and_pmga_cells_run_their_presets() -> None:
         assert params["morl_eval"] is True and params["gradient"] == "natural"
 
 
-def test_the_half_cheetah_pmga_cell_runs_its_preset() -> None:
-    """PMGA's half-cheetah cell: its parameter-space preset on the cell's domain options, scored
-    by the protocol beside the published runs."""
-    cell, params = _mujoco_cell("PMGA parameter, mo-halfcheetah")
+def test_the_half_cheetahs_pfa_and_pmga_cells_run_their_presets() -> None:
+    """PFA's and PMGA's half-cheetah cells: their parameter-space presets on the cell's domain
+    options, scored by the protocol beside the published runs."""
+    cell, pmga = _mujoco_cell("PMGA parameter, mo-halfcheetah")
     assert "CAPQL 46,368" in cell.paper["hypervolume"]
-    assert params["indicator"] == "weighted_sum" and params["front_points"] == 81
-    assert params["param_sigma"] == 0.05 and params["max_steps"] == 6_000_000
-    assert params["morl_eval"] is True and params["exploration"] == "parameter"
+    assert pmga["indicator"] == "weighted_sum" and pmga["front_points"] == 81
+    assert pmga["max_steps"] == 6_000_000
+    _, pfa = _mujoco_cell("PFA parameter, mo-halfcheetah")
+    assert (pfa["max_opt_iter"], pfa["alpha"], pfa["max_steps"]) == (600, 0.5, 10_000_000)
+    for params in (pfa, pmga):
+        assert params["exploration"] == "parameter" and params["param_sigma"] == 0.05
+        assert params["morl_eval"] is True and params["episodes"] == 32
+
+
+@pytest.mark.parametrize("env", ["mo-halfcheetah-v4", "mo-halfcheetah-v5"])
+def test_the_half_cheetah_pfa_preset_gives_phase_one_most_of_the_budget(env: str) -> None:
+    """PFA's half-cheetah preset: RA's half-cheetah controllers (σ 0.05 fixed, 16 pairs), phase 1
+    on the forward objective for 600 estimates (over half of the 10⁷ steps), then KL steps of
+    0.5 along the front with 3 corrections a point; a value set beside it wins."""
+    pytest.importorskip("mujoco")
+    from mopg.experiments.configs import resolve
+
+    sets = ("exploration=parameter", "domain.horizon=300")  # the cell's episodes
+    rc = resolve(f"gym:{env}", "pfa", setting="sampled", sets=sets)
+    rc.domain.close()
+    p = rc.params
+    assert (p.gradient, p.step, p.unit_gradients, p.unit_step) == ("natural", "kl", False, True)
+    assert (p.alpha_opt, p.alpha_corr, p.alpha) == (4.0, 4.0, 0.5)
+    assert (p.param_sigma, p.learn_param_sigma, p.episodes) == (0.05, False, 32)
+    assert (p.max_opt_iter, p.max_corr_iter, p.max_points) == (600, 3, 300)
+    # phase 1 (the forward objective, the first) takes more than half of the budget and leaves
+    # room for the walk
+    assert p.first == 1
+    phase1 = p.max_opt_iter * p.episodes * rc.domain.horizon
+    assert p.max_steps / 2 < phase1 < p.max_steps
+    assert p.max_steps == 10_000_000 and p.eval_episodes == 10
+    rc = resolve(f"gym:{env}", "pfa", setting="sampled",
+                 sets=("exploration=parameter", "alpha=2"))  # fmt: skip
+    rc.domain.close()
+    assert rc.params.alpha == 2.0 and rc.params.max_opt_iter == 600
 
 
 def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
@@ -373,7 +405,12 @@ def test_the_half_cheetah_pmga_preset_weighs_the_energy_like_ras_chains(
     pytest.importorskip("mujoco")
     from mopg.experiments.configs import resolve
 
-    rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=("exploration=parameter",))
+    import numpy as np
+
+    from mopg.experiments.algorithms import make_indicator
+
+    sets = ("exploration=parameter", "domain.horizon=300")  # the cell's episodes
+    rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=sets)
     rc.domain.close()
     p = rc.params
     assert (p.indicator, p.degree, p.gradient, p.step, p.alpha) == (
@@ -385,8 +422,16 @@ def test_the_half_cheetah_pmga_preset_weighs_the_energy_like_ras_chains(
     )
     assert (p.param_sigma, p.learn_param_sigma, p.episodes) == (0.05, False, 32)
     assert (p.vertex_iters, p.vertex_alpha) == (200, 0.1)
-    # the vertices' steps (2 objectives x 200 estimates of 16 pairs of 300-step episodes) and the
-    # curve's budget stay within the acceptance's 10^7
-    assert 2 * p.vertex_iters * p.episodes * 300 + p.max_steps <= 10_000_000
+    # the vertices' steps (2 objectives x vertex_iters estimates of `episodes` episodes; the
+    # half-cheetah never ends early) and the curve's budget stay within the acceptance's 10^7
+    horizon = rc.domain.horizon
+    assert horizon == 300
+    assert 2 * p.vertex_iters * p.episodes * horizon + p.max_steps <= 10_000_000
     assert tuple(p.p_U) == pytest.approx((1.0, energy)) and tuple(p.p_AU) == (0.0, 0.0)
     assert p.front_points == 81 and (p.front_points - 1) % 20 == 0  # holds the 21 points'
+    # what the indicator weighs: at node t the raw (forward, energy) weights are (1 - t, 3t) in
+    # v4's units (v5's energy is 10x v4's, so 0.3t on v5's), the forward share (1 - t)/(1 + 2t)
+    t = np.linspace(0.05, 0.95, 7)[:, None]
+    _, grad = make_indicator(p, 2).value_and_grad(np.zeros((7, 2)), t, np.ones(7))
+    v4_units = 3.0 if env.endswith("v4") else 0.3
+    np.testing.assert_allclose(grad[:, 1] / grad[:, 0], v4_units * t[:, 0] / (1 - t[:, 0]))

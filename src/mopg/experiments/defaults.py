@@ -379,10 +379,12 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
     if algorithm == "pfa" and domain.env_id in HALFCHEETAH:
         # the hopper's PFA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs): phase 1
         # is a chain on the forward objective, and the front is only as fast as the gait it
-        # ends at, so it gets 600 steps (5.76·10⁶ env steps); the walk then moves by KL 0.5
-        # towards the energy (with KL 2 it reached the zero action's corner within 6 points
-        # and spent the rest of its 300 there), 10⁷ steps in all. Seed 100: 400 phase-1 steps,
-        # KL 2: 41,300; 600, KL 2: 42,226; 600, KL 0.5: 44,722 (docs/results.md)
+        # ends at, so it gets 600 steps (5.76·10⁶ env steps of the cell's 300-step episodes);
+        # the walk then moves towards the energy by unit steps of length α = 0.5 in the Fisher
+        # metric (a mean shift of ασ, KL α²/2 = 0.125; with the hopper's α = 2 it reached the
+        # zero action's corner within 6 points and spent the rest of its 300 there), 10⁷ steps
+        # in all. Seed 100: 400 phase-1 steps, α 2: 41,300; 600, α 2: 42,226; 600, α 0.5:
+        # 44,722 (docs/results.md)
         out.update(gradient="natural", unit_gradients=False, step="kl", alpha_opt=4.0,
                    alpha_corr=4.0, alpha=0.5, max_opt_iter=600, max_corr_iter=3, tol_opt=0.0,
                    tol_corr=0.0, require_improvement=False, max_points=300, param_sigma=0.05,
@@ -404,10 +406,11 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
                    front_points=21)  # fmt: skip
     if algorithm == "pmga" and domain.env_id in HALFCHEETAH:
         # the hopper's PMGA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs;
-        # vertex steps of 2σ): vertices 3.84·10⁶ steps, the quadratic 6·10⁶ (≤ 10⁷ in all). The
-        # energy is scored 3× in the weighted-sum indicator (p_U = (1, 1/3) on v4): the nodes'
-        # weights (t, 1 − t) are then the raw weights (t, 3(1 − t)), whose forward shares span
-        # RA's chains' (1/2 … 1/16) in the middle of the curve; with p_U = (1, 1) the nodes
+        # vertex steps of 2σ): vertices 3.84·10⁶ steps, the quadratic 6·10⁶ (≤ 10⁷ in all, on the
+        # cell's 300-step episodes). The energy is scored 3× in v4's units in the weighted-sum
+        # indicator (p_U = (1, 1/3)): the nodes' weights λ(t) = (1 − t, t) are then the raw
+        # weights (1 − t, 3t), whose forward shares (1 − t)/(1 + 2t) span RA's chains' (1/2 at
+        # t = 1/4 … 1/16 at t = 5/6) along the curve; with p_U = (1, 1) the nodes
         # chase the forward objective alone (seed 100: 41,591 against 46,021, 13.8·10⁶ steps
         # each). The front is returned at 81 points (a superset of 21's: the curve's fast end
         # and its drop to the zero action want more than 21). v5 scores the energy 10× v4's.
