@@ -403,11 +403,10 @@ def test_the_half_cheetah_pmga_preset_weighs_the_energy_like_ras_chains(
     pinned quadratic by the weighted-sum indicator with the energy scored 3× on v4 (10× that on
     v5, which drops v4's factor 0.1), vertices and curve within 10⁷ steps, 81 front points."""
     pytest.importorskip("mujoco")
-    from mopg.experiments.configs import resolve
-
     import numpy as np
 
     from mopg.experiments.algorithms import make_indicator
+    from mopg.experiments.configs import resolve
 
     sets = ("exploration=parameter", "domain.horizon=300")  # the cell's episodes
     rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=sets)
