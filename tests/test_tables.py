@@ -371,6 +371,13 @@ def test_the_hopper_pfa_preset_walks_with_the_ra_presets_steps(env: str) -> None
     assert rc.params.max_points == 20 and rc.params.alpha_opt == 4.0
 
 
+def _assert_pinned_quadratic_by_natural_kl_steps(p: Any) -> None:
+    """What PMGA's MuJoCo presets share: a quadratic pinned at its vertices, learned by the
+    weighted-sum indicator with natural KL steps of 2."""
+    assert (p.indicator, p.degree, p.pin_vertices) == ("weighted_sum", 2, True)
+    assert (p.gradient, p.step, p.alpha) == ("natural", "kl", 2.0)
+
+
 @pytest.mark.parametrize("env", ["mo-hopper-2d-v4", "mo-hopper-2obj-v5"])
 def test_the_hopper_pmga_preset_pins_a_quadratic_at_parameter_space_vertices(env: str) -> None:
     """PMGA's 2-objective hopper preset: vertices by 200 unit steps of 2σ (σ 0.025 fixed), the
@@ -382,13 +389,7 @@ def test_the_hopper_pmga_preset_pins_a_quadratic_at_parameter_space_vertices(env
     rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=("exploration=parameter",))
     rc.domain.close()
     p = rc.params
-    assert (p.indicator, p.degree, p.gradient, p.step, p.alpha) == (
-        "weighted_sum",
-        2,
-        "natural",
-        "kl",
-        2.0,
-    )
+    _assert_pinned_quadratic_by_natural_kl_steps(p)
     assert (p.vertex_iters, p.vertex_alpha, p.param_sigma) == (200, 0.05, 0.025)
     assert p.learn_param_sigma is False and p.front_points == 21 and p.max_steps == 3_000_000
     assert tuple(p.p_U) == (1.0, 1.0) and tuple(p.p_AU) == (0.0, 0.0)
@@ -412,13 +413,7 @@ def test_the_half_cheetah_pmga_preset_weighs_the_energy_like_ras_chains(
     rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=sets)
     rc.domain.close()
     p = rc.params
-    assert (p.indicator, p.degree, p.gradient, p.step, p.alpha) == (
-        "weighted_sum",
-        2,
-        "natural",
-        "kl",
-        2.0,
-    )
+    _assert_pinned_quadratic_by_natural_kl_steps(p)
     assert (p.param_sigma, p.learn_param_sigma, p.episodes) == (0.05, False, 32)
     assert (p.vertex_iters, p.vertex_alpha) == (200, 0.1)
     # the vertices' steps (2 objectives x vertex_iters estimates of `episodes` episodes; the
