@@ -283,3 +283,23 @@ def test_cannot_move_flags_name_what_did_not_move() -> None:
     assert "converged_at_start" in cannot_move_flags(LQG(2), "pmga", Result("pmga", theta, J))
     assert cannot_move_flags(LQG(2), "pmga", Result("pmga", theta, J, iterations=1)) == {}
     assert cannot_move_flags(LQG(2), "pfa", Result("pfa", theta, J)) == {}
+
+
+def test_a_run_reads_the_code_digest_before_it_learns(monkeypatch) -> None:
+    """``code_digest`` in a summary is the code the run started with: it is read before the
+    algorithm runs, so a source edited during a long run (a reproduction's pool worker) does not
+    label the run in flight with the edited code."""
+    from mopg.experiments import runner
+
+    calls: list[str] = []
+    monkeypatch.setattr(runner, "code_digest", lambda: calls.append("digest") or "before")
+    learn = runner.RUNNERS["ra"]
+
+    def recorded(*args: Any, **kwargs: Any) -> Any:
+        calls.append("learn")
+        return learn(*args, **kwargs)
+
+    monkeypatch.setitem(runner.RUNNERS, "ra", recorded)
+    out = run_config(apply_sets(default_config("lqg2", "ra", "exact", seed=3), RA))
+    assert calls == ["digest", "learn"]
+    assert out.summary["code_digest"] == "before"

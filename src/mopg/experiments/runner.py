@@ -177,6 +177,9 @@ def run(rc: RunConfig) -> RunOutput:
     check_budget(domain, cfg, name)
     if getattr(cfg, "morl_eval", False):  # its dependency, before any learning
         check_morl_protocol(domain)
+    # the code this run is made by, read before it learns: a source edited while a long run goes
+    # on must not label it (the digest is read once per process, docs of mopg.io.code_digest)
+    code = code_digest()
     t0 = time.perf_counter()
     result = RUNNERS[name](domain, cfg, setting=rc.setting, seed=seed)
     wall = time.perf_counter() - t0
@@ -208,7 +211,7 @@ def run(rc: RunConfig) -> RunOutput:
         "reference_key": measured["reference_key"],
         "config": config,
         "mopg_version": __version__,
-        "code_digest": code_digest(),
+        "code_digest": code,
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
