@@ -279,8 +279,9 @@ def test_the_half_cheetahs_pfa_and_pmga_cells_run_their_presets() -> None:
 @pytest.mark.parametrize("env", ["mo-halfcheetah-v4", "mo-halfcheetah-v5"])
 def test_the_half_cheetah_pfa_preset_gives_phase_one_most_of_the_budget(env: str) -> None:
     """PFA's half-cheetah preset: RA's half-cheetah controllers (σ 0.05 fixed, 16 pairs), phase 1
-    on the forward objective for 600 estimates (over half of the 10⁷ steps), then KL steps of
-    0.5 along the front with 3 corrections a point; a value set beside it wins."""
+    on the forward objective for 600 estimates (over half of the 10⁷ steps), then unit steps of
+    α = 0.5 in the Fisher metric (KL 0.125) along the front with 3 corrections a point; a value
+    set beside it wins."""
     pytest.importorskip("mujoco")
     from mopg.experiments.configs import resolve
 

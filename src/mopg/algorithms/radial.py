@@ -195,11 +195,12 @@ def radial(
                  for c, row in zip(ended, freeze(now[ended]), strict=True)}
             )  # fmt: skip
         active[ended] = False
-        for c in ended if waiting.any() else ():  # the ended chains' children start from them
-            children = np.flatnonzero(waiting & (parents == c))
-            theta[children] = now[c]
-            waiting[children] = False
-            active[children] = True
+        if waiting.any():  # the ended chains' children start from their results
+            for c in ended:
+                children = np.flatnonzero(waiting & (parents == c))
+                theta[children] = now[c]
+                waiting[children] = False
+                active[children] = True
     theta = avg.result(theta)
     # a chain that ended before the last iteration is thawed from when it ended: the
     # coordinates moved on while the others learned (the last iteration's ends are as they are)

@@ -371,11 +371,7 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # vary; 100 for 300 points cost as long as the learning). Seed 100: HV 104,193 under the
         # protocol (47 of 300 points non-dominated), 613 s learning on one worker beside another
         # run (docs/results.md)
-        out.update(gradient="natural", unit_gradients=False, step="kl", alpha_opt=4.0,
-                   alpha_corr=4.0, alpha=2.0, max_opt_iter=400, max_corr_iter=3, tol_opt=0.0,
-                   tol_corr=0.0, require_improvement=False, max_points=300, param_sigma=0.025,
-                   learn_param_sigma=False, episodes=16, max_steps=5_000_000,
-                   eval_episodes=10)  # fmt: skip
+        out.update(_PFA_HOPPER)
     if algorithm == "pfa" and domain.env_id in HALFCHEETAH:
         # the hopper's PFA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs): phase 1
         # is a chain on the forward objective, and the front is only as fast as the gait it
@@ -385,11 +381,8 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # zero action's corner within 6 points and spent the rest of its 300 there), 10⁷ steps
         # in all. Seed 100: 400 phase-1 steps, α 2: 41,300; 600, α 2: 42,226; 600, α 0.5:
         # 44,722 (docs/results.md)
-        out.update(gradient="natural", unit_gradients=False, step="kl", alpha_opt=4.0,
-                   alpha_corr=4.0, alpha=0.5, max_opt_iter=600, max_corr_iter=3, tol_opt=0.0,
-                   tol_corr=0.0, require_improvement=False, max_points=300, param_sigma=0.05,
-                   learn_param_sigma=False, episodes=32, max_steps=10_000_000,
-                   eval_episodes=10, first=1)  # fmt: skip
+        out.update(_PFA_HOPPER, alpha=0.5, max_opt_iter=600, param_sigma=0.05, episodes=32,
+                   max_steps=10_000_000)  # fmt: skip
     if algorithm == "pmga" and domain.env_id in HOPPER_2D:
         # the vertices by RA's hopper steps (200 unit steps of 2σ, σ = 0.025 fixed, 8 antithetic
         # pairs, per objective; 1.46·10⁶ steps on seed 100), then the pinned quadratic between
@@ -398,12 +391,7 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # 3·10⁶ steps; the front returned at 21 points, each evaluated on 5 episodes. Seed 100:
         # HV 106,054 under the protocol, 4,445,644 steps, 476 s learning on one worker while the
         # test suite shared the cores (docs/results.md)
-        out.update(learn_param_sigma=False, param_sigma=0.025, indicator="weighted_sum",
-                   p_U=[1.0, 1.0], p_AU=[0.0, 0.0], vertex_iters=200, vertex_alpha=0.05,
-                   episodes=16, degree=2, integration="quadrature", quadrature="trapezoid",
-                   n_points=5, node_weights="equal", gradient="natural", step="kl", alpha=2.0,
-                   iterations=100_000, max_steps=3_000_000, eval_episodes=5,
-                   front_points=21)  # fmt: skip
+        out.update(_PMGA_HOPPER)
     if algorithm == "pmga" and domain.env_id in HALFCHEETAH:
         # the hopper's PMGA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs;
         # vertex steps of 2σ): vertices 3.84·10⁶ steps, the quadratic 6·10⁶ (≤ 10⁷ in all, on the
@@ -416,15 +404,28 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # and its drop to the zero action want more than 21). v5 scores the energy 10× v4's.
         # Tuned on seeds 100-102 (docs/results.md)
         energy = 1 / 3 if domain.env_id == "mo-halfcheetah-v4" else 10 / 3
-        out.update(learn_param_sigma=False, param_sigma=0.05, indicator="weighted_sum",
-                   p_U=[1.0, energy], p_AU=[0.0, 0.0], vertex_iters=200, vertex_alpha=0.1,
-                   episodes=32, degree=2, integration="quadrature", quadrature="trapezoid",
-                   n_points=5, node_weights="equal", gradient="natural", step="kl", alpha=2.0,
-                   iterations=100_000, max_steps=6_000_000, eval_episodes=5,
-                   front_points=81)  # fmt: skip
+        out.update(_PMGA_HOPPER, param_sigma=0.05, p_U=(1.0, energy), vertex_alpha=0.1,
+                   episodes=32, max_steps=6_000_000, front_points=81)  # fmt: skip
     return out
 
 
+#: PFA's 2-objective hopper preset (its comment in ``_parameter``); the half-cheetah's is this one
+#: with RA's half-cheetah controllers and a longer phase 1
+_PFA_HOPPER: dict[str, Any] = dict(
+    gradient="natural", unit_gradients=False, step="kl", alpha_opt=4.0, alpha_corr=4.0,
+    alpha=2.0, max_opt_iter=400, max_corr_iter=3, tol_opt=0.0, tol_corr=0.0,
+    require_improvement=False, max_points=300, param_sigma=0.025, learn_param_sigma=False,
+    episodes=16, max_steps=5_000_000, eval_episodes=10,
+)  # fmt: skip
+#: PMGA's 2-objective hopper preset (its comment in ``_parameter``); the half-cheetah's is this
+#: one with RA's half-cheetah controllers, the energy weighed 3x and a longer curve
+_PMGA_HOPPER: dict[str, Any] = dict(
+    learn_param_sigma=False, param_sigma=0.025, indicator="weighted_sum", p_U=(1.0, 1.0),
+    p_AU=(0.0, 0.0), vertex_iters=200, vertex_alpha=0.05, episodes=16, degree=2,
+    integration="quadrature", quadrature="trapezoid", n_points=5, node_weights="equal",
+    gradient="natural", step="kl", alpha=2.0, iterations=100_000, max_steps=3_000_000,
+    eval_episodes=5, front_points=21,
+)  # fmt: skip
 #: The 2-objective hopper ids of MO-Gymnasium (v4, the published runs', and its v5 twin)
 HOPPER_2D = ("mo-hopper-2d-v4", "mo-hopper-2obj-v5")
 #: The 3-objective hopper ids (forward, height, energy)
