@@ -660,7 +660,9 @@ def test_pmga_with_parameter_exploration_on_gym(mo_gym):
                ["exploration=parameter", "learn_param_sigma=false", "indicator=weighted_sum",
                 "p_U=0,0", "p_AU=-200,-200", "iterations=2", "vertex_iters=3",
                 "vertex_alpha=0.2", "n_points=2", "episodes=4", "eval_episodes=2",
-                "front_points=7"])  # fmt: skip
+                "front_points=7"], seed=1)  # fmt: skip
+    # (seed 1: both vertices move; where no episode ends early the time objective has no
+    # gradient and its vertex stays at zero, as on seeds 0 and 3-5)
     s = out.summary
     assert len(out.result.theta) == 7 and s["points_written"] == 7  # the front asked for
     V = np.asarray(s["domain_state"]["vertex_theta"])
@@ -670,6 +672,53 @@ def test_pmga_with_parameter_exploration_on_gym(mo_gym):
     assert not np.allclose(V[0], V[1])  # each vertex follows its own objective
     assert out.result.theta.shape[1] == 3 and s["exploration"] == "parameter"
     assert 0 < s["setup_samples"] < s["samples"]
+
+
+def test_pmga_vertex_search_draws_from_the_run_seed_unless_vertex_seed_is_set(mo_gym):
+    """The vertex search is part of the run: two seeds search from different random streams
+    (they once shared stream 0, so every seed of a cell had the same vertices); a
+    ``vertex_seed`` set shares the vertices across seeds, and the default is that seed."""
+    sets = ["exploration=parameter", "learn_param_sigma=false", "indicator=weighted_sum",
+            "p_U=0,0", "p_AU=-200,-200", "iterations=1", "vertex_iters=3", "vertex_alpha=0.2",
+            "n_points=2", "episodes=4", "eval_episodes=1", "front_points=2"]  # fmt: skip
+
+    def vertices(seed, extra=()):
+        out = _run("gym:mo-mountaincarcontinuous-v0", "pmga", [*sets, *extra], seed=seed)
+        used = 7 if extra else seed
+        assert out.summary["vertex_seed"] == used  # the stream is recorded with the run
+        return np.asarray(out.summary["domain_state"]["vertex_theta"])
+
+    v1, v2 = vertices(1), vertices(2)
+    assert not np.allclose(v1, v2)
+    assert np.array_equal(vertices(1, ["vertex_seed=7"]), vertices(2, ["vertex_seed=7"]))
+    assert not np.allclose(vertices(1, ["vertex_seed=7"]), v1)
+
+
+def test_pmga_vertex_search_has_a_stream_of_its_own(mo_gym, monkeypatch):
+    """The vertex search's generator is ``[vertex_seed, 3]``: not the learning's (``seed``),
+    the evaluation's (``[seed, 1]``) or the protocol's episode seeds (``[seed, 2]``); a search
+    without a ``vertex_seed`` is refused before it steps an environment."""
+    from mopg.experiments import manifolds
+    from mopg.experiments.configs import default_config, from_dict
+
+    seen = []
+    real = np.random.default_rng
+
+    def spy(seed=None):
+        seen.append(seed)
+        return real(seed)
+
+    monkeypatch.setattr(manifolds.np.random, "default_rng", spy)
+    _run("gym:mo-mountaincarcontinuous-v0", "pmga",
+         ["exploration=parameter", "learn_param_sigma=false", "indicator=weighted_sum",
+          "p_U=0,0", "p_AU=-200,-200", "iterations=1", "vertex_iters=1", "n_points=2",
+          "episodes=4", "eval_episodes=1", "front_points=2"], seed=5)  # fmt: skip
+    assert [5, 3] in seen  # (np.random is global: every generator of the run is seen)
+    monkeypatch.undo()
+    run = from_dict(default_config("gym:mo-mountaincarcontinuous-v0", "pmga", seed=5))
+    with pytest.raises(ValueError, match="vertex_seed"):
+        manifolds.find_vertices(run.domain, run.params)
+    run.domain.close()
 
 
 def test_pmga_front_points_below_two_are_refused_before_learning(mo_gym, tmp_path, capsys):

@@ -386,6 +386,9 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
                              "learn_param_sigma=false with exploration=parameter")  # fmt: skip
     points = getattr(cfg, "front_points", 0)  # gym runs: each front point costs episodes
     front_t = front_nodes(domain.n_obj - 1, points) if points else None
+    searches = hasattr(cfg, "vertex_seed")  # gym: a vertex search, from the run's seed
+    if searches and cfg.vertex_seed is None:
+        cfg = replace(cfg, vertex_seed=seed)
     vertices = None  # a gym vertex search by the run's parameter-space estimates
     if bindings.exploring_parameters(cfg):
         vertices = functools.partial(bindings.gym_pgpe_oracle, domain, cfg)
@@ -429,6 +432,8 @@ def run_pmga(domain: Any, cfg: Any, *, setting: str, seed: int) -> Result:
         node_weights=cfg.node_weights, rng=np.random.default_rng(seed), front_t=front_t,
     )  # fmt: skip
     res.extra["structure"] = structure
+    if searches and cfg.vertex_theta is None:  # the stream the vertices were searched with
+        res.extra["vertex_seed"] = cfg.vertex_seed
     if _hyper(oracle) is not None and cfg.reuse == "importance":
         res.extra["effective_sample_size"] = oracle.ess  # per call, per node
     return _controllers(res, oracle)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from mopg.domains.gym import GymDomain
 from mopg.experiments import bindings
 from mopg.experiments.configs import from_dict
 from mopg.experiments.manifolds import manifold as pmga_manifold
@@ -178,7 +179,11 @@ def load_front(run_dir: str | Path, iteration: int | None = None) -> ContinuousF
             raise KeyError("config")
         run = from_dict(config)
         manifold = manifold_from_description(record["manifold"])
-        structure = str(record.get("structure") or pmga_manifold(run.domain, run.params)[1])
+        structure = record.get("structure")
+        if not structure:  # records before 2026-12-15; a gym manifold's points are policies
+            gym = isinstance(run.domain, GymDomain)
+            structure = "policy" if gym else pmga_manifold(run.domain, run.params)[1]
+        structure = str(structure)
     except (KeyError, TypeError, IndexError, AttributeError) as exc:
         path = Path(run_dir) / MANIFOLD_FILE
         raise ValueError(f"{str(path)!r} is not a valid PMGA manifold record ({exc!r})") from None

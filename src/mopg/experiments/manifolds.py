@@ -154,6 +154,8 @@ def find_vertices(
     ``vertex_oracle`` (``exploration = parameter``) the ascent is over the deterministic
     controllers' mean weights by the run's parameter-space estimates (σ = ``param_sigma`` fixed:
     a unit step of length ``2σ`` is RA's KL step of 4, docs/methods.md §17)."""
+    if cfg.vertex_seed is None:
+        raise ValueError("the vertex search needs vertex_seed (a PMGA run sets it to its seed)")
     domain.start_learning()
     if vertex_oracle is not None:
         learner = vertex_oracle()
@@ -164,7 +166,7 @@ def find_vertices(
             horizon=cfg.horizon or domain.horizon, estimator=cfg.estimator, label=domain.name,
         )  # fmt: skip
         theta0 = domain.theta0()
-    rng = np.random.default_rng([cfg.vertex_seed, 2])
+    rng = np.random.default_rng([cfg.vertex_seed, 3])  # a stream of its own
     q = domain.n_obj
     theta = np.tile(theta0, (q, 1))
     active = np.ones(q, dtype=bool)

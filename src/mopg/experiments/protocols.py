@@ -135,7 +135,12 @@ class GymPMGAProtocol(GymProtocol):
 
     vertex_iters: int = param(30, "single-objective gradient steps per vertex policy", ge=0)
     vertex_alpha: float = param(0.2, "step length of the vertex search (unit gradients)", gt=0)
-    vertex_seed: int = param(0, "random stream of the vertex search", ge=0)
+    vertex_seed: int | None = param(
+        None,
+        "random stream of the vertex search (null: the run's seed; set one to share the "
+        "vertices across runs)",
+        ge=0,
+    )
     front_points: int = param(
         0,
         "points of the returned front, each one evaluated (0: 1001 on 2 objectives, the grid of "

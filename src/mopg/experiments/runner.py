@@ -217,7 +217,8 @@ def run(rc: RunConfig) -> RunOutput:
     }
     notes = _domain_notes(domain, name, result)
     summary["structure"] = result.extra.get("structure")
-    for key in ("exploration", "hyper_sigma", "effective_sample_size"):  # parameter exploration
+    # parameter exploration; PMGA's gym vertex search
+    for key in ("exploration", "hyper_sigma", "effective_sample_size", "vertex_seed"):
         if key in result.extra:
             summary[key] = result.extra[key]
     summary["hypervolume_kind"] = measured.get("hypervolume_kind")
