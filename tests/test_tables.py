@@ -265,11 +265,11 @@ def test_the_hoppers_pfa_and_pmga_cells_run_their_presets() -> None:
 def test_the_half_cheetahs_pfa_and_pmga_cells_run_their_presets() -> None:
     """PFA's and PMGA's half-cheetah cells: their parameter-space presets on the cell's domain
     options, scored by the protocol beside the published runs."""
-    cell, pmga = _mujoco_cell("PMGA parameter, mo-halfcheetah")
+    cell, pmga = _mujoco_cell("PMGA parameter, mo-halfcheetah-v4")
     assert "CAPQL 46,368" in cell.paper["hypervolume"]
     assert pmga["indicator"] == "weighted_sum" and pmga["front_points"] == 81
     assert pmga["max_steps"] == 6_000_000
-    _, pfa = _mujoco_cell("PFA parameter, mo-halfcheetah")
+    _, pfa = _mujoco_cell("PFA parameter, mo-halfcheetah-v4")
     assert (pfa["max_opt_iter"], pfa["alpha"], pfa["max_steps"]) == (600, 0.5, 10_000_000)
     for params in (pfa, pmga):
         assert params["exploration"] == "parameter" and params["param_sigma"] == 0.05
@@ -310,7 +310,7 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
     weights, 10^7 steps."""
     from mopg.experiments.defaults import HALFCHEETAH_WEIGHTS
 
-    cell, params = _mujoco_cell("RA parameter, mo-halfcheetah")
+    cell, params = _mujoco_cell("RA parameter, mo-halfcheetah-v4")
     assert "CAPQL 46,368" in cell.paper["hypervolume"]
     assert params["episodes"] == 32 and params["max_steps"] == 10_000_000
     assert params["param_sigma"] == 0.05 and params["learn_param_sigma"] is False
@@ -324,11 +324,69 @@ def test_the_half_cheetah_cell_runs_its_preset_with_the_protocol() -> None:
 def test_the_three_objective_hopper_cell_runs_its_preset() -> None:
     """The 3-objective hopper cell (forward, height, energy): the hopper's preset on 6 chains,
     6·10⁶ steps, no published run to stand beside."""
-    cell, params = _mujoco_cell("mo-hopper-v4")
+    cell, params = _mujoco_cell("RA parameter, mo-hopper-v4")
     assert "none re-scored" in cell.paper["hypervolume"]
     # the grid of 2 divisions on 3 objectives: 6 chains
     assert params["directions"] == 2 and params["max_steps"] == 6_000_000
     assert params["morl_eval"] is True and params["param_sigma"] == 0.025
+
+
+def test_every_v4_mujoco_cell_has_a_v5_twin_with_the_same_options() -> None:
+    """The v5 twins: each v4 cell's algorithm and sets on the twin id, no published run beside
+    them, and one cell per (algorithm, id)."""
+    from mopg.experiments.tables import _selects
+    from mopg.experiments.tables.cells import MUJOCO_V5
+
+    cells = TABLES["mujoco"]
+    labels = [c.label for c in cells]
+    assert len(set(labels)) == len(labels)
+    v4 = [c for c in cells if c.domain.endswith("-v4")]
+    v5 = {c.label: c for c in cells if c.domain.endswith("-v5")}
+    assert len(v4) == len(v5) == len(cells) / 2 and len(v4) == 9
+    for c in v4:
+        twin_id = MUJOCO_V5[c.domain.removeprefix("gym:")]
+        twin = v5[f"{c.algorithm.upper()} parameter, {twin_id}"]
+        assert (twin.domain, twin.algorithm, twin.sets) == (f"gym:{twin_id}", c.algorithm, c.sets)
+        assert twin.seeds == c.seeds == 5
+        assert "none published" in twin.paper["hypervolume"]
+        assert "none published" not in c.paper["hypervolume"]
+    # `--only v5` selects the twins, `--only v4` the published runs' ids
+    assert [c.label for c in cells if _selects("v5", c, "mujoco")] == list(v5)
+    assert [c.label for c in cells if _selects("v4", c, "mujoco")] == [c.label for c in v4]
+
+
+@pytest.mark.parametrize("env", ["mo-hopper-v4", "mo-hopper-v5"])
+def test_the_three_objective_hopper_pfa_and_pmga_presets(env: str) -> None:
+    """PFA and PMGA on (forward, height, energy): the 2-objective hopper's presets with RA's
+    3-objective budget; PMGA's quadratic on the triangle by the weighted-sum indicator on the
+    raw objectives at the 6 nodes of the grid of 2 divisions, its front at the grid's 28."""
+    pytest.importorskip("mujoco")
+    import numpy as np
+
+    from mopg.algorithms.pmga import front_nodes, integration_nodes
+    from mopg.experiments.configs import resolve
+
+    rc = resolve(f"gym:{env}", "pfa", setting="sampled", sets=("exploration=parameter",))
+    rc.domain.close()
+    p = rc.params
+    assert (p.gradient, p.step, p.alpha_opt, p.alpha_corr, p.alpha) == (
+        "natural", "kl", 4.0, 4.0, 2.0)  # fmt: skip
+    assert (p.param_sigma, p.episodes, p.max_points, p.first) == (0.025, 16, 300, 1)
+    assert p.max_steps == 6_000_000
+    rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=("exploration=parameter",))
+    rc.domain.close()
+    p = rc.params
+    _assert_pinned_quadratic_by_natural_kl_steps(p)
+    assert tuple(p.p_U) == (1.0, 1.0, 1.0) and tuple(p.p_AU) == (0.0, 0.0, 0.0)
+    assert (p.integration, p.quadrature, p.n_points, p.node_weights) == (
+        "quadrature", "grid", 6, "equal")  # fmt: skip
+    assert (p.vertex_iters, p.vertex_alpha, p.param_sigma) == (200, 0.05, 0.025)
+    assert p.max_steps == 4_000_000 and len(front_nodes(2, p.front_points)) == 28
+    # the 6 nodes: the triangle's vertices and its edges' midpoints
+    t, _ = integration_nodes(2, p.integration, p.n_points, p.quadrature,
+                             np.random.default_rng(0))()  # fmt: skip
+    grid = {tuple(x) for x in np.round(t * 2).astype(int).tolist()}
+    assert grid == {(0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (0, 2)}
 
 
 def test_the_half_cheetah_v5_preset_rescales_the_energy_weight() -> None:

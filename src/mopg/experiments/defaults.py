@@ -372,6 +372,13 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # protocol (47 of 300 points non-dominated), 613 s learning on one worker beside another
         # run (docs/results.md)
         out.update(_PFA_HOPPER)
+    if algorithm == "pfa" and domain.env_id in HOPPER_3D:
+        # the 2-objective hopper's PFA on (forward, height, energy), RA's 3-objective budget
+        # (6·10⁶ steps): from phase 1's forward optimum each point follows the height or the
+        # energy, a triangle of points (a point that followed the height branches to both, one
+        # that followed the energy goes on along it; docs/methods.md §7). Tried on seed 100
+        # (docs/results.md)
+        out.update(_PFA_HOPPER, max_steps=6_000_000)
     if algorithm == "pfa" and domain.env_id in HALFCHEETAH:
         # the hopper's PFA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs): phase 1
         # is a chain on the forward objective, and the front is only as fast as the gait it
@@ -392,6 +399,16 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # HV 106,054 under the protocol, 4,445,644 steps, 476 s learning on one worker while the
         # test suite shared the cores (docs/results.md)
         out.update(_PMGA_HOPPER)
+    if algorithm == "pmga" and domain.env_id in HOPPER_3D:
+        # the 2-objective hopper's PMGA on (forward, height, energy): 3 vertices by RA's steps,
+        # the quadratic on the triangle pinned at them (3 free coefficients per weight) by the
+        # weighted-sum indicator on the raw objectives at the 6 nodes of the triangular grid of
+        # 2 divisions (the vertices and the edges' midpoints) counted alike; the front at the 28
+        # points of the grid of 6 divisions. The vertices take about 2.5·10⁶ steps (6.5·10⁶ in
+        # all). Seed 100: HV 18,234,314 under the protocol, 14 of the 28 points non-dominated
+        # (docs/results.md); not tuned further
+        out.update(_PMGA_HOPPER, p_U=(1.0, 1.0, 1.0), p_AU=(0.0, 0.0, 0.0), quadrature="grid",
+                   n_points=6, max_steps=4_000_000, front_points=28)  # fmt: skip
     if algorithm == "pmga" and domain.env_id in HALFCHEETAH:
         # the hopper's PMGA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs;
         # vertex steps of 2σ): vertices 3.84·10⁶ steps, the quadratic 6·10⁶ (≤ 10⁷ in all, on the
@@ -402,7 +419,8 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # chase the forward objective alone (seed 100: 41,591 against 46,021, 13.8·10⁶ steps
         # each). The front is returned at 81 points (a superset of 21's: the curve's fast end
         # and its drop to the zero action want more than 21). v5 scores the energy 10× v4's.
-        # Tuned on seeds 100-102 (docs/results.md)
+        # Tuned on seeds 100-102 (docs/results.md; their vertex searches then drew from one
+        # stream whatever the seed)
         energy = 1 / 3 if domain.env_id == "mo-halfcheetah-v4" else 10 / 3
         out.update(_PMGA_HOPPER, param_sigma=0.05, p_U=(1.0, energy), vertex_alpha=0.1,
                    episodes=32, max_steps=6_000_000, front_points=81)  # fmt: skip

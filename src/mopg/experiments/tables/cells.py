@@ -135,6 +135,18 @@ MUJOCO_PUBLISHED: dict[str, str] = {
     "mo-halfcheetah-v4": "GPI-LS 54,967 · GPI-PD 46,809 · CAPQL 46,368 · PGMORL 20,522",
     "mo-hopper-v4": "none re-scored (3 objectives; reference point (−100, −100, −100))",
 }
+#: The v5 twins of the published runs' ids (MO-Gymnasium's v5 bodies: the energy scored without
+#: v4's factor 0.1 on the half-cheetah); MORL-Baselines' published runs are on v4 only
+MUJOCO_V5: dict[str, str] = {
+    "mo-hopper-2d-v4": "mo-hopper-2obj-v5",
+    "mo-halfcheetah-v4": "mo-halfcheetah-v5",
+    "mo-hopper-v4": "mo-hopper-v5",
+}
+_PUBLISHED_V5: dict[str, str] = {
+    "mo-hopper-2obj-v5": "none published (MORL-Baselines' runs are on v4)",
+    "mo-halfcheetah-v5": "none published (MORL-Baselines' runs are on v4)",
+    "mo-hopper-v5": "none published (3 objectives; reference point (−100, −100, −100))",
+}
 _LEARNING_OPTIONS = (  # the domain options the bodies' presets were tuned with
     "domain.obs_norm=running",
     "domain.returns=discounted",
@@ -153,15 +165,22 @@ _MUJOCO_SETS: dict[str, tuple[str, ...]] = {
 MUJOCO_MORE: tuple[tuple[str, str], ...] = (
     ("pfa", "mo-hopper-2d-v4"), ("pmga", "mo-hopper-2d-v4"),
     ("pfa", "mo-halfcheetah-v4"), ("pmga", "mo-halfcheetah-v4"),
+    ("pfa", "mo-hopper-v4"), ("pmga", "mo-hopper-v4"),
 )  # fmt: skip
 
 
 def _mujoco() -> list[Cell]:
+    """Each (algorithm, v4 id) cell, then the same cells on the v5 twins (the same presets)."""
     pairs = [("ra", env) for env in _MUJOCO_SETS] + list(MUJOCO_MORE)
-    return [Cell(f"{alg.upper()} parameter, {env}", f"gym:{env}", alg, "sampled", 5,
-                 {"hypervolume": MUJOCO_PUBLISHED[env]},
-                 (*_MUJOCO_SETS[env], "exploration=parameter", "morl_eval=true"))
-            for alg, env in pairs]  # fmt: skip
+    cells = []
+    for version in ("v4", "v5"):
+        for alg, env in pairs:
+            env_id = env if version == "v4" else MUJOCO_V5[env]
+            published = (MUJOCO_PUBLISHED if version == "v4" else _PUBLISHED_V5)[env_id]
+            cells.append(Cell(f"{alg.upper()} parameter, {env_id}", f"gym:{env_id}", alg,
+                              "sampled", 5, {"hypervolume": published},
+                              (*_MUJOCO_SETS[env], "exploration=parameter", "morl_eval=true")))  # fmt: skip
+    return cells
 
 
 TABLES: dict[str, list[Cell]] = {"table1": _table1(), "table2": _table2(), "table3": table3_cells(),
