@@ -818,3 +818,27 @@ def test_a_budget_below_one_estimate_is_refused_in_one_line(mo_gym, tmp_path, ca
     assert code != 0 and len(err) == 1
     assert err[0].startswith("mopg: error: max_steps=100 is below one estimate of up to 7,992")
     assert not (tmp_path / "r").exists()
+
+
+def test_an_environments_deprecation_warning_is_shown_once_per_process(monkeypatch):
+    """A run makes many environments of one id (Gymnasium notes that the v4 bodies are out of
+    date on every construction): the note is shown on the first, not hundreds of times; another
+    id shows its own."""
+    import types
+    import warnings
+
+    from mopg.domains.gym import envs
+
+    monkeypatch.setattr(envs, "_WARNED", set())
+
+    def make(env_id, **kwargs):
+        warnings.warn(f"The environment {env_id} is out of date.", DeprecationWarning, 2)
+        return env_id
+
+    fake = types.SimpleNamespace(make=make)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        made = [envs._make_env(None, fake, env_id, {}) for env_id in ("a-v4",) * 5 + ("b-v4",)]
+    assert made == ["a-v4"] * 5 + ["b-v4"]
+    shown = [str(w.message) for w in caught if issubclass(w.category, DeprecationWarning)]
+    assert shown == ["The environment a-v4 is out of date.", "The environment b-v4 is out of date."]
