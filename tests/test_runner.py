@@ -303,3 +303,23 @@ def test_a_run_reads_the_code_digest_before_it_learns(monkeypatch) -> None:
     out = run_config(apply_sets(default_config("lqg2", "ra", "exact", seed=3), RA))
     assert calls == ["digest", "learn"]
     assert out.summary["code_digest"] == "before"
+
+
+def test_a_summary_names_the_installed_versions_of_what_can_change_its_numbers(ra_run) -> None:
+    """A run's summary records the installed versions of the packages its numbers depend on
+    (the physics of a MuJoCo body among them), each as importlib.metadata reports it, and none
+    that is not installed."""
+    import importlib.metadata
+
+    from mopg.experiments import runner
+
+    summary = ra_run[1].summary
+    assert summary["packages"] == runner.package_versions()
+    assert summary["packages"]["scipy"] == importlib.metadata.version("scipy")
+    for pkg in runner._RECORDED_PACKAGES:
+        try:
+            version = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            assert pkg not in summary["packages"]
+        else:
+            assert summary["packages"][pkg] == version

@@ -12,6 +12,7 @@ baselines import theirs inside their run, and a compiled kernel compiles on its 
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import platform
 import re
 import sys
@@ -160,6 +161,24 @@ def _domain_notes(domain: Any, algorithm: str, result: Result) -> dict[str, Any]
     return notes
 
 
+#: The installed packages whose versions can change a run's numbers: the simulator of a gym domain
+#: (Gymnasium, MO-Gymnasium, the MuJoCo bodies' physics), the compiled kernels, the indicators
+_RECORDED_PACKAGES = ("scipy", "numba", "moocore", "gymnasium", "mo-gymnasium", "mujoco")
+
+
+def package_versions() -> dict[str, str]:
+    """The versions of :data:`_RECORDED_PACKAGES` that are installed, for a run's summary: a
+    MuJoCo front measured under one physics release may not be reproduced bit for bit under
+    another, so the summary says which one made it."""
+    out = {}
+    for pkg in _RECORDED_PACKAGES:
+        try:
+            out[pkg] = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return out
+
+
 def run_config(config: dict[str, Any]) -> RunOutput:
     """Run the algorithm a configuration mapping names (built once, :func:`~mopg.experiments.
     configs.from_dict`) and measure its front."""
@@ -214,6 +233,7 @@ def run(rc: RunConfig) -> RunOutput:
         "code_digest": code,
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "packages": package_versions(),
     }
     notes = _domain_notes(domain, name, result)
     summary["structure"] = result.extra.get("structure")
