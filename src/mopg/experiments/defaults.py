@@ -347,11 +347,12 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
             # (σ 0.025 on these weights 44,979 / 45,388; the earlier weights (1, 0) … (0, 1)
             # 43,545 / 47,573 at σ 0.025, 45,158 / 40,680 at σ 0.05; seed 102 46,469; with every
             # 2nd iterate archived, seed 100 46,967; with every iterate, below).
-            # v5 scores the energy without v4's factor 0.1 (MO-Gymnasium's version history):
-            # its weights are v4's with the energy's share divided by 10, the same chains
+            # On v5 (the energy in units 10× v4's, _halfcheetah_energy_scale) the weights are
+            # v4's with the energy's share divided by the scale: the same chains
             weights = HALFCHEETAH_WEIGHTS
-            if domain.env_id == "mo-halfcheetah-v5":
-                rows = [(f, e / 10) for f, e in HALFCHEETAH_WEIGHTS]
+            scale = _halfcheetah_energy_scale(domain.env_id)
+            if scale != 1.0:
+                rows = [(f, e / scale) for f, e in HALFCHEETAH_WEIGHTS]
                 weights = tuple(map(tuple, check_weights(rows, 2, normalise=True).tolist()))
             # The archive keeps every iterate (about 1,045 policies): a chain's fast end moves
             # by ±25 forward from one KL step to the next, and the front takes the best of the
@@ -418,10 +419,10 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # t = 1/4 … 1/16 at t = 5/6) along the curve; with p_U = (1, 1) the nodes
         # chase the forward objective alone (seed 100: 41,591 against 46,021, 13.8·10⁶ steps
         # each). The front is returned at 81 points (a superset of 21's: the curve's fast end
-        # and its drop to the zero action want more than 21). v5 scores the energy 10× v4's.
-        # Tuned on seeds 100-102 (docs/results.md; their vertex searches then drew from one
-        # stream whatever the seed)
-        energy = 1 / 3 if domain.env_id == "mo-halfcheetah-v4" else 10 / 3
+        # and its drop to the zero action want more than 21); on v5 p_U's energy entry is
+        # multiplied by _halfcheetah_energy_scale. Tuned on seeds 100-102 (docs/results.md;
+        # their vertex searches then drew from one stream whatever the seed)
+        energy = _halfcheetah_energy_scale(domain.env_id) / 3
         out.update(_PMGA_HOPPER, param_sigma=0.05, p_U=(1.0, energy), vertex_alpha=0.1,
                    episodes=32, max_steps=6_000_000, front_points=81)  # fmt: skip
     return out
@@ -450,6 +451,15 @@ HOPPER_2D = ("mo-hopper-2d-v4", "mo-hopper-2obj-v5")
 HOPPER_3D = ("mo-hopper-v4", "mo-hopper-v5")
 #: The half-cheetah ids (v4, the published runs', and its v5 twin)
 HALFCHEETAH = ("mo-halfcheetah-v4", "mo-halfcheetah-v5")
+
+
+def _halfcheetah_energy_scale(env_id: str) -> float:
+    """How many of v4's energy units one of ``env_id``'s is: v5 scores the half-cheetah's energy
+    without v4's factor 0.1 (MO-Gymnasium's version history), so its presets' energy weights and
+    scales are v4's tuned ones divided or multiplied by 10."""
+    return 10.0 if env_id == "mo-halfcheetah-v5" else 1.0
+
+
 #: The half-cheetah preset's chains: raw weights (forward, energy), every one on both objectives
 #: (the forward share 1/2, 3/8, 1/4, 1/6, 1/16)
 HALFCHEETAH_WEIGHTS = ((0.5, 0.5), (0.375, 0.625), (0.25, 0.75), (1 / 6, 5 / 6), (0.0625, 0.9375))
