@@ -179,6 +179,35 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+def machine_paths() -> dict[str, Any]:
+    """The CPU code paths a run's floating point took: numpy's SIMD dispatch targets, OpenBLAS's
+    kernel family, the CPU numba compiles for. ``exp``, ``log`` and BLAS dot products differ in
+    their last bits between these paths (AVX-512 against AVX2, say), and a chaotic run (a
+    MuJoCo body's) can grow such bits into another front: its numbers are promised bit for bit on
+    a machine whose paths are the same (docs/results.md, "Reproducibility across machines")."""
+    out: dict[str, Any] = {}
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # numpy < 2
+        pass
+    else:
+        out["numpy_simd"] = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+    try:
+        import threadpoolctl
+
+        out["blas"] = [f"{i['internal_api']} {i.get('architecture')}"
+                       for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas"]  # fmt: skip
+    except ImportError:
+        pass
+    try:
+        import llvmlite.binding
+
+        out["llvm_cpu"] = llvmlite.binding.get_host_cpu_name()
+    except ImportError:
+        pass
+    return out
+
+
 def run_config(config: dict[str, Any]) -> RunOutput:
     """Run the algorithm a configuration mapping names (built once, :func:`~mopg.experiments.
     configs.from_dict`) and measure its front."""
@@ -234,6 +263,7 @@ def run(rc: RunConfig) -> RunOutput:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "packages": package_versions(),
+        "machine": machine_paths(),
     }
     notes = _domain_notes(domain, name, result)
     summary["structure"] = result.extra.get("structure")
