@@ -823,7 +823,7 @@ def test_a_budget_below_one_estimate_is_refused_in_one_line(mo_gym, tmp_path, ca
 def test_an_environments_deprecation_warning_is_shown_once_per_process(monkeypatch):
     """A run makes many environments of one id (Gymnasium notes that the v4 bodies are out of
     date on every construction): the note is shown on the first, not hundreds of times; another
-    id shows its own."""
+    id shows its own, and any other warning is not hidden."""
     import types
     import warnings
 
@@ -833,6 +833,7 @@ def test_an_environments_deprecation_warning_is_shown_once_per_process(monkeypat
 
     def make(env_id, **kwargs):
         warnings.warn(f"The environment {env_id} is out of date.", DeprecationWarning, 2)
+        warnings.warn(f"{env_id}: a deprecated keyword", DeprecationWarning, 2)
         return env_id
 
     fake = types.SimpleNamespace(make=make)
@@ -841,4 +842,11 @@ def test_an_environments_deprecation_warning_is_shown_once_per_process(monkeypat
         made = [envs._make_env(None, fake, env_id, {}) for env_id in ("a-v4",) * 5 + ("b-v4",)]
     assert made == ["a-v4"] * 5 + ["b-v4"]
     shown = [str(w.message) for w in caught if issubclass(w.category, DeprecationWarning)]
-    assert shown == ["The environment a-v4 is out of date.", "The environment b-v4 is out of date."]
+    assert [m for m in shown if "out of date" in m] == [
+        "The environment a-v4 is out of date.",
+        "The environment b-v4 is out of date.",
+    ]
+    # any other deprecation warning is shown on every construction
+    assert [m for m in shown if "keyword" in m] == ["a-v4: a deprecated keyword"] * 5 + [
+        "b-v4: a deprecated keyword"
+    ]

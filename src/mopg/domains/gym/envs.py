@@ -80,20 +80,23 @@ def _check_registered(gymnasium: Any, env_id: str) -> None:
     raise ValueError(f"unknown Gymnasium environment id {env_id!r}; {hint}")
 
 
-#: The ids whose construction warnings this process has shown (e.g. Gymnasium's "out of date"
-#: note on the v4 bodies): a run makes many environments, and ``catch_warnings`` resets the
-#: once-per-location registry, so without this each one would print the note again
+#: The ids whose "out of date" note (Gymnasium's, on the v4 bodies) this process has shown: a
+#: run makes many environments, and ``catch_warnings`` resets the once-per-location registry, so
+#: without this each one would print the note again
 _WARNED: set[str] = set()
 
 
 def _make_env(gymnasium: Any, mo_gymnasium: Any, env_id: str, env_kwargs: Mapping[str, Any]):
-    """One environment, with construction errors turned into one-line ``ValueError`` s; its
-    deprecation warnings are shown on the first construction of ``env_id`` in a process."""
+    """One environment, with construction errors turned into one-line ``ValueError`` s;
+    Gymnasium's note that ``env_id`` is out of date is shown on its first construction in a
+    process (any other warning as it comes)."""
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*precision lowered by casting.*")
             if env_id in _WARNED:
-                warnings.simplefilter("ignore", DeprecationWarning)
+                warnings.filterwarnings(
+                    "ignore", message=".*is out of date", category=DeprecationWarning
+                )
             env = mo_gymnasium.make(env_id, **dict(env_kwargs))
         _WARNED.add(env_id)
         return env
