@@ -323,5 +323,5 @@ def test_a_summary_names_the_installed_versions_of_what_can_change_its_numbers(r
             assert pkg not in summary["packages"]
         else:
             assert summary["packages"][pkg] == version
-    assert summary["machine"] == runner.machine_paths()
-    assert summary["machine"]["numpy_simd"]  # every x86-64 / arm64 build dispatches to some
+    assert summary["cpu_paths"] == runner.cpu_paths()
+    assert summary["cpu_paths"]["numpy_simd"]  # every x86-64 / arm64 build dispatches to some

@@ -17,6 +17,7 @@ import platform
 import re
 import sys
 import time
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -179,31 +180,41 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def machine_paths() -> dict[str, Any]:
-    """The CPU code paths a run's floating point took: numpy's SIMD dispatch targets, OpenBLAS's
-    kernel family, the CPU numba compiles for. ``exp``, ``log`` and BLAS dot products differ in
-    their last bits between these paths (AVX-512 against AVX2, say), and a chaotic run (a
-    MuJoCo body's) can grow such bits into another front: its numbers are promised bit for bit on
-    a machine whose paths are the same (docs/results.md, "Reproducibility across machines")."""
+def cpu_paths() -> dict[str, Any]:
+    """The CPU code paths a run's floating point takes: numpy's SIMD dispatch targets, the
+    kernel family of numpy's BLAS, the CPU numba compiles for. ``exp``, ``log`` and BLAS dot
+    products differ in their last bits between such paths (AVX-512 against AVX2, say), and a
+    chaotic run (a MuJoCo body's) can grow such bits into another front: two machines whose
+    paths differ need not give the same digits (docs/results.md, "Reproducibility across
+    machines"). Each probe that fails is left out: this is a record, never a reason to fail."""
     out: dict[str, Any] = {}
     try:
-        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-    except ImportError:  # numpy < 2
-        pass
-    else:
+        try:
+            from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+        except ImportError:  # numpy < 2
+            from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
         out["numpy_simd"] = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+    except Exception:  # a record only
+        pass
     try:
         import threadpoolctl
 
-        out["blas"] = [f"{i['internal_api']} {i.get('architecture')}"
-                       for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas"]  # fmt: skip
-    except ImportError:
+        with warnings.catch_warnings():  # e.g. its note on two OpenMP runtimes in one process
+            warnings.simplefilter("ignore")
+            info = threadpoolctl.threadpool_info()
+        # numpy's own BLAS (the libraries loaded so far depend on what was imported before)
+        blas = {f"{i['internal_api']} {i.get('architecture')}" for i in info
+                if i.get("user_api") == "blas" and "numpy" in str(i.get("filepath", ""))}  # fmt: skip
+        if blas:
+            out["numpy_blas"] = sorted(blas)
+    except Exception:  # a record only
         pass
     try:
         import llvmlite.binding
+        import numba.core.config
 
-        out["llvm_cpu"] = llvmlite.binding.get_host_cpu_name()
-    except ImportError:
+        out["numba_cpu"] = numba.core.config.CPU_NAME or llvmlite.binding.get_host_cpu_name()
+    except Exception:  # a record only
         pass
     return out
 
@@ -228,6 +239,8 @@ def run(rc: RunConfig) -> RunOutput:
     # the code this run is made by, read before it learns: a source edited while a long run goes
     # on must not label it (the digest is read once per process, docs of mopg.io.code_digest)
     code = code_digest()
+    # and the packages and CPU paths it runs on, before it learns: a probe cannot lose its result
+    provenance = {"packages": package_versions(), "cpu_paths": cpu_paths()}
     t0 = time.perf_counter()
     result = RUNNERS[name](domain, cfg, setting=rc.setting, seed=seed)
     wall = time.perf_counter() - t0
@@ -262,8 +275,7 @@ def run(rc: RunConfig) -> RunOutput:
         "code_digest": code,
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "packages": package_versions(),
-        "machine": machine_paths(),
+        **provenance,
     }
     notes = _domain_notes(domain, name, result)
     summary["structure"] = result.extra.get("structure")
