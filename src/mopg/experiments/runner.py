@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
+import os
 import platform
 import re
 import sys
@@ -182,7 +183,8 @@ def package_versions() -> dict[str, str]:
 
 def cpu_paths() -> dict[str, Any]:
     """The CPU code paths a run's floating point takes: numpy's SIMD dispatch targets, the
-    kernel family of numpy's BLAS, the CPU numba compiles for (when the run has loaded numba). ``exp``, ``log`` and BLAS dot
+    kernel family of numpy's BLAS, the CPU numba compiles for. The same keys whatever the process
+    imported before (a Ray worker's summary is compared with a local run's). ``exp``, ``log`` and BLAS dot
     products differ in their last bits between such paths (AVX-512 against AVX2, say), and a
     chaotic run (a MuJoCo body's) can grow such bits into another front: two machines whose
     paths differ need not give the same digits (docs/results.md, "Reproducibility across
@@ -209,14 +211,12 @@ def cpu_paths() -> dict[str, Any]:
             out["numpy_blas"] = sorted(blas)
     except Exception:  # a record only
         pass
-    if "numba" in sys.modules:  # only a run whose kernels compiled: numba costs a second to import
-        try:
-            import llvmlite.binding
-            import numba.core.config
+    try:  # numba's target: its NUMBA_CPU_NAME, else the host's (without importing numba, ~1 s)
+        import llvmlite.binding
 
-            out["numba_cpu"] = numba.core.config.CPU_NAME or llvmlite.binding.get_host_cpu_name()
-        except Exception:  # a record only
-            pass
+        out["numba_cpu"] = os.environ.get("NUMBA_CPU_NAME") or llvmlite.binding.get_host_cpu_name()
+    except Exception:  # a record only
+        pass
     return out
 
 
