@@ -377,8 +377,9 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # the 2-objective hopper's PFA on (forward, height, energy), RA's 3-objective budget
         # (6·10⁶ steps): from phase 1's forward optimum each point follows the height or the
         # energy, a triangle of points (a point that followed the height branches to both, one
-        # that followed the energy goes on along it; docs/methods.md §7). Tried on seed 100
-        # (docs/results.md)
+        # that followed the energy goes on along it; docs/methods.md §7). Tried on seed 100:
+        # HV 14,805,670 under the protocol, below RA's 16,044,504 on that seed (the walk did
+        # not reach the tall stances; docs/results.md); not tuned further
         out.update(_PFA_HOPPER, max_steps=6_000_000)
     if algorithm == "pfa" and domain.env_id in HALFCHEETAH:
         # the hopper's PFA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs): phase 1
