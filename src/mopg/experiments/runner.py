@@ -11,6 +11,8 @@ baselines import theirs inside their run, and a compiled kernel compiles on its 
 
 from __future__ import annotations
 
+import copy
+import functools
 import hashlib
 import importlib.metadata
 import os
@@ -168,10 +170,12 @@ def _domain_notes(domain: Any, algorithm: str, result: Result) -> dict[str, Any]
 _RECORDED_PACKAGES = ("scipy", "numba", "moocore", "gymnasium", "mo-gymnasium", "mujoco")
 
 
+@functools.cache
 def package_versions() -> dict[str, str]:
     """The versions of :data:`_RECORDED_PACKAGES` that are installed, for a run's summary: a
     MuJoCo front measured under one physics release may not be reproduced bit for bit under
-    another, so the summary says which one made it."""
+    another, so the summary says which one made it. Read once per process, like
+    :func:`mopg.io.code_digest` (a pool worker runs many runs; each read costs ~4 ms)."""
     out = {}
     for pkg in _RECORDED_PACKAGES:
         try:
@@ -181,6 +185,7 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+@functools.cache
 def cpu_paths() -> dict[str, Any]:
     """The CPU code paths a run's floating point takes: numpy's SIMD dispatch targets, the
     kernel family of numpy's BLAS, the CPU numba compiles for. The same keys whatever the process
@@ -188,7 +193,8 @@ def cpu_paths() -> dict[str, Any]:
     products differ in their last bits between such paths (AVX-512 against AVX2, say), and a
     chaotic run (a MuJoCo body's) can grow such bits into another front: two machines whose
     paths differ need not give the same digits (docs/results.md, "Reproducibility across
-    machines"). Each probe that fails is left out: this is a record, never a reason to fail."""
+    machines"). Each probe that fails is left out: this is a record, never a reason to fail.
+    Read once per process: none of it changes while the process lives."""
     out: dict[str, Any] = {}
     try:
         try:
@@ -241,7 +247,8 @@ def run(rc: RunConfig) -> RunOutput:
     # on must not label it (the digest is read once per process, docs of mopg.io.code_digest)
     code = code_digest()
     # and the packages and CPU paths it runs on, before it learns: a probe cannot lose its result
-    provenance = {"packages": package_versions(), "cpu_paths": cpu_paths()}
+    # (copies: the summary must not share the cached dicts)
+    provenance = copy.deepcopy({"packages": package_versions(), "cpu_paths": cpu_paths()})
     t0 = time.perf_counter()
     result = RUNNERS[name](domain, cfg, setting=rc.setting, seed=seed)
     wall = time.perf_counter() - t0
