@@ -850,3 +850,47 @@ def test_an_environments_deprecation_warning_is_shown_once_per_process(monkeypat
     assert [m for m in shown if "keyword" in m] == ["a-v4: a deprecated keyword"] * 5 + [
         "b-v4: a deprecated keyword"
     ]
+
+
+_MUJOCO_SCRIPT = """
+import sys
+import mujoco
+import numpy as np
+import gymnasium, mo_gymnasium
+from mopg.domains.gym import envs
+make = (lambda e: envs._make_env(gymnasium, mo_gymnasium, e, {})) if sys.argv[1] == "mopg" \\
+    else mo_gymnasium.make
+for _ in range(3):
+    env = make("mo-halfcheetah-v5")
+for time in (0.0, 0.5):  # a simulation warning, twice at two times
+    env.unwrapped.data.time = time
+    env.unwrapped.data.qpos[0] = np.nan
+    mujoco.mj_checkPos(env.unwrapped.model, env.unwrapped.data)
+    mujoco.mj_resetData(env.unwrapped.model, env.unwrapped.data)
+"""
+
+
+def test_mujoco_warnings_once_a_process_and_no_log_file(tmp_path):
+    """MuJoCo's default handler prints each warning (its compiler's on every half-cheetah,
+    the simulation's) and appends it to MUJOCO_LOG.TXT in the working directory; an
+    environment mopg makes shows each distinct one once, as a note, and writes no file."""
+    pytest.importorskip("mujoco")
+    import subprocess
+
+    def run(maker: str, where) -> str:
+        where.mkdir()
+        done = subprocess.run([sys.executable, "-W", "ignore", "-c", _MUJOCO_SCRIPT, maker],
+                              cwd=where, capture_output=True, text=True, check=True)  # fmt: skip
+        return done.stderr
+
+    plain = run("plain", tmp_path / "plain")
+    assert plain.count("Nan, Inf or huge value in QPOS") == 2  # the baseline this test fixes
+    assert (tmp_path / "plain" / "MUJOCO_LOG.TXT").exists()
+    # 3 on MuJoCo 4.x, 0 where the attribute is not deprecated
+    compiler = plain.count("settotalmass")
+    ours = run("mopg", tmp_path / "mopg")
+    assert not (tmp_path / "mopg" / "MUJOCO_LOG.TXT").exists()
+    notes = [line for line in ours.splitlines() if line.startswith("mopg: note: MuJoCo: ")]
+    assert len(notes) == 1 + min(compiler, 1), ours
+    assert "Nan, Inf or huge value in QPOS at DOF 0" in notes[-1]
+    assert "WARNING" not in ours

@@ -5,6 +5,8 @@ presets and reference points of particular environments."""
 from __future__ import annotations
 
 import difflib
+import re
+import sys
 import warnings
 from collections.abc import Mapping
 from typing import Any
@@ -86,10 +88,47 @@ def _check_registered(gymnasium: Any, env_id: str) -> None:
 _WARNED: set[str] = set()
 
 
+#: MuJoCo's warning messages this process has shown (:func:`_show_mujoco_warning`)
+_MUJOCO_SHOWN: set[str] = set()
+
+
+def _show_mujoco_warning(message: str) -> None:
+    """MuJoCo's warning handler as mopg installs it: each distinct message once a process, as a
+    note on stderr. MuJoCo's default prints every occurrence and appends it to ``MUJOCO_LOG.TXT``
+    in the working directory (its 4.x compiler warns on each construction of the half-cheetah,
+    whose model uses the deprecated ``settotalmass``: 60 times a run). Never raises: it is
+    called from MuJoCo's C code."""
+    try:
+        text = _one_line(message)
+        key = re.sub(r" ?Time = \S+", "", text)  # the simulation's warnings end with the time
+        if key not in _MUJOCO_SHOWN:
+            _MUJOCO_SHOWN.add(key)
+            print(f"mopg: note: MuJoCo: {text}", file=sys.stderr)
+    except Exception:  # an exception must not cross MuJoCo's C frames
+        pass
+
+
+def _route_mujoco_warnings(gymnasium: Any, env_id: str) -> None:
+    """Before a MuJoCo environment is made, installs :func:`_show_mujoco_warning` as MuJoCo's
+    warning handler for the rest of the process (its compiler's and its simulation's warnings),
+    unless a handler is installed already: one the user set is kept."""
+    spec = (getattr(gymnasium, "registry", None) or {}).get(env_id)
+    if spec is None or "mujoco" not in str(getattr(spec, "entry_point", "")):
+        return
+    try:
+        import mujoco  # deferred: an optional extra, imported by the environment anyway
+    except ImportError:
+        return  # the construction says what to install
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_show_mujoco_warning)
+
+
 def _make_env(gymnasium: Any, mo_gymnasium: Any, env_id: str, env_kwargs: Mapping[str, Any]):
     """One environment, with construction errors turned into one-line ``ValueError`` s;
     Gymnasium's note that ``env_id`` is out of date is shown on its first construction in a
-    process (any other warning as it comes)."""
+    process (any other warning as it comes), and so is each distinct warning of MuJoCo
+    (:func:`_route_mujoco_warnings`)."""
+    _route_mujoco_warnings(gymnasium, env_id)
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*precision lowered by casting.*")
