@@ -855,42 +855,42 @@ def test_an_environments_deprecation_warning_is_shown_once_per_process(monkeypat
 _MUJOCO_SCRIPT = """
 import sys
 import mujoco
-import numpy as np
 import gymnasium, mo_gymnasium
 from mopg.domains.gym import envs
 make = (lambda e: envs._make_env(gymnasium, mo_gymnasium, e, {})) if sys.argv[1] == "mopg" \\
     else mo_gymnasium.make
 for _ in range(3):
-    env = make("mo-halfcheetah-v5")
-for time in (0.0, 0.5):  # a simulation warning, twice at two times
-    env.unwrapped.data.time = time
-    env.unwrapped.data.qpos[0] = np.nan
-    mujoco.mj_checkPos(env.unwrapped.model, env.unwrapped.data)
-    mujoco.mj_resetData(env.unwrapped.model, env.unwrapped.data)
+    make("mo-halfcheetah-v5")
+config = mujoco.MjLogConfig.get()
+print("after:", config.logto_file, config.logto_console)
 """
 
 
-def test_mujoco_warnings_once_a_process_and_no_log_file(tmp_path):
-    """MuJoCo's default handler prints each warning (its compiler's on every half-cheetah,
-    the simulation's) and appends it to MUJOCO_LOG.TXT in the working directory; an
-    environment mopg makes shows each distinct one once, as a note, and writes no file."""
-    pytest.importorskip("mujoco")
+def test_mujoco_compiler_warnings_once_and_no_log_file(tmp_path):
+    """MuJoCo's default log handler prints each compiler warning (on every half-cheetah:
+    settotalmass is deprecated in MuJoCo 4) and appends it to MUJOCO_LOG.TXT in the working
+    directory; an environment mopg makes prints it on the id's first construction in a process
+    only, writes no file, and leaves MuJoCo's log configuration as it found it."""
+    mujoco = pytest.importorskip("mujoco")
+    pytest.importorskip("mo_gymnasium")
+    if not hasattr(mujoco, "MjLogConfig"):
+        pytest.skip("MuJoCo < 3.10 has no log configuration")
     import subprocess
 
-    def run(maker: str, where) -> str:
+    def run(maker: str) -> str:
+        where = tmp_path / maker
         where.mkdir()
         done = subprocess.run([sys.executable, "-W", "ignore", "-c", _MUJOCO_SCRIPT, maker],
-                              cwd=where, capture_output=True, text=True, check=True)  # fmt: skip
-        return done.stderr
+                              cwd=where, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True, check=True, timeout=300)  # fmt: skip
+        return done.stdout
 
-    plain = run("plain", tmp_path / "plain")
-    assert plain.count("Nan, Inf or huge value in QPOS") == 2  # the baseline this test fixes
-    assert (tmp_path / "plain" / "MUJOCO_LOG.TXT").exists()
-    # 3 on MuJoCo 4.x, 0 where the attribute is not deprecated
+    plain = run("plain")
     compiler = plain.count("settotalmass")
-    ours = run("mopg", tmp_path / "mopg")
+    if compiler == 0:
+        pytest.skip("this MuJoCo does not warn on the half-cheetah's model")
+    assert compiler == 3 and (tmp_path / "plain" / "MUJOCO_LOG.TXT").exists()  # the baseline
+    ours = run("mopg")
+    assert ours.count("settotalmass") == 1, ours
     assert not (tmp_path / "mopg" / "MUJOCO_LOG.TXT").exists()
-    notes = [line for line in ours.splitlines() if line.startswith("mopg: note: MuJoCo: ")]
-    assert len(notes) == 1 + min(compiler, 1), ours
-    assert "Nan, Inf or huge value in QPOS at DOF 0" in notes[-1]
-    assert "WARNING" not in ours
+    assert "after: True True" in ours  # the configuration restored

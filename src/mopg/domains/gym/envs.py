@@ -4,11 +4,10 @@ presets and reference points of particular environments."""
 
 from __future__ import annotations
 
+import contextlib
 import difflib
-import re
-import sys
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -82,55 +81,55 @@ def _check_registered(gymnasium: Any, env_id: str) -> None:
     raise ValueError(f"unknown Gymnasium environment id {env_id!r}; {hint}")
 
 
-#: The ids whose "out of date" note (Gymnasium's, on the v4 bodies) this process has shown: a
-#: run makes many environments, and ``catch_warnings`` resets the once-per-location registry, so
-#: without this each one would print the note again
+#: The ids whose "out of date" note (Gymnasium's, on the v4 bodies) and MuJoCo's compiler
+#: warnings this process has shown: a run makes many environments, and ``catch_warnings`` resets
+#: the once-per-location registry, so without this each one would print the note again
 _WARNED: set[str] = set()
 
 
-#: MuJoCo's warning messages this process has shown (:func:`_show_mujoco_warning`)
-_MUJOCO_SHOWN: set[str] = set()
+@contextlib.contextmanager
+def _mujoco_log(gymnasium: Any, env_id: str) -> Iterator[None]:
+    """While a MuJoCo environment is made: MuJoCo's default log handler writes no
+    ``MUJOCO_LOG.TXT`` into the working directory, and after the first construction of
+    ``env_id`` in a process it prints nothing either; its configuration is restored after.
 
-
-def _show_mujoco_warning(message: str) -> None:
-    """MuJoCo's warning handler as mopg installs it: each distinct message once a process, as a
-    note on stderr. MuJoCo's default prints every occurrence and appends it to ``MUJOCO_LOG.TXT``
-    in the working directory (its 4.x compiler warns on each construction of the half-cheetah,
-    whose model uses the deprecated ``settotalmass``: 60 times a run). Never raises: it is
-    called from MuJoCo's C code."""
-    try:
-        text = _one_line(message)
-        key = re.sub(r" ?Time = \S+", "", text)  # the simulation's warnings end with the time
-        if key not in _MUJOCO_SHOWN:
-            _MUJOCO_SHOWN.add(key)
-            print(f"mopg: note: MuJoCo: {text}", file=sys.stderr)
-    except Exception:  # an exception must not cross MuJoCo's C frames
-        pass
-
-
-def _route_mujoco_warnings(gymnasium: Any, env_id: str) -> None:
-    """Before a MuJoCo environment is made, installs :func:`_show_mujoco_warning` as MuJoCo's
-    warning handler for the rest of the process (its compiler's and its simulation's warnings),
-    unless a handler is installed already: one the user set is kept."""
+    MuJoCo ≥ 3.10 prints each warning of its compiler on stderr and appends it to that file, and
+    the half-cheetah's model uses the deprecated ``settotalmass``: MuJoCo 4 warns on each of its
+    constructions, about 60 a run. The log configuration (``mujoco.MjLogConfig``) is changed
+    rather than a warning handler installed, so no Python code runs inside MuJoCo's C frames
+    (an exception there, a Ctrl-C included, aborts the process); the simulation's own warnings
+    are left to MuJoCo."""
     spec = (getattr(gymnasium, "registry", None) or {}).get(env_id)
-    if spec is None or "mujoco" not in str(getattr(spec, "entry_point", "")):
+    config = None
+    if spec is not None and "mujoco" in str(getattr(spec, "entry_point", "")).lower():
+        try:
+            import mujoco  # deferred: an optional extra, imported by the environment anyway
+
+            config = mujoco.MjLogConfig
+        except (ImportError, AttributeError):  # not installed, or older than MuJoCo 3.10
+            config = None
+    if config is None:
+        yield
         return
+    before = config.get()
+    quiet = config.get()
+    quiet.logto_file = False
+    if env_id in _WARNED:
+        quiet.logto_console = False
+    quiet.set()
     try:
-        import mujoco  # deferred: an optional extra, imported by the environment anyway
-    except ImportError:
-        return  # the construction says what to install
-    if mujoco.get_mju_user_warning() is None:
-        mujoco.set_mju_user_warning(_show_mujoco_warning)
+        yield
+    finally:
+        before.set()
 
 
 def _make_env(gymnasium: Any, mo_gymnasium: Any, env_id: str, env_kwargs: Mapping[str, Any]):
     """One environment, with construction errors turned into one-line ``ValueError`` s;
     Gymnasium's note that ``env_id`` is out of date is shown on its first construction in a
-    process (any other warning as it comes), and so is each distinct warning of MuJoCo
-    (:func:`_route_mujoco_warnings`)."""
-    _route_mujoco_warnings(gymnasium, env_id)
+    process (any other warning as it comes), and so are MuJoCo's compiler warnings, never
+    written to a file (:func:`_mujoco_log`)."""
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _mujoco_log(gymnasium, env_id):
             warnings.filterwarnings("ignore", message=".*precision lowered by casting.*")
             if env_id in _WARNED:
                 warnings.filterwarnings(
