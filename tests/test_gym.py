@@ -694,6 +694,48 @@ def test_pmga_vertex_search_draws_from_the_run_seed_unless_vertex_seed_is_set(mo
     assert not np.allclose(vertices(1, ["vertex_seed=7"]), v1)
 
 
+def test_pmga_vertex_weights(mo_gym):
+    """``vertex_weights``: the identity gives the default vertices bit for bit; a row of
+    weights moves its vertex along that weighted sum's estimated gradient from the same draws
+    (the search's stream does not depend on the weights), so a row that repeats objective 1
+    gives vertex 1 again at policy 2; a wrong number of rows is refused before the search
+    steps an environment; the option at its default leaves a run's cache key as it was."""
+    import dataclasses
+
+    from mopg.experiments import manifolds
+    from mopg.experiments.configs import default_config, from_dict
+    from mopg.experiments.tables.cache import config_key
+
+    sets = ["exploration=parameter", "learn_param_sigma=false", "indicator=weighted_sum",
+            "p_U=0,0", "p_AU=-200,-200", "iterations=1", "vertex_iters=3", "vertex_alpha=0.2",
+            "n_points=2", "episodes=4", "eval_episodes=1", "front_points=2"]  # fmt: skip
+
+    def vertices(extra=()):
+        out = _run("gym:mo-mountaincarcontinuous-v0", "pmga", [*sets, *extra], seed=1)
+        return np.asarray(out.summary["domain_state"]["vertex_theta"])
+
+    default = vertices()
+    assert np.array_equal(vertices(["vertex_weights=[[1,0],[0,1]]"]), default)
+    first = vertices(["vertex_weights=[[1,0],[1,0]]"])
+    assert np.array_equal(first[0], default[0]) and not np.allclose(first[1], default[1])
+    mixed = vertices(["vertex_weights=[[1,0],[0.5,0.5]]"])
+    assert np.array_equal(mixed[0], default[0])
+    assert not np.allclose(mixed[1], default[1]) and not np.allclose(mixed[1], first[1])
+    assert np.all(np.linalg.norm(mixed, axis=1) <= 3 * 0.2 + 1e-12)  # 3 unit steps of 0.2
+    run = from_dict(default_config("gym:mo-mountaincarcontinuous-v0", "pmga", seed=5))
+    one_row = dataclasses.replace(run.params, vertex_seed=5, vertex_weights=((1.0, 0.0),))
+    with pytest.raises(ValueError, match="one row per vertex"):
+        manifolds.find_vertices(run.domain, one_row)
+    run.domain.close()
+    config = default_config("gym:mo-mountaincarcontinuous-v0", "pmga", seed=5)
+    assert config["algorithm"]["vertex_weights"] is None
+    before = {**config, "algorithm": {k: v for k, v in config["algorithm"].items()
+                                      if k != "vertex_weights"}}  # fmt: skip
+    assert config_key(config) == config_key(before)
+    weighted = {**config, "algorithm": {**config["algorithm"], "vertex_weights": [[1, 0], [0, 1]]}}
+    assert config_key(weighted) != config_key(config)
+
+
 def test_pmga_vertex_search_has_a_stream_of_its_own(mo_gym, monkeypatch):
     """The vertex search's generator is ``[vertex_seed, 3]``: not the learning's (``seed``),
     the evaluation's (``[seed, 1]``) or the protocol's episode seeds (``[seed, 2]``); a search

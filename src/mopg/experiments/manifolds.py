@@ -14,6 +14,7 @@ from mopg.domains.gym import GymDomain, GymOracle
 from mopg.domains.lqg import LQG
 from mopg.domains.reservoir import Reservoir
 from mopg.manifolds import PolynomialManifold
+from mopg.metrics import check_weights
 from mopg.simulator import ExactOracle
 
 
@@ -153,9 +154,17 @@ def find_vertices(
     in one batch on the learning oracle; its environment steps count as the run's setup. With
     ``vertex_oracle`` (``exploration = parameter``) the ascent is over the deterministic
     controllers' mean weights by the run's parameter-space estimates (σ = ``param_sigma`` fixed:
-    a unit step of length ``2σ`` is RA's KL step of 4, docs/methods.md §17)."""
+    a unit step of length ``2σ`` is RA's KL step of 4, docs/methods.md §17). With
+    ``vertex_weights`` vertex ``i`` ascends ``Σ_j W_ij J_j`` instead of ``J_i`` (a vertex that
+    trades, e.g. where a hypervolume's reference box cuts off the single-objective optimum)."""
     if cfg.vertex_seed is None:
         raise ValueError("the vertex search needs vertex_seed (a PMGA run sets it to its seed)")
+    q = domain.n_obj
+    W = None
+    if cfg.vertex_weights is not None:
+        W = check_weights(cfg.vertex_weights, q)
+        if W.shape[0] != q:
+            raise ValueError(f"vertex_weights must have one row per vertex ({q}), got {W.shape[0]}")
     domain.start_learning()
     if vertex_oracle is not None:
         learner = vertex_oracle()
@@ -167,7 +176,6 @@ def find_vertices(
         )  # fmt: skip
         theta0 = domain.theta0()
     rng = np.random.default_rng([cfg.vertex_seed, 3])  # a stream of its own
-    q = domain.n_obj
     theta = np.tile(theta0, (q, 1))
     active = np.ones(q, dtype=bool)
     for _ in range(cfg.vertex_iters):
@@ -175,7 +183,10 @@ def find_vertices(
         if idx.size == 0:
             break
         est = learner(theta[idx], order=1, rng=rng)
-        g = est.DJ[np.arange(idx.size), idx]  # objective i's gradient at policy i
+        if W is None:
+            g = est.DJ[np.arange(idx.size), idx]  # objective i's gradient at policy i
+        else:  # the gradient of row i's weighted sum at policy i
+            g = np.einsum("kj,kjd->kd", W[idx], est.DJ)
         norm = np.linalg.norm(g, axis=-1)
         moving = norm > 0
         theta[idx[moving]] += cfg.vertex_alpha * g[moving] / norm[moving, None]

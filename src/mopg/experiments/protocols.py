@@ -135,6 +135,11 @@ class GymPMGAProtocol(GymProtocol):
 
     vertex_iters: int = param(30, "single-objective gradient steps per vertex policy", ge=0)
     vertex_alpha: float = param(0.2, "step length of the vertex search (unit gradients)", gt=0)
+    vertex_weights: tuple[tuple[float, ...], ...] | None = param(
+        None,
+        "the vertex search's objective weights, one row of q per vertex (rows summing to 1): "
+        "vertex i ascends the weighted sum of row i (null: objective i alone)",
+    )
     vertex_seed: int | None = param(
         None,
         "random stream of the vertex search (null: the run's seed; set one to share the "

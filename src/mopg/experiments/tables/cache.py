@@ -22,9 +22,22 @@ except ImportError:  # pragma: no cover - Windows: no entry locks
     fcntl = None  # type: ignore[assignment]
 
 
+#: Options added after runs were cached, per block of a configuration, with the value that
+#: reproduces those runs: a configuration that holds one at that value hashes as it did before
+#: the option existed, so adding an option does not make every cached run of its algorithm
+#: stale (the key hashes the whole configuration, defaults included)
+LATE_DEFAULTS: dict[str, dict[str, Any]] = {"algorithm": {"vertex_weights": None}}
+
+
 def config_key(config: dict[str, Any]) -> str:
-    """A stable hash of a full configuration (the cache key of its run)."""
-    text = json.dumps(config, sort_keys=True, default=str)
+    """A stable hash of a full configuration (the cache key of its run); options of
+    :data:`LATE_DEFAULTS` at their value there are left out."""
+    trimmed = dict(config)
+    for block, late in LATE_DEFAULTS.items():
+        part = trimmed.get(block)
+        if isinstance(part, dict):
+            trimmed[block] = {k: v for k, v in part.items() if not (k in late and v == late[k])}
+    text = json.dumps(trimmed, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
