@@ -358,7 +358,7 @@ def test_every_v4_mujoco_cell_has_a_v5_twin_with_the_same_options() -> None:
 @pytest.mark.parametrize("env", ["mo-hopper-v4", "mo-hopper-v5"])
 def test_the_three_objective_hopper_pfa_and_pmga_presets(env: str) -> None:
     """PFA and PMGA on (forward, height, energy): the 2-objective hopper's presets with RA's
-    3-objective budget; PMGA's quadratic on the triangle by the weighted-sum indicator on the
+    3-objective budget (PFA's moves twice as long); PMGA's quadratic on the triangle by the weighted-sum indicator on the
     raw objectives at the 6 nodes of the grid of 2 divisions, its front at the grid's 28."""
     pytest.importorskip("mujoco")
     import numpy as np
@@ -369,8 +369,9 @@ def test_the_three_objective_hopper_pfa_and_pmga_presets(env: str) -> None:
     rc = resolve(f"gym:{env}", "pfa", setting="sampled", sets=("exploration=parameter",))
     rc.domain.close()
     p = rc.params
+    # moves of KL 4 along the front, twice the 2-objective hopper's (seed 100: 15.8e6 vs 14.8e6)
     assert (p.gradient, p.step, p.alpha_opt, p.alpha_corr, p.alpha) == (
-        "natural", "kl", 4.0, 4.0, 2.0)  # fmt: skip
+        "natural", "kl", 4.0, 4.0, 4.0)  # fmt: skip
     assert (p.param_sigma, p.episodes, p.max_points, p.first) == (0.025, 16, 300, 1)
     assert p.max_steps == 6_000_000
     rc = resolve(f"gym:{env}", "pmga", setting="sampled", sets=("exploration=parameter",))

@@ -377,10 +377,11 @@ def _(domain: GymDomain, algorithm: str, setting: str) -> dict[str, Any]:
         # the 2-objective hopper's PFA on (forward, height, energy), RA's 3-objective budget
         # (6·10⁶ steps): from phase 1's forward optimum each point follows the height or the
         # energy, a triangle of points (a point that followed the height branches to both, one
-        # that followed the energy goes on along it; docs/methods.md §7). Tried on seed 100:
-        # HV 14,805,670 under the protocol, below RA's 16,044,504 on that seed (the walk did
-        # not reach the tall stances; docs/results.md); not tuned further
-        out.update(_PFA_HOPPER, max_steps=6_000_000)
+        # that followed the energy goes on along it; docs/methods.md §7), moves of KL 4 along
+        # the front (twice the 2-objective hopper's: the triangle of 300 points then spans more
+        # of the front). Seed 100 (docs/results.md): HV 15,777,829 under the protocol (moves of
+        # KL 2: 14,805,670; phase 1 on the height, first = 2: 12,776,871; RA 16,044,504)
+        out.update(_PFA_HOPPER, max_steps=6_000_000, alpha=4.0)
     if algorithm == "pfa" and domain.env_id in HALFCHEETAH:
         # the hopper's PFA with RA's half-cheetah controllers (σ = 0.05 fixed, 16 pairs): phase 1
         # is a chain on the forward objective, and the front is only as fast as the gait it
