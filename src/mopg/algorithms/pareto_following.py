@@ -222,7 +222,11 @@ def pareto_following(
     step of length ``alpha`` along ``∇J_k/‖∇J_k‖`` (evenly spaced points in parameter space instead
     of steps proportional to the gradient, which crowd the points where the gradient is small).
     ``require_improvement`` ends a branch whose corrected point does not improve ``J_k`` (by more
-    than ``geometry.improve_z`` standard errors of the difference, when estimated).
+    than ``geometry.improve_z`` standard errors of the difference, when estimated). The walk
+    ends at a generation whose corrections spent no samples although the run had spent some:
+    a sampled oracle's step budget is spent (a gym run's ``max_steps``) and its estimates are
+    zero from then on; that generation's children that moved by (1) are kept, and every later
+    child would be a copy of its parent.
     ``geometry`` (:class:`Geometry`; its ``unit_gradients`` is replaced by the argument) chooses
     vanilla or natural gradients, the step rule and the statistical tests. ``widen`` maps the
     point reached by the single-objective phase before the front is followed (the paper's
@@ -323,23 +327,34 @@ def pareto_following(
         start_theta = front.theta[parent_a] + step
         if widen_every and widen is not None:
             start_theta = widen(start_theta)
+        spent = tally.samples
         kids = correct(
             oracle, start_theta, alpha_corr=alpha_corr, tol_corr=tol_corr,
             max_corr_iter=max_corr_iter, geometry=geo, rng=rng, tally=tally,
             lam=lam_of(kid_counts), patience=patience,
         )  # fmt: skip
+        # a sampled oracle whose step budget is spent (a gym run's max_steps) spends nothing
+        # and estimates zero from then on: this generation's children moved by (1) from their
+        # parents' last estimates, if those were not zero, and are kept; every later child
+        # would be a copy of its parent, so the walk ends (an exact oracle spends no samples at
+        # all and goes on)
+        exhausted = spent > 0 and tally.samples == spent
         # a child that does not improve the objective it followed ends its branch
         rows = np.arange(len(k_a))
         gain = kids.J[rows, k_a] - front.J[parent_a, k_a]
         noise = np.hypot(kids.J_se[rows, k_a], front.J_se[parent_a, k_a])
         improved = gain > -geo.improve_z * noise if geo.improve_z > 0 else gain > 0
         keep = improved if require_improvement else np.ones(len(k_a), dtype=bool)
+        if exhausted:
+            keep &= np.any(step != 0, axis=1)
         points_theta.append(freeze(kids.theta[keep]))
         points_J.append(kids.J[keep])
         points_counts.append(kid_counts[keep])
         n_points += int(keep.sum())
         history.append({"generation": generations, "expanded": len(k_a), "kept": int(keep.sum())})
         front, front_i, counts = kids.take(np.flatnonzero(keep)), k_a[keep], kid_counts[keep]
+        if exhausted:
+            break
     theta_all = thaw(np.concatenate(points_theta))
     extra: dict = {"generations": generations}
     if weighted:
