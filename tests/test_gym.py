@@ -607,6 +607,21 @@ def test_budget_in_environment_steps(mo_gym):
     assert s["domain_state"]["budget_exhausted"] is True
 
 
+@pytest.mark.parametrize("algorithm", ["ra", "pfa"])
+def test_natural_gradients_run_out_of_budget_cleanly(mo_gym, algorithm):
+    """Action exploration with natural gradients: once the budget is spent the estimates are
+    zero and their Fisher matrix the identity (it was all zeros, and the run stopped with
+    "the Fisher information is singular"), so the run ends with what it learned."""
+    extra = {"ra": ["directions=1", "max_iter=50"],
+             "pfa": ["max_opt_iter=3", "max_corr_iter=1", "max_points=10"]}[algorithm]  # fmt: skip
+    out = _run("gym:mo-mountaincarcontinuous-v0", algorithm,
+               [*extra, "gradient=natural", "episodes=4", "max_steps=30000",
+                "eval_episodes=2"])  # fmt: skip
+    s = out.summary
+    assert s["domain_state"]["budget_exhausted"] is True and 0 < s["samples"] <= 30_000
+    assert np.all(np.isfinite(out.result.theta)) and len(out.result.theta) >= 1
+
+
 def test_cannot_move_is_flagged(mo_gym, capsys):
     out = _run("gym:mo-mountaincarcontinuous-v0", "ra",
                ["domain.variance=fixed", "directions=1", "max_iter=2", "episodes=4",

@@ -126,8 +126,11 @@ class GymOracle(SampledOracle):
         P, q, d = theta.shape[0], self.n_obj, self.policy.d
         budget, diag = self.budget, self.diagnostics
         if not budget.affords(P * self.episodes * self.horizon):  # zero gradients stop every
-            # algorithm once the next estimate would pass the budget
-            F = np.zeros((P, d, d)) if self.fisher else None
+            # algorithm once the next estimate would pass the budget; the Fisher matrix is then
+            # the identity (the policy's needs the states of episodes; any positive-definite
+            # metric turns the zero gradients into the same zero steps, where zeros made the
+            # natural gradient's Cholesky factorisation fail)
+            F = np.tile(np.eye(d), (P, 1, 1)) if self.fisher else None
             return _spent(P, q, d, self.episodes, budget, diag, F, self.contributions, order)
         inner = SampledOracle.replace(self, contributions=True)
         est = SampledOracle.__call__(inner, theta, order=order, rng=rng)
