@@ -607,6 +607,21 @@ def test_budget_in_environment_steps(mo_gym):
     assert s["domain_state"]["budget_exhausted"] is True
 
 
+@pytest.mark.parametrize("algorithm", ["ra", "pfa"])
+def test_natural_gradients_run_out_of_budget_cleanly(mo_gym, algorithm):
+    """Action exploration with natural gradients: once the budget is spent the estimates are
+    zero and their Fisher matrix the identity (it was all zeros, and the run stopped with
+    "the Fisher information is singular"), so the run ends with what it learned."""
+    extra = {"ra": ["directions=1", "max_iter=50"],
+             "pfa": ["max_opt_iter=3", "max_corr_iter=1", "max_points=10"]}[algorithm]  # fmt: skip
+    out = _run("gym:mo-mountaincarcontinuous-v0", algorithm,
+               [*extra, "gradient=natural", "episodes=4", "max_steps=30000",
+                "eval_episodes=2"])  # fmt: skip
+    s = out.summary
+    assert s["domain_state"]["budget_exhausted"] is True and 0 < s["samples"] <= 30_000
+    assert np.all(np.isfinite(out.result.theta)) and len(out.result.theta) >= 1
+
+
 def test_cannot_move_is_flagged(mo_gym, capsys):
     out = _run("gym:mo-mountaincarcontinuous-v0", "ra",
                ["domain.variance=fixed", "directions=1", "max_iter=2", "episodes=4",
@@ -650,6 +665,19 @@ def test_parameter_exploration_on_gym(mo_gym, algorithm, tmp_path):
     path = write_run(tmp_path / "run", out)
     again = reevaluate_run(path, episodes=2, seed=s["seed"])
     assert np.array_equal(again["J"], out.result.J)
+
+
+def test_pfa_stops_when_its_step_budget_is_spent(mo_gym):
+    """Once the budget is spent every gradient is zero, so a child is its parent: PFA ends the
+    walk there instead of returning copies up to ``max_points`` (it returned 20 rows, 7 of
+    them distinct, on this run before)."""
+    out = _run("gym:mo-mountaincarcontinuous-v0", "pfa",
+               ["exploration=parameter", "max_opt_iter=2", "max_corr_iter=1", "max_points=20",
+                "episodes=4", "max_steps=40000", "eval_episodes=2"])  # fmt: skip
+    s, theta = out.summary, out.result.theta
+    assert s["domain_state"]["budget_exhausted"] is True
+    assert 1 < len(theta) < 20 and s["points_written"] == len(theta)
+    assert len(np.unique(theta, axis=0)) == len(theta)  # no copies
 
 
 def test_pmga_with_parameter_exploration_on_gym(mo_gym):
