@@ -667,13 +667,19 @@ def test_parameter_exploration_on_gym(mo_gym, algorithm, tmp_path):
     assert np.array_equal(again["J"], out.result.J)
 
 
-def test_pfa_stops_when_its_step_budget_is_spent(mo_gym):
+@pytest.mark.parametrize("sets", [
+    ("max_corr_iter=1", "max_steps=40000"),
+    # the budget spent within a correction: the next generation keeps nothing (a gym domain's
+    # archive coordinates then met an empty array and the run failed)
+    ("max_corr_iter=2", "max_steps=30000", "domain.obs_norm=running"),
+])  # fmt: skip
+def test_pfa_stops_when_its_step_budget_is_spent(mo_gym, sets):
     """Once the budget is spent every gradient is zero, so a child is its parent: PFA ends the
-    walk there instead of returning copies up to ``max_points`` (it returned 20 rows, 7 of
-    them distinct, on this run before)."""
+    walk there instead of returning copies up to ``max_points`` (it returned 20 rows, 7 / 5 of
+    them distinct, on these runs before)."""
     out = _run("gym:mo-mountaincarcontinuous-v0", "pfa",
-               ["exploration=parameter", "max_opt_iter=2", "max_corr_iter=1", "max_points=20",
-                "episodes=4", "max_steps=40000", "eval_episodes=2"])  # fmt: skip
+               ["exploration=parameter", "max_opt_iter=2", "max_points=20", "episodes=4",
+                "eval_episodes=2", *sets])  # fmt: skip
     s, theta = out.summary, out.result.theta
     assert s["domain_state"]["budget_exhausted"] is True
     assert 1 < len(theta) < 20 and s["points_written"] == len(theta)

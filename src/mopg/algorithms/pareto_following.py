@@ -347,9 +347,10 @@ def pareto_following(
         keep = improved if require_improvement else np.ones(len(k_a), dtype=bool)
         if exhausted:
             keep &= np.any(step != 0, axis=1)
-        points_theta.append(freeze(kids.theta[keep]))
-        points_J.append(kids.J[keep])
-        points_counts.append(kid_counts[keep])
+        if keep.any():  # (freeze needs at least one row: a gym domain's archive coordinates)
+            points_theta.append(freeze(kids.theta[keep]))
+            points_J.append(kids.J[keep])
+            points_counts.append(kid_counts[keep])
         n_points += int(keep.sum())
         history.append({"generation": generations, "expanded": len(k_a), "kept": int(keep.sum())})
         front, front_i, counts = kids.take(np.flatnonzero(keep)), k_a[keep], kid_counts[keep]
