@@ -358,8 +358,9 @@ def test_every_v4_mujoco_cell_has_a_v5_twin_with_the_same_options() -> None:
 @pytest.mark.parametrize("env", ["mo-hopper-v4", "mo-hopper-v5"])
 def test_the_three_objective_hopper_pfa_and_pmga_presets(env: str) -> None:
     """PFA and PMGA on (forward, height, energy): the 2-objective hopper's presets with RA's
-    3-objective budget (PFA's moves twice as long); PMGA's quadratic on the triangle by the weighted-sum indicator on the
-    raw objectives at the 6 nodes of the grid of 2 divisions, its front at the grid's 28."""
+    3-objective budget (PFA's moves twice as long); PMGA's quadratic on the triangle by the
+    weighted-sum indicator on the raw objectives at the 6 nodes of the grid of 2 divisions, its
+    front at the grid's 28."""
     pytest.importorskip("mujoco")
     import numpy as np
 

@@ -333,11 +333,7 @@ def pareto_following(
             max_corr_iter=max_corr_iter, geometry=geo, rng=rng, tally=tally,
             lam=lam_of(kid_counts), patience=patience,
         )  # fmt: skip
-        # a sampled oracle whose step budget is spent (a gym run's max_steps) spends nothing
-        # and estimates zero from then on: this generation's children moved by (1) from their
-        # parents' last estimates, if those were not zero, and are kept; every later child
-        # would be a copy of its parent, so the walk ends (an exact oracle spends no samples at
-        # all and goes on)
+        # a sampled oracle's budget is spent (the docstring); an exact one never spends
         exhausted = spent > 0 and tally.samples == spent
         # a child that does not improve the objective it followed ends its branch
         rows = np.arange(len(k_a))
