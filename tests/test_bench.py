@@ -59,6 +59,31 @@ def test_mujoco_section_reports_mujoco_vs_loop():
     assert out["per_core_vs_loop"] == pytest.approx(out["mujoco_vs_loop"] / 2)
     assert out["loops_vs_loop"] == pytest.approx(rate["loops"] / rate["loop"])
     assert len(out["rounds"]["rollout_parallel"]) == 1
+    r = {key: np.asarray(values) for key, values in out["rounds"].items()}
+    pr = out["paired"]  # one round: the round's own ratios are the headline ones
+    assert pr["mujoco_vs_loop"] == pytest.approx(out["mujoco_vs_loop"])
+    assert pr["of_ceiling"] == pytest.approx(float(r["rollout_parallel"][0] / r["loops"][0]))
+    assert pr["loop_spread"] == 1.0
+
+
+def test_mujoco_paired_ratios_are_round_by_round_medians(monkeypatch):
+    """The paired figures divide each round's rates by that round's loop (and loops), then take
+    the median: a round where the whole machine was slow moves them less than the maxima."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("mo_gymnasium")
+    # the warm-up's loop and two rollouts first, then three rounds (the second slow all through)
+    loops = iter([1.0, 100.0, 50.0, 80.0])
+    rollouts = iter([(1, 1.0), (1, 1.0), (90, 1.0), (180, 1.0), (45, 1.0), (90, 1.0), (72, 1.0),
+                     (150, 1.0)])  # fmt: skip
+    monkeypatch.setattr(bench, "run_gym_loop", lambda env, steps, seed: next(loops))
+    monkeypatch.setattr(bench, "run_gym_rollout", lambda domain, n, seed: next(rollouts))
+    monkeypatch.setattr(bench, "run_gym_loops", lambda env, steps, count, seed: 190.0)
+    out = bench.bench_mujoco(False, episodes=2, loop_steps=10, repeats=3, workers=1)
+    assert out["rounds"]["loop"] == [100.0, 50.0, 80.0]
+    assert out["mujoco_vs_loop"] == pytest.approx(180 / 100)
+    assert out["paired"]["mujoco_vs_loop"] == pytest.approx(np.median([1.8, 1.8, 150 / 80]))
+    assert out["paired"]["of_ceiling"] == pytest.approx(np.median([180, 90, 150]) / 190)
+    assert out["paired"]["loop_spread"] == pytest.approx(2.0)
 
 
 def test_main_prints_one_json_object_and_a_report(monkeypatch, capsys):
@@ -81,7 +106,8 @@ def test_main_prints_one_json_object_and_a_report(monkeypatch, capsys):
               "steps_per_s": {"loop": 10.0, "rollout_serial": 9.0, "rollout_parallel": 18.0,
                               "loops": 19.0},
               "mujoco_vs_loop": 1.8, "parallel_vs_serial": 2.0, "per_core_vs_loop": 0.9,
-              "serial_vs_loop": 0.9, "loops_vs_loop": 1.9}  # fmt: skip
+              "serial_vs_loop": 0.9, "loops_vs_loop": 1.9,
+              "paired": {"mujoco_vs_loop": 1.75, "of_ceiling": 0.93, "loop_spread": 1.3}}  # fmt: skip
     monkeypatch.setattr(bench, "bench_mujoco", lambda quick: mujoco)
     assert bench.main(quick=True, as_json=True) == 0
     out = json.loads(capsys.readouterr().out)
@@ -93,6 +119,7 @@ def test_main_prints_one_json_object_and_a_report(monkeypatch, capsys):
     text = capsys.readouterr().out
     assert "of the floor" in text and "slope" in text and "Table I row" in text
     assert "1.80x the loop (mujoco_vs_loop)" in text and "the machine's ceiling" in text
+    assert "round by round (medians): 1.75x the loop, 0.93 of the ceiling" in text
     note = "MuJoCo is not importable (no module named 'mujoco'; pip install 'mopg[mujoco]')"
     skipped = {"env": "mo-hopper-2d-v4", "mujoco_vs_loop": None, "note": note}
     monkeypatch.setattr(bench, "bench_mujoco", lambda quick: skipped)

@@ -476,7 +476,13 @@ def bench_mujoco(
     ``per_core_vs_loop`` the all-cores rate per process over the loop's; ``rounds`` lists every
     round's rates. Each round also runs one loop per process at once, in processes of their own
     (:func:`run_gym_loops`): ``loops_vs_loop``, their summed rate over one loop's, is what the
-    machine gives independent loops, the ceiling of ``mujoco_vs_loop``."""
+    machine gives independent loops, the ceiling of ``mujoco_vs_loop``.
+
+    On a shared (virtual) machine the rate of a second-long run moves by a third from one round
+    to the next, so the fastest of 9 rounds is kept by default, and ``paired`` gives the
+    medians over the rounds of each round's own ratios (the all-cores rollout over that round's
+    loop, and over that round's independent loops: ``of_ceiling``), with ``loop_spread``, the
+    fastest loop's rate over the slowest's: how steady the machine was."""
     try:
         import mo_gymnasium  # noqa: F401
         import mujoco  # noqa: F401
@@ -490,7 +496,7 @@ def bench_mujoco(
 
     N = (16 if quick else 64) if episodes is None else int(episodes)
     steps = (3_000 if quick else 10_000) if loop_steps is None else int(loop_steps)
-    reps = (2 if quick else 5) if repeats is None else int(repeats)
+    reps = (2 if quick else 9) if repeats is None else int(repeats)
     serial = make_gym_domain(MUJOCO_ENV)
     parallel = make_gym_domain(MUJOCO_ENV, workers=workers)
     rounds: dict[str, list[float]] = {"loop": [], "rollout_serial": [], "rollout_parallel": [],
@@ -511,6 +517,7 @@ def bench_mujoco(
     rates = {key: max(values) for key, values in rounds.items()}
     n_workers = int(parallel.workers)
     par, loop = rates["rollout_parallel"], rates["loop"]
+    per_round = {key: np.asarray(values) for key, values in rounds.items()}
     return {
         "env": MUJOCO_ENV,
         "episodes": N,
@@ -522,6 +529,11 @@ def bench_mujoco(
         "per_core_vs_loop": par / n_workers / loop,
         "serial_vs_loop": rates["rollout_serial"] / loop,
         "loops_vs_loop": rates["loops"] / loop,
+        "paired": {
+            "mujoco_vs_loop": float(np.median(per_round["rollout_parallel"] / per_round["loop"])),
+            "of_ceiling": float(np.median(per_round["rollout_parallel"] / per_round["loops"])),
+            "loop_spread": float(per_round["loop"].max() / per_round["loop"].min()),
+        },
         "rounds": rounds,
     }
 
@@ -631,6 +643,13 @@ def report(out: dict[str, Any]) -> str:
             f"  {mj['workers']} independent loops at once      "
             f"{rate['loops']:10.3g}   {mj['loops_vs_loop']:.2f}x one loop (the machine's ceiling)",
         ]
+        if "paired" in mj:
+            pr = mj["paired"]
+            lines.append(
+                f"  round by round (medians): {pr['mujoco_vs_loop']:.2f}x the loop, "
+                f"{pr['of_ceiling']:.2f} of the ceiling; the loop's fastest round "
+                f"{pr['loop_spread']:.2f}x its slowest"
+            )
     lines += ["", f"total {out['wall_seconds']:.1f} s"]
     return "\n".join(lines)
 
