@@ -70,6 +70,12 @@ def _best(fn: Callable[[], Any], repeats: int) -> float:
     return best
 
 
+def _median_ratio(numerators: list[float], denominators: list[float]) -> float:
+    """The median over rounds of each round's own ratio: runs of one round met the same load,
+    so a round where the whole machine was slow moves it less than a ratio of the best runs."""
+    return float(np.median(np.asarray(numerators) / np.asarray(denominators)))
+
+
 # --------------------------------------------------------------------------------------------
 # reservoir
 # --------------------------------------------------------------------------------------------
@@ -184,7 +190,7 @@ def bench_reservoir(
     sampling, scores = min(t["sampling"]), min(t["scores"])
 
     def vs_floor(key: str) -> float:
-        return float(np.median(np.array(t["floor"]) / np.array(t[key])))
+        return _median_ratio(t["floor"], t[key])
 
     gym += [run_mogym(gym_steps, H, 200 + i) for i in range(gym_reps)] if have_gym else []
     steps = N * H
@@ -517,7 +523,6 @@ def bench_mujoco(
     rates = {key: max(values) for key, values in rounds.items()}
     n_workers = int(parallel.workers)
     par, loop = rates["rollout_parallel"], rates["loop"]
-    per_round = {key: np.asarray(values) for key, values in rounds.items()}
     return {
         "env": MUJOCO_ENV,
         "episodes": N,
@@ -530,9 +535,9 @@ def bench_mujoco(
         "serial_vs_loop": rates["rollout_serial"] / loop,
         "loops_vs_loop": rates["loops"] / loop,
         "paired": {
-            "mujoco_vs_loop": float(np.median(per_round["rollout_parallel"] / per_round["loop"])),
-            "of_ceiling": float(np.median(per_round["rollout_parallel"] / per_round["loops"])),
-            "loop_spread": float(per_round["loop"].max() / per_round["loop"].min()),
+            "mujoco_vs_loop": _median_ratio(rounds["rollout_parallel"], rounds["loop"]),
+            "of_ceiling": _median_ratio(rounds["rollout_parallel"], rounds["loops"]),
+            "loop_spread": rates["loop"] / min(rounds["loop"]),
         },
         "rounds": rounds,
     }
